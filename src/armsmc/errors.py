@@ -1,0 +1,51 @@
+"""Exception classes for armsmc.
+
+Every error a user can cause is one of these; the CLI turns them into one line on stderr and
+exit code 2. They derive from the builtin classes a Python user would expect to catch.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class ArmsmcError(Exception):
+    """Base class of every error armsmc raises on purpose."""
+
+
+class ParameterError(ArmsmcError, ValueError):
+    """A parameter has a value outside what is allowed (names the parameter)."""
+
+
+class ConfigError(ArmsmcError, ValueError):
+    """A configuration file or option could not be understood."""
+
+
+class ExpressionError(ArmsmcError, ValueError):
+    """A user expression (reference trajectory) is not in the allowed language."""
+
+
+class BuildError(ArmsmcError, RuntimeError):
+    """Generated code could not be compiled or loaded."""
+
+
+def closest(name: str, allowed: Iterable[str]) -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest allowed name, or ``""``."""
+    match = difflib.get_close_matches(name, list(allowed), n=1, cutoff=0.6)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def check_choice(arg: str, value: object, allowed: Iterable[str]) -> str:
+    """Validate that ``value`` is one of ``allowed`` and return it.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``arg``, the allowed values, the value given and the closest match.
+    """
+    allowed = list(allowed)
+    if not isinstance(value, str) or value not in allowed:
+        hint = closest(value, allowed) if isinstance(value, str) else ""
+        raise ParameterError(f"{arg} must be one of {', '.join(allowed)}; got {value!r}{hint}")
+    return value
