@@ -120,10 +120,206 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- scenario options
+
+
+def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None:
+    """Options shared by every command that runs the closed loop."""
+    g = p.add_argument_group("scenario")
+    g.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
+    if gains:
+        g.add_argument(
+            "--preset",
+            help="gains of a preset: pd, smc, pdsmc, nsmc, nsmc-gwo, nsmc-egwo (Table 1), ctlqr",
+        )
+        g.add_argument("--controller", help="pd, smc, pdsmc, nsmc or ctlqr (with --gains)")
+        g.add_argument(
+            "--gains",
+            help="gains as name=value pairs, e.g. kp1=200,kd1=30 (smc: lam1,lam2,Ks; "
+            "ctlqr: qe,qv,r)",
+        )
+        g.add_argument("--gains-file", type=Path, help="result.json of 'armsmc tune' to replay")
+    g.add_argument("--reaching", help="decoupled (default), torque or paper (eq. 22 as printed)")
+    g.add_argument("--switching", help="sign (default), sat or tanh")
+    g.add_argument("--phi", type=float, help="boundary layer of sat/tanh (default 0.05)")
+    g.add_argument("--noise-std", type=float, help="sigma of the disturbance d (eq. 29: 2)")
+    g.add_argument("--seed", type=int, help="seed of the disturbance generator")
+    g.add_argument("--dt", type=float, help="RK4 step [s] (default 0.001)")
+    g.add_argument("--horizon", type=float, help="T [s] (default 10)")
+    g.add_argument("--torque-limit", type=float, help="per-joint |tau| limit [N m]")
+    g.add_argument("--backend", default="auto", help="auto (default), c or vm")
+
+
+def _parse_pairs(text: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, sep, val = item.partition("=")
+        if not sep:
+            raise UsageError(f"--gains: expected name=value, got {item!r}")
+        try:
+            out[name.strip()] = float(val)
+        except ValueError:
+            raise UsageError(f"--gains: {name.strip()} needs a number; got {val!r}") from None
+    return out
+
+
+def read_gains_file(path: Path) -> tuple[str, dict[str, float], dict]:
+    """``(controller, gains, whole JSON)`` from a ``result.json`` of ``armsmc tune``."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise UsageError(f"--gains-file: cannot read {path}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"--gains-file: {path} is not JSON ({exc.msg})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("gains"), dict):
+        raise UsageError(f"--gains-file: {path} has no 'gains' table")
+    return str(data.get("controller", "nsmc")), data["gains"], data
+
+
+def scenario_from_args(args: argparse.Namespace):
+    """``(Scenario, Gains)`` from the options of :func:`add_scenario_args`."""
+    from .params import PAPER, Gains, load_scenario, preset
+
+    scn = load_scenario(args.config) if args.config else PAPER
+    changes = {}
+    for opt, fld in (("reaching", "reaching"), ("switching", "switching"), ("phi", "phi"),
+                     ("noise_std", "noise_std"), ("seed", "seed"), ("dt", "dt"),
+                     ("horizon", "horizon")):  # fmt: skip
+        v = getattr(args, opt, None)
+        if v is not None:
+            changes[fld] = v
+    if getattr(args, "torque_limit", None) is not None:
+        changes["torque_limit"] = (args.torque_limit, args.torque_limit)
+    if changes:
+        scn = scn.replace(**changes)
+    gains = scn.gains
+    if hasattr(args, "preset"):
+        chosen = [o for o in ("preset", "gains_file") if getattr(args, o, None)]
+        if len(chosen) > 1:
+            raise UsageError("give at most one of --preset and --gains-file")
+        if args.preset:
+            gains = preset(args.preset)
+            if args.controller and args.controller != gains.controller:
+                raise UsageError(
+                    f"--preset {args.preset} is a {gains.controller} preset; "
+                    f"it cannot be used with --controller {args.controller}"
+                )
+        elif args.gains_file:
+            ctrl, values, _ = read_gains_file(args.gains_file)
+            gains = Gains.from_user(ctrl, values)
+        controller = args.controller or gains.controller
+        if args.gains:
+            gains = Gains.from_user(controller, _parse_pairs(args.gains), gains)
+        elif controller != gains.controller:
+            gains = Gains.from_user(controller, {})
+    if gains.controller != scn.controller:
+        scn = scn.replace(controller=gains.controller)
+    return scn, gains
+
+
+# --------------------------------------------------------------------------- codegen
+
+
+def _add_codegen(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "codegen",
+        help="generate C for the paper scenario into generated/",
+        description="Generate C (CasADi) for the model, the laws, one RK4 step and the "
+        "N-step rollout of the paper scenario, and write it to generated/.",
+    )
+    p.add_argument("--out", type=Path, default=Path("generated"), help="output folder")
+    p.add_argument("--check", action="store_true", help="exit 1 if --out is stale")
+    p.add_argument("--compile", action="store_true", help="also compile into the cache")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_codegen)
+
+
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    from . import codegen
+
+    if args.check:
+        stale = codegen.check_generated(args.out)
+        if args.json:
+            emit_json({"check": "stale" if stale else "fresh", "stale": stale})
+        elif stale:
+            print(
+                f"stale: {', '.join(stale)} in {args.out} differ from fresh code generation; "
+                "run 'armsmc codegen' and commit the result",
+                file=sys.stderr,
+            )
+        else:
+            print(f"fresh: {args.out} matches fresh code generation")
+        return EXIT_CHECK_FAILED if stale else EXIT_OK
+    written = codegen.write_generated(args.out)
+    libs = []
+    if args.compile:
+        for key in codegen.paper_keys():
+            lib = codegen.load(key, "c")
+            libs.append(str(lib.path))
+    if args.json:
+        emit_json({"written": written, "compiled": libs})
+    else:
+        for path in written:
+            print(f"wrote {path}")
+        for lib in libs:
+            print(f"compiled {lib}")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- simulate
+
+
+def _add_simulate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate one controller on a scenario",
+        description="Simulate a controller (a preset, --controller with --gains, or a "
+        "--gains-file) through the compiled rollout and report the objective of eq. 27.",
+    )
+    add_scenario_args(p)
+    p.add_argument("--out", type=Path, help="write the trajectory as CSV")
+    p.add_argument("--plot", type=Path, help="write tracking/error/torque as PNG")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_simulate)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulate import simulate
+
+    scn, gains = scenario_from_args(args)
+    res = simulate(scn, gains, backend=args.backend)
+    if args.out:
+        res.to_csv(args.out)
+    if args.plot:
+        res.plot(args.plot)
+    summary = res.summary()
+    if args.json:
+        emit_json(summary)
+        return EXIT_OK
+    print(f"{gains.controller} on scenario '{scn.name}' (T = {scn.horizon:g} s, "
+          f"dt = {scn.dt:g} s, backend {res.backend})")  # fmt: skip
+    print("  gains: " + ", ".join(f"{k}={v:g}" for k, v in gains.as_dict().items()))
+    if res.diverged:
+        print(f"  J = inf — {res.diagnosis}")
+    else:
+        print(f"  J = {res.J:.10g}   ISE = {res.ise[0]:.6g}, {res.ise[1]:.6g}")
+    for f in (args.out, args.plot):
+        if f:
+            print(f"  wrote {f}")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- main
 
 #: Each subcommand registers itself through one ``_add_*`` function.
-_SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_derive]
+_SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_derive,
+    _add_codegen,
+    _add_simulate,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,335 @@
+"""Rollouts of the compiled closed loop: objective, trajectories, batches, diagnosis.
+
+Stage 4 of the pipeline. :func:`rollout` returns the objective of eq. 27 for one gain set;
+:func:`rollout_batch` evaluates a whole population in one call into the compiled library;
+:func:`simulate` returns a :class:`SimResult` with the full trajectory (fixed shapes,
+named signals, ``to_csv`` and ``plot``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .codegen import BuildKey, Library, load
+from .errors import ParameterError
+from .io import atomic_write_text
+from .laws import LawSpec, reference
+from .params import SLIDING, Gains, Scenario
+
+#: Classic RK4's stability limit on the negative real axis, |λ dt| <= 2.785.
+RK4_LIMIT = 2.785
+
+CSV_COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "qd1", "qd2", "e1", "e2",
+               "tau1", "tau2", "s1", "s2")  # fmt: skip
+
+
+def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
+    n = scn.n_steps
+    x0 = np.array([*scn.q0, *scn.dq0], float)
+    p = np.array(gains.as_vector(), float)
+    arm = np.array(scn.arm.as_vector(), float)
+    plant = np.array(scn.plant_params.as_vector(), float)
+    lim = scn.torque_limit or (math.inf, math.inf)
+    cfg = np.array([scn.phi, *lim], float)
+    sc = np.array([scn.dt, scn.divergence_bound], float)
+    d = scn.disturbance() if disturbance is None else np.asarray(disturbance, float)
+    if d.shape != (n, 2):
+        raise ParameterError(f"disturbance must have shape ({n}, 2); got {d.shape}")
+    U = np.vstack([np.arange(n) * scn.dt, d.T])
+    return x0, p, arm, plant, cfg, sc, U
+
+
+def library(
+    scn: Scenario, controller: str | None = None, *, backend: str = "auto", batch: int = 20,
+    threads: int = 0,
+) -> Library:  # fmt: skip
+    """The loaded library for ``controller`` (default the scenario's) under ``scn``."""
+    spec = LawSpec.for_scenario(scn, controller)
+    return load(BuildKey(spec, scn.n_steps, batch=batch, threads=threads), backend)
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Objective of one rollout.
+
+    Attributes
+    ----------
+    J : float
+        ``sqrt(∫e1²) + sqrt(∫e2²)``; ``inf`` if the rollout diverged.
+    ise : ndarray (2,)
+        Per-joint integral of squared error (``inf`` if diverged).
+    diverged : bool
+    t_diverged : float
+        Time of divergence, ``nan`` if none.
+    """
+
+    J: float
+    ise: np.ndarray
+    diverged: bool
+    t_diverged: float
+
+
+def rollout(
+    scn: Scenario,
+    gains: Gains,
+    *,
+    backend: str = "auto",
+    disturbance: np.ndarray | None = None,
+) -> RolloutResult:
+    """Run one rollout of ``gains`` under ``scn`` through the compiled library."""
+    lib = library(scn, gains.controller, backend=backend)
+    J, ise, div, tdiv, _ = lib["armsmc_rollout"](*_inputs(scn, gains, disturbance))
+    diverged = bool(float(div) > 0)
+    return RolloutResult(
+        J=float(J),
+        ise=np.array(ise, float).ravel(),
+        diverged=diverged,
+        t_diverged=float(tdiv) if diverged else math.nan,
+    )
+
+
+def rollout_batch(
+    scn: Scenario,
+    controller: str,
+    X: np.ndarray,
+    *,
+    backend: str = "auto",
+    threads: int = 0,
+    disturbance: np.ndarray | None = None,
+) -> np.ndarray:
+    """Objective ``J`` of every row of ``X`` (gain vectors, shape ``(n, 7)``), in one call.
+
+    Rows are evaluated by the compiled ``armsmc_batch`` map (with ``threads`` workers
+    inside C; 0 means all cores). Rows that the laws would reject (``mu < 1``, non-positive
+    gains) are not simulated and get ``inf``.
+    """
+    X = np.atleast_2d(np.asarray(X, float))
+    if X.ndim != 2 or X.shape[1] != 7:
+        raise ParameterError(f"X must have shape (n, 7); got {X.shape}")
+    n = X.shape[0]
+    lib = library(scn, controller, backend=backend, batch=n, threads=threads)
+    base = Gains.from_vector(controller, X[0]) if _valid_row(controller, X[0]) else None
+    x0, _, arm, plant, cfg, sc, U = _inputs(scn, base or scn.gains, disturbance)
+    valid = np.array([_valid_row(controller, r) for r in X])
+    P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
+    J, _, _, _ = lib["armsmc_batch"](x0, P, arm, plant, cfg, sc, U)
+    J = np.array(J, float).ravel()
+    J[~valid] = np.inf
+    J[~np.isfinite(J)] = np.inf
+    return J
+
+
+def _valid_row(controller: str, row: np.ndarray) -> bool:
+    if not np.all(np.isfinite(row)):
+        return False
+    if np.any(row[:4] <= 0):
+        return False
+    if controller in SLIDING and (row[4] <= 0 or row[5] < 0 or row[6] < 1):
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------- trajectories
+
+
+@lru_cache(maxsize=16)
+def _reference_function(texts: tuple[str, str]) -> ca.Function:
+    ref = reference(texts)
+    return ca.Function("ref", [ref.t], [ref.qd, ref.dqd, ref.ddqd])
+
+
+@dataclass
+class SimResult:
+    """One simulated trajectory with named signals; every array has ``n_steps + 1`` rows.
+
+    After a divergence the samples from the diverging step on are NaN.
+
+    Attributes
+    ----------
+    t : ndarray (n+1,)
+    q, dq, qd, dqd, e, de, tau, s : ndarray (n+1, 2)
+    J : float
+    ise : ndarray (2,)
+    diverged : bool
+    t_diverged : float
+    diagnosis : str
+        One line: why it diverged and what to try, or "" when it did not.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    qd: np.ndarray
+    dqd: np.ndarray
+    tau: np.ndarray
+    s: np.ndarray
+    J: float
+    ise: np.ndarray
+    diverged: bool
+    t_diverged: float
+    scenario: Scenario
+    gains: Gains
+    backend: str
+    diagnosis: str = ""
+    disturbance: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.q - self.qd
+
+    @property
+    def de(self) -> np.ndarray:
+        return self.dq - self.dqd
+
+    @property
+    def x(self) -> np.ndarray:
+        """State ``(q1, q2, dq1, dq2)`` per sample, shape (n+1, 4)."""
+        return np.hstack([self.q, self.dq])
+
+    def summary(self) -> dict:
+        """The headline numbers (for ``--json``)."""
+        return {
+            "controller": self.gains.controller,
+            "gains": self.gains.as_dict(),
+            "J": self.J,
+            "ise": self.ise.tolist(),
+            "diverged": self.diverged,
+            "t_diverged": self.t_diverged,
+            "diagnosis": self.diagnosis,
+            "peak_torque": np.nanmax(np.abs(self.tau), axis=0).tolist()
+            if np.isfinite(self.tau).any()
+            else [math.nan, math.nan],
+            "horizon": self.scenario.horizon,
+            "dt": self.scenario.dt,
+            "backend": self.backend,
+            "scenario": self.scenario.name,
+            "scenario_digest": self.scenario.digest(),
+        }
+
+    def to_csv(self, path) -> None:
+        """Write the trajectory with the columns of DESIGN §5 (atomically)."""
+        cols = np.column_stack([self.t, self.q, self.dq, self.qd, self.e, self.tau, self.s])
+        lines = [",".join(CSV_COLUMNS)]
+        lines += [",".join(f"{v:.17g}" for v in row) for row in cols]
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def plot(self, path, title: str | None = None) -> None:
+        """Tracking, error and torque per joint in one PNG (atomically)."""
+        from .report import plot_simulation
+
+        plot_simulation(self, path, title=title)
+
+
+def simulate(
+    scn: Scenario,
+    gains: Gains | None = None,
+    *,
+    backend: str = "auto",
+    disturbance: np.ndarray | None = None,
+) -> SimResult:
+    """Simulate ``gains`` (default the scenario's) under ``scn`` and record everything.
+
+    Examples
+    --------
+    >>> from armsmc.params import PAPER, preset
+    >>> r = simulate(PAPER.replace(horizon=0.5), preset("pd"))
+    >>> r.q.shape, r.diverged
+    ((501, 2), False)
+    """
+    gains = gains or scn.gains
+    lib = library(scn, gains.controller, backend=backend)
+    ins = _inputs(scn, gains, disturbance)
+    X = np.array(lib["armsmc_traj"](*ins), float)  # (8, n)
+    n = scn.n_steps
+    t = np.arange(n + 1) * scn.dt
+    x0 = ins[0]
+    states = np.hstack([x0[:, None], X[0:4, :]]).T  # (n+1, 4)
+    flag = X[6, -1] > 0
+    t_div = float(X[7, -1]) if flag else math.nan
+    z = X[4:6, -1]
+    if flag:
+        k = int(round(t_div / scn.dt))  # first sample that is not a valid state
+        states[k:, :] = np.nan
+    fref = _reference_function(tuple(scn.reference))
+    R = fref.map(n + 1)(t[None, :])
+    qd = np.array(R[0], float).T
+    dqd = np.array(R[1], float).T
+    tau, s = lib["armsmc_signals"](states[:, 0:4].T, t[None, :], *ins[1:3], ins[4])
+    tau = np.array(tau, float).T
+    s = np.array(s, float).T
+    if gains.controller not in SLIDING:
+        s = np.full_like(s, np.nan)
+    J = math.inf if flag else float(np.sqrt(z[0]) + np.sqrt(z[1]))
+    ise = np.array([math.inf, math.inf]) if flag else np.array(z, float)
+    res = SimResult(
+        t=t,
+        q=states[:, 0:2],
+        dq=states[:, 2:4],
+        qd=qd,
+        dqd=dqd,
+        tau=tau,
+        s=s,
+        J=J,
+        ise=ise,
+        diverged=bool(flag),
+        t_diverged=t_div,
+        scenario=scn,
+        gains=gains,
+        backend=lib.backend,
+        disturbance=ins[6][1:3].T,
+    )
+    if flag:
+        res.diagnosis = diagnose(scn, gains, t_div)
+    return res
+
+
+def stiffness(scn: Scenario, gains: Gains, e: np.ndarray | None = None) -> float:
+    """Largest rate ``(k_p + γ μ |e|^(μ−1)) / k_d`` [1/s] of the sliding dynamics at ``e``
+    (default the initial error), the fastest eigenvalue RK4 must resolve."""
+    if e is None:
+        fref = _reference_function(tuple(scn.reference))
+        e = np.array(scn.q0) - np.array(fref(0.0)[0], float).ravel()
+    e = np.abs(np.asarray(e, float))
+    kp = np.array([gains.kp1, gains.kp2])
+    kd = np.array([gains.kd1, gains.kd2])
+    if gains.controller in SLIDING:
+        rate = (kp + gains.gamma * gains.mu * e ** (gains.mu - 1)) / kd
+    else:
+        rate = np.array([kd.max(), math.sqrt(kp.max())])
+    return float(np.max(rate))
+
+
+def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
+    """One line on why a rollout diverged and what to try."""
+    lam = stiffness(scn, gains)
+    ratio = lam * scn.dt
+    head = f"diverged at t = {t_div:.4g} s"
+    if gains.controller in SLIDING and ratio > RK4_LIMIT:
+        dt_ok = 0.9 * RK4_LIMIT / lam
+        return (
+            f"{head}: the closed loop is stiff — (kp + gamma*mu*|e(0)|^(mu-1))/kd = "
+            f"{lam:.3g} 1/s, so dt*rate = {ratio:.3g} > {RK4_LIMIT} (RK4's stability limit); "
+            f"try --dt {_nice_dt(dt_ok, scn.horizon)} or smaller, or a CVODES reference run"
+        )
+    return (
+        f"{head}: the state left the bound {scn.divergence_bound:g} or became non-finite "
+        f"(stiffness estimate dt*rate = {ratio:.3g}); try a smaller --dt, smaller gains, or "
+        "a torque limit"
+    )
+
+
+def _nice_dt(dt: float, horizon: float) -> str:
+    """A round step below ``dt`` that divides the horizon."""
+    for m in (5, 2, 1):
+        e = math.floor(math.log10(dt))
+        cand = m * 10.0**e
+        if cand <= dt:
+            n = horizon / cand
+            if abs(n - round(n)) < 1e-9 * n:
+                return f"{cand:g}"
+    return f"{10.0 ** math.floor(math.log10(dt)):g}"
