@@ -314,12 +314,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- main
 
-#: Each subcommand registers itself through one ``_add_*`` function.
+#: Subcommands defined here, each registered by one ``_add_*`` function.
 _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_derive,
     _add_codegen,
     _add_simulate,
 ]
+
+#: Subcommands owned by a pipeline module: ``armsmc.<module>.register_cli(sub)`` adds the
+#: parser and sets ``func``; it may use :func:`add_scenario_args`, :func:`scenario_from_args`
+#: and :func:`emit_json` from here.
+_MODULE_COMMANDS = ("audit", "tune", "campaign", "reproduce", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -333,6 +338,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for add in _SUBCOMMANDS:
         add(sub)
+    import importlib
+
+    for name in _MODULE_COMMANDS:
+        try:
+            mod = importlib.import_module(f"armsmc.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"armsmc.{name}":
+                raise
+            continue  # not written yet
+        mod.register_cli(sub)
     return parser
 
 
