@@ -139,6 +139,11 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
             "ctlqr: qe,qv,r)",
         )
         g.add_argument("--gains-file", type=Path, help="result.json of 'armsmc tune' to replay")
+        g.add_argument(
+            "--any-scenario",
+            action="store_true",
+            help="replay a --gains-file on a scenario other than the one it was tuned on",
+        )
     g.add_argument("--reaching", help="decoupled (default), torque or paper (eq. 22 as printed)")
     g.add_argument("--switching", help="sign (default), sat or tanh")
     g.add_argument("--phi", type=float, help="boundary layer of sat/tanh (default 0.05)")
@@ -179,6 +184,22 @@ def read_gains_file(path: Path) -> tuple[str, dict[str, float], dict]:
     return str(data.get("controller", "nsmc")), data["gains"], data
 
 
+def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
+    """Reject gains tuned on another scenario (unless allowed) or by another version."""
+    made_by = data.get("version") or data.get("armsmc_version")
+    if made_by is not None and str(made_by).split(".")[:2] != __version__.split(".")[:2]:
+        raise UsageError(
+            f"--gains-file {path} was written by armsmc {made_by}; this is armsmc "
+            f"{__version__} (re-run 'armsmc tune' with this version)"
+        )
+    digest = data.get("scenario_digest")
+    if digest is not None and digest != scn.digest() and not any_scenario:
+        raise UsageError(
+            f"--gains-file {path} was tuned on another scenario (digest {digest}, this run "
+            f"{scn.digest()}); give the same --config/options, or --any-scenario to replay anyway"
+        )
+
+
 def scenario_from_args(args: argparse.Namespace):
     """``(Scenario, Gains)`` from the options of :func:`add_scenario_args`."""
     from .params import PAPER, Gains, load_scenario, preset
@@ -208,7 +229,8 @@ def scenario_from_args(args: argparse.Namespace):
                     f"it cannot be used with --controller {args.controller}"
                 )
         elif args.gains_file:
-            ctrl, values, _ = read_gains_file(args.gains_file)
+            ctrl, values, data = read_gains_file(args.gains_file)
+            _check_gains_file(args.gains_file, data, scn, args.any_scenario)
             gains = Gains.from_user(ctrl, values)
         controller = args.controller or gains.controller
         if args.gains:
@@ -353,8 +375,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``armsmc`` console script; returns the exit code."""
-    argv = sys.argv[1:] if argv is None else argv
+    argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    if debug:  # accepted anywhere on the line, before or after the subcommand
+        argv = [a for a in argv if a != "--debug"]
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

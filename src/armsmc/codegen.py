@@ -32,7 +32,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import secrets
 import shutil
 import subprocess
 import sys
@@ -272,13 +271,15 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     if _valid(lib):
         return lib
     lib.parent.mkdir(parents=True, exist_ok=True)
-    tag = f"{os.getpid()}-{secrets.token_hex(4)}"
-    src = lib.with_name(f".{lib.stem}.{tag}.c")
-    tmp = lib.with_name(f".{lib.stem}.{tag}.so")
+    # Build in a private folder under the final file name, so that the binary does not
+    # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
+    build = Path(tempfile.mkdtemp(prefix=f".build-{os.getpid()}-", dir=lib.parent))
+    src = build / f"{lib.stem}.c"
+    tmp = build / lib.name
     try:
         src.write_text(source, encoding="utf-8")
-        cmd = [cc, *flags, str(src), "-o", str(tmp), "-lm"]
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        cmd = [cc, *flags, src.name, "-o", tmp.name, "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=build)
         if res.returncode != 0:
             raise BuildError(f"compiling generated code failed: {res.stderr.strip()[:2000]}")
         digest = _sha256(tmp.read_bytes())
@@ -287,9 +288,7 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     except (OSError, subprocess.SubprocessError) as exc:
         raise BuildError(f"compiling generated code failed: {exc}") from None
     finally:
-        for f in (src, tmp):
-            if f.exists():
-                f.unlink()
+        shutil.rmtree(build, ignore_errors=True)
     if not _valid(lib):  # another process replaced it between our two writes: check again
         side = lib.with_suffix(".sha256")
         atomic_write_text(side, _sha256(lib.read_bytes()) + "\n")

@@ -309,9 +309,9 @@ def validate_bounds(bounds: dict) -> dict[str, tuple[float, float]]:
 
 # --------------------------------------------------------------------------- scenario
 
-#: Most integration steps one rollout may take (memory of a recorded trajectory and the
-#: disturbance input: 10⁷ steps ≈ 1 GB).
-MAX_STEPS = 10_000_000
+#: Most integration steps one rollout may take (a recorded trajectory, its signals and the
+#: disturbance input take about 130 bytes per step: 2·10⁶ steps ≈ 260 MB).
+MAX_STEPS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -491,11 +491,16 @@ class Scenario:
         return d
 
     def digest(self) -> str:
-        """SHA-256 (first 16 hex digits) of the scenario's canonical JSON."""
+        """SHA-256 (first 16 hex digits) of the scenario's canonical JSON, without its default
+        controller and gains (so tuned gains can be matched to the experiment they were
+        tuned on, whatever gains the scenario file carries)."""
         import hashlib
         import json
 
-        text = json.dumps(self.to_dict(), sort_keys=True)
+        d = self.to_dict()
+        d.pop("gains")
+        d.pop("controller")
+        text = json.dumps(d, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
