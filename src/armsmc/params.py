@@ -576,7 +576,9 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
                 if not isinstance(vals, list) or len(vals) != 2:
                     raise ConfigError(f"initial.{key} must be a list of 2 values; got {vals!r}")
                 kw[fld] = tuple(_constant(f"initial.{key}[{i}]", v) for i, v in enumerate(vals))
-    controller = kw.get("controller", base.controller)
+    from .errors import check_choice
+
+    controller = check_choice("controller", kw.get("controller", base.controller), CONTROLLERS)
     if "preset" in data:
         g = preset(data["preset"])
         controller = g.controller
