@@ -1,0 +1,1743 @@
+"""Lyapunov reaching-condition audit and stability reports (``armsmc audit``).
+
+Stage 5 of the pipeline. Four parts, each usable on its own:
+
+- :func:`audit_trajectory` — along a simulated trajectory (:class:`~armsmc.simulate.SimResult`),
+  the exact ``s`` and ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` (CasADi derivatives of the closed loop of
+  :func:`armsmc.laws.closed_loop`, ``ẋ`` its actual right-hand side with the plant, the torque
+  limit and the disturbance held over the step; never finite differences), ``V = ½ sᵀs`` and
+  ``V̇ = sᵀṡ``; samples classified as on the surface (``‖s‖∞ ≤ band``) or off it; the
+  fraction of off-surface samples with ``V̇ < 0``, the worst ``V̇``, the η-reachability
+  margins, the reaching time against its bound, band exits, every violation as a time
+  interval with its cause, and a verdict.
+- :func:`symbolic_audit` — with ``τ = τ_eq + τ_s`` on the nominal model, the closed-loop ``ṡ``
+  equals its intended form (``−K_s w(s) + K_v d`` for ``decoupled``), checked by CasADi
+  evaluation at random points against an independent NumPy/SymPy evaluation, to 1e-9.
+- :func:`sliding_dynamics` — the dynamics on ``s = 0`` per joint with python-control.
+- :class:`AuditReport` — Markdown, JSON and PNG output; :func:`run_table1` and
+  :func:`check_reports` regenerate and check the committed ``reports/audit/``.
+
+Definitions (also written into every report):
+
+- **Band.** ``sat``/``tanh``: the boundary layer ``φ``. ``sign``:
+  ``band = 2 · dt · max_k ‖K_v B_p(q_k)⁻¹ τ_s(x_k)‖∞``, twice the largest change of ``s``
+  that the switching term can make in one step (``K_v B_p⁻¹ τ_s`` is the switching term's
+  share of ``ṡ``). For ``decoupled`` reaching on the nominal plant that share is
+  ``−K_s sign(s)``, so ``band = 2 K_s dt``: after ``s_i`` crosses zero within a step the
+  next sample lies within ``K_s dt`` of it; the factor 2 leaves room for what the switching
+  term does not cover (the disturbance ``K_v d``, model mismatch, RK4's stage mixing).
+  ``--band`` overrides it. PD and computed torque have no switching term: band 0 unless
+  given.
+- **Norms.** On the surface means ``‖s‖∞ ≤ band``. The η-reachability margin is
+  ``η = min −V̇/‖s‖₂`` over off-surface samples (Euclidean norm: ``d‖s‖₂/dt = V̇/‖s‖₂``, so
+  ``‖s‖₂`` reaches 0 within ``‖s(0)‖₂/η``); the componentwise margin is
+  ``η_c = min −sign(s_i) ṡ_i`` over off-band components, for which every ``|s_i|`` reaches 0
+  within ``|s_i(0)|/η_c``, hence the bound ``‖s(0)‖∞/η_c`` (for ``decoupled``, ``η_c = K_s``).
+  Both bounds extrapolate the margin measured on ``[0, T]``.
+- **Violation.** An off-surface sample with ``V̇ ≥ 0``; consecutive ones form one interval.
+  Its cause is ``disturbance`` when ``V̇`` at the same state with ``d = 0`` is negative at
+  every sample of the interval, ``law`` when it is ``≥ 0`` at every sample (the law itself,
+  or model mismatch or the torque limit), ``mixed`` otherwise. Each interval also says at how
+  many samples ``K_s > ‖K_v d‖∞`` held (the condition that makes ``decoupled`` + ``sign``
+  reach despite ``d``).
+- **Verdict.** ``fail`` if the trajectory diverged, if any violation occurred, or if it
+  left the band after first reaching it; ``not applicable`` for PD and computed torque
+  (no sliding surface: their ``s = K_p e + K_d ė`` is audited for information only);
+  ``pass`` otherwise — including when the surface is not reached within ``T`` (the report
+  says so and gives the bound).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import __version__, laws
+from .errors import ParameterError
+from .io import atomic_write_text
+from .params import (
+    DEFAULT_BOUNDS,
+    GAIN_NAMES,
+    PAPER,
+    PRESETS,
+    SLIDING,
+    ArmParams,
+    Gains,
+    Scenario,
+    lqr_gains,
+)
+from .simulate import SimResult, simulate
+
+#: Version of the JSON schema written by :meth:`AuditReport.to_dict`.
+SCHEMA = 1
+#: The sign band is this many times the switching term's largest one-step change of ``s``.
+BAND_FACTOR = 2.0
+#: Tolerance (relative to the cancellation scale) of the symbolic audit.
+SYMBOLIC_TOL = 1e-9
+#: Settling criterion of the sliding-phase table (python-control's default, 2 %).
+SETTLE_FRACTION = 0.02
+#: Verdicts.
+PASS, FAIL, NOT_APPLICABLE = "pass", "fail", "not applicable"
+#: At most this many intervals are listed in the Markdown (all are in the JSON).
+MD_MAX_INTERVALS = 20
+
+#: The committed reports: Table 1's presets (and the baselines) under the paper scenario,
+#: plus NSMC-EGWO under the two other reaching laws. ``(preset, reaching)``.
+TABLE1: tuple[tuple[str, str], ...] = (
+    ("pd", "decoupled"),
+    ("ctlqr", "decoupled"),
+    ("smc", "decoupled"),
+    ("pdsmc", "decoupled"),
+    ("nsmc", "decoupled"),
+    ("nsmc-gwo", "decoupled"),
+    ("nsmc-egwo", "decoupled"),
+    ("nsmc-egwo", "torque"),
+    ("nsmc-egwo", "paper"),
+)
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+
+
+# =========================================================================== helpers
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _jsonable(obj: object) -> object:
+    """JSON-safe copy: NaN → None, ±inf → "inf"/"-inf", numpy → Python."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        if math.isnan(x):
+            return None
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return x
+    return obj
+
+
+def _fmt(x: object, digits: int = 4) -> str:
+    """Short number formatting for Markdown (ASCII minus, ∞, — for missing)."""
+    if x is None:
+        return "—"
+    if isinstance(x, str):
+        return "∞" if x == "inf" else x
+    x = float(x)
+    if math.isnan(x):
+        return "—"
+    if math.isinf(x):
+        return "∞" if x > 0 else "-∞"
+    return f"{x:.{digits}g}"
+
+
+def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[(first, last), ...]`` sample indices of the runs of True in ``mask``."""
+    m = np.asarray(mask, bool)
+    if not m.any():
+        return []
+    d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def preset_name(gains: Gains) -> str | None:
+    """The preset whose gains equal ``gains`` (``None`` if there is none)."""
+    for name, g in PRESETS.items():
+        if g == gains:
+            return name
+    if gains.controller == "ctlqr" and gains == lqr_gains():
+        return "ctlqr"
+    return None
+
+
+def _scenario_key(scn: Scenario) -> dict:
+    """The scenario without the fields the report name already carries."""
+    d = scn.to_dict()
+    for k in ("name", "controller", "gains", "reaching", "switching"):
+        d.pop(k, None)
+    if scn.switching == "sign":
+        d.pop("phi", None)  # φ does not enter the sign law
+    return d
+
+
+def default_name(scn: Scenario, gains: Gains) -> str:
+    """Report name: preset (or controller) + reaching + switching for the sliding family.
+
+    When the scenario differs from the paper's (other than reaching and switching) or the
+    gains are not a preset, an 8-digit hash of both is appended, so a custom run never
+    overwrites a committed report.
+    """
+    label = preset_name(gains)
+    parts = [label or gains.controller]
+    if gains.controller in SLIDING:
+        parts += [scn.reaching, scn.switching]
+    if label is None or _scenario_key(scn) != _scenario_key(PAPER.replace(switching=scn.switching)):
+        blob = json.dumps([_scenario_key(scn), gains.as_dict()], sort_keys=True)
+        parts.append(hashlib.sha256(blob.encode()).hexdigest()[:8])
+    return "-".join(parts)
+
+
+def check_name(name: str) -> str:
+    """Validate a report name (a file stem: letters, digits, ``.``, ``_``, ``-``)."""
+    if not isinstance(name, str) or not _NAME_RE.match(name) or name.endswith("."):
+        raise ParameterError(
+            f"--name must be a file stem of letters, digits, '.', '_' or '-' "
+            f"(at most 100, starting with a letter or digit); got {name!r}"
+        )
+    return name
+
+
+def initial_error(scn: Scenario) -> np.ndarray:
+    """``e(0) = q(0) − q_d(0)``."""
+    ref = laws.reference(tuple(scn.reference))
+    qd0 = np.array(ca.Function("qd", [ref.t], [ref.qd])(0.0), float).ravel()
+    return np.array(scn.q0, float) - qd0
+
+
+# =========================================================================== ṡ along a run
+
+
+def sdot_function(spec: laws.LawSpec) -> ca.Function:
+    """``(x, t, p, arm, plant, cfg, d) → (s, ṡ, ṡ_switch)`` of the closed loop of ``spec``.
+
+    ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` with CasADi's exact derivatives and ``ẋ`` the closed loop's
+    right-hand side (the plant, the torque limit and the disturbance ``d`` included).
+    ``ṡ_switch = K_v B_p⁻¹ τ_s`` is the switching term's share of ``ṡ`` (used for the band;
+    zero for PD and computed torque).
+
+    Examples
+    --------
+    >>> f = sdot_function(laws.LawSpec("sliding", "decoupled", "tanh"))
+    >>> f.name_in()
+    ['x', 't', 'p', 'arm', 'plant', 'cfg', 'd']
+    """
+    cl = laws.closed_loop(spec)
+    sdot = ca.mtimes(ca.jacobian(cl.s, cl.x), cl.xdot) + ca.jacobian(cl.s, cl.t)
+    _, _, _, tau_s = laws.control(spec, cl.x, cl.ref, cl.p, cl.arm, cl.cfg, parts=True)
+    Kv = ca.vertcat(cl.p[1], cl.p[3])
+    sw = Kv * laws.solve2(laws.arm_sx(cl.x, cl.plant).B, tau_s)
+    return ca.Function(
+        "armsmc_sdot",
+        [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
+        [cl.s, sdot, sw],
+        ["x", "t", "p", "arm", "plant", "cfg", "d"],
+        ["s", "sdot", "sdot_switch"],
+    )
+
+
+@dataclass
+class Signals:
+    """Per-sample signals of an audited trajectory (the audited samples only).
+
+    Attributes
+    ----------
+    t : ndarray (m,)
+    e, de, s, sdot, sdot_switch : ndarray (m, 2)
+    V, Vdot, Vdot_nominal : ndarray (m,)
+        ``½ sᵀs``, ``sᵀṡ`` and ``sᵀṡ`` at the same state with ``d = 0``.
+    Kvd_inf : ndarray (m,)
+        ``‖K_v d‖∞`` with the disturbance held over the step that starts at the sample.
+    on, violation, band_exit : ndarray (m,) of bool
+    """
+
+    t: np.ndarray
+    e: np.ndarray
+    de: np.ndarray
+    s: np.ndarray
+    sdot: np.ndarray
+    sdot_switch: np.ndarray
+    V: np.ndarray
+    Vdot: np.ndarray
+    Vdot_nominal: np.ndarray
+    Kvd_inf: np.ndarray
+    on: np.ndarray
+    violation: np.ndarray
+    band_exit: np.ndarray
+
+
+def trajectory_signals(res: SimResult, n: int | None = None) -> dict[str, np.ndarray]:
+    """Exact ``s``, ``ṡ`` (with and without ``d``) and ``ṡ_switch`` at the first ``n``
+    samples of ``res`` (default: every sample with a finite state).
+
+    The disturbance at sample ``k`` is ``res.disturbance[k]`` (held over step ``k``); the
+    last sample reuses the last step's.
+    """
+    scn, gains = res.scenario, res.gains
+    finite = np.all(np.isfinite(res.x), axis=1)
+    if n is None:
+        n = int(np.argmin(finite)) if not finite.all() else len(finite)
+    spec = laws.LawSpec.for_scenario(scn, gains.controller)
+    f = sdot_function(spec)
+    if res.disturbance is None:
+        d = np.zeros((len(res.t), 2))
+    else:
+        d = np.vstack([res.disturbance, res.disturbance[-1:]])
+    lim = scn.torque_limit or (math.inf, math.inf)
+    cfg = np.array([scn.phi, *lim], float)
+    args = (
+        np.array(gains.as_vector(), float),
+        np.array(scn.arm.as_vector(), float),
+        np.array(scn.plant_params.as_vector(), float),
+        cfg,
+    )
+    out = {"t": res.t[:n], "d": d[:n], "e": res.e[:n], "de": res.de[:n]}
+    if n == 0:
+        z = np.zeros((0, 2))
+        out.update(s=z, sdot=z, sdot_switch=z, sdot_nominal=z)
+        return out
+    F = f.map(n)
+    X, T = res.x[:n].T, res.t[None, :n]
+    s, sdot, sw = (np.array(v, float).T for v in F(X, T, *args, d[:n].T))
+    _, sdot0, _ = (np.array(v, float).T for v in F(X, T, *args, np.zeros((2, n))))
+    out.update(s=s, sdot=sdot, sdot_switch=sw, sdot_nominal=sdot0)
+    return out
+
+
+# =========================================================================== symbolic audit
+
+_SDOT_FORM = {
+    "decoupled": "ṡ = −K_s w(s) + K_v d",
+    "torque": "ṡ = −K_s K_v B⁻¹ w(s) + K_v d",
+    "paper": "ṡ = +K_s K_v B⁻¹ sign(s) + K_v d",
+}
+_VDOT_FORM = {
+    "decoupled": (
+        "sᵀṡ = −K_s sᵀw(s) + sᵀK_v d: with d = 0 negative for every s ≠ 0 "
+        "(sᵀsign(s) = ‖s‖₁, s_i·sat(s_i/φ) > 0, s_i·tanh(s_i/φ) > 0); with sign, sᵀṡ ≤ "
+        "−(K_s − ‖K_v d‖∞)‖s‖₁ < 0 whenever K_s > ‖K_v d‖∞"
+    ),
+    "torque": (
+        "sᵀṡ = −K_s sᵀK_v B⁻¹ w(s) + sᵀK_v d: not sign-definite — B⁻¹ is not diagonal, so "
+        "the coupling term can outweigh the diagonal one; only the trajectory audit decides"
+    ),
+    "paper": (
+        "sᵀṡ = +K_s sᵀK_v B⁻¹ sign(s) + sᵀK_v d: not sign-definite either (B⁻¹ is not "
+        "diagonal), and positive wherever the diagonal of K_v B⁻¹ dominates: eq. 22 as "
+        "printed pushes s away from 0 when e = q − q_d"
+    ),
+}
+
+#: The distribution of the random points of the symbolic audit (written into reports).
+RANDOM_POINTS = (
+    "q ~ U(−π, π)², q̇ ~ U(−5, 5)² rad/s, t ~ U(0, 10) s, gains ~ U(default tuning bounds) "
+    "per entry, φ ~ U(0.01, 1), d ~ N(0, 2²) per joint; nominal arm"
+)
+
+
+def _numeric_B(arm: ArmParams):
+    """``q2 → B`` lambdified from the SymPy derivation (independent of the CasADi path)."""
+    import sympy as sp
+
+    from .model import derive
+
+    m = derive()
+    Bn = m.B.subs({m.syms[k]: v for k, v in arm.as_dict().items()})
+    return sp.lambdify([m.syms["q1"], m.syms["q2"]], Bn, "numpy")
+
+
+def symbolic_audit(
+    spec: laws.LawSpec,
+    *,
+    arm: ArmParams | None = None,
+    n_points: int = 500,
+    seed: int = 0,
+    control=None,
+) -> dict:
+    """Check the control law of ``spec`` against its intended closed loop.
+
+    With ``τ = τ_eq + τ_s`` (from ``control``, default :func:`armsmc.laws.control`, looked up
+    at call time so a test may monkeypatch it or :func:`armsmc.laws.dphi_de`) on the nominal
+    model, ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` is evaluated by CasADi at ``n_points`` random points and
+    compared with the intended form computed independently in NumPy (``s`` from its
+    definition, ``B`` from the SymPy derivation): the equivalent control alone must give
+    ``ṡ = K_v d`` and the whole law ``ṡ`` of its reaching variant (``−K_s w(s) + K_v d`` for
+    ``decoupled``). The error is relative to the cancellation scale
+    ``1 + Σ_j |∂s_i/∂x_j ẋ_j| + |∂s_i/∂t|``; pass at :data:`SYMBOLIC_TOL`.
+
+    For computed torque the check is ``ë = −k_p e − k_d ė + d``; PD has nothing to check.
+
+    Returns
+    -------
+    dict
+        ``applicable``, ``passed``, ``checks`` (name, form, max_rel_error, passed),
+        ``sdot_form``, ``vdot_form``, ``sign_definite``, ``fraction_vdot_negative`` (of the
+        random points, with ``d = 0``), ``n_points``, ``seed``, ``points``.
+
+    Examples
+    --------
+    >>> r = symbolic_audit(laws.LawSpec("sliding", "decoupled", "sign"), n_points=50)
+    >>> r["passed"], r["fraction_vdot_negative"]
+    (True, 1.0)
+    """
+    if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
+        raise ParameterError(f"n_points must be an integer >= 1; got {n_points!r}")
+    arm = arm or ArmParams()
+    base = {
+        "law": spec.law,
+        "reaching": spec.reaching if spec.law == "sliding" else None,
+        "switching": spec.switching if spec.law == "sliding" else None,
+        "n_points": n_points,
+        "seed": seed,
+        "points": RANDOM_POINTS,
+        "tolerance": SYMBOLIC_TOL,
+    }
+    if spec.law == "pd":
+        return {
+            **base,
+            "applicable": False,
+            "passed": None,
+            "checks": [],
+            "sdot_form": None,
+            "vdot_form": None,
+            "sign_definite": None,
+            "fraction_vdot_negative": None,
+            "note": "PD uses no model and no equivalent control: there is no closed-loop "
+            "identity to check (its error obeys B ë = −k_p e − k_d ė − C q̇ − G − B q̈_d + B d).",
+        }
+    control = control or laws.control
+    ref = laws.reference(spec.reference)
+    x = ca.SX.sym("x", 4)
+    p = ca.SX.sym("p", laws.N_P)
+    a = ca.SX.sym("arm", laws.N_ARM)
+    cfg = ca.SX.sym("cfg", laws.N_CFG)
+    d = ca.SX.sym("d", 2)
+    _, s, tau_eq, tau_s = control(spec, x, ref, p, a, cfg, parts=True)
+    nom = laws.arm_sx(x, a)
+    Js, st = ca.jacobian(s, x), ca.jacobian(s, ref.t)
+
+    def closed(tau):
+        ddq = laws.solve2(nom.B, tau - nom.Cq - nom.G) + d
+        xdot = ca.vertcat(x[2:4], ddq)
+        sd = ca.mtimes(Js, xdot) + st
+        scale = 1 + ca.mtimes(ca.fabs(Js), ca.fabs(xdot)) + ca.fabs(st)
+        return ddq, sd, scale
+
+    ddq_eq, sd_eq, sc_eq = closed(tau_eq)
+    ddq, sd, sc = closed(tau_eq + tau_s)
+    e = x[0:2] - ref.qd
+    de = x[2:4] - ref.dqd
+    f = ca.Function(
+        "symaudit",
+        [x, ref.t, p, a, cfg, d],
+        [s, sd_eq, sc_eq, sd, sc, e, de, ddq - ref.ddqd, 1 + ca.fabs(ddq) + ca.fabs(ref.ddqd)],
+    )
+
+    rng = np.random.default_rng(seed)
+    N = n_points
+    X = np.vstack([rng.uniform(-math.pi, math.pi, (2, N)), rng.uniform(-5, 5, (2, N))])
+    T = rng.uniform(0, 10, (1, N))
+    P = np.vstack([rng.uniform(*DEFAULT_BOUNDS[k], N) for k in GAIN_NAMES])
+    A = np.tile(np.array(arm.as_vector(), float)[:, None], (1, N))
+    phi = rng.uniform(0.01, 1.0, N)
+    CFG = np.vstack([phi, np.full(N, math.inf), np.full(N, math.inf)])
+    D = rng.normal(0.0, 2.0, (2, N))
+    out = [np.array(v, float) for v in f.map(N)(X, T, P, A, CFG, D)]
+    s_c, sd_eq_c, sc_eq_c, sd_c, sc_c, e_n, de_n, eddot, sc_e = out
+    kp, kd = P[[0, 2]], P[[1, 3]]
+    Ks, gam, mu = P[4], P[5], P[6]
+    Kvd = kd * D
+
+    if spec.law == "ct":
+        intended = -kp * e_n - kd * de_n + D
+        err = float(np.max(np.abs(eddot - intended) / sc_e))
+        check = {
+            "name": "closed loop",
+            "form": "ë = −k_p e − k_d ė + d",
+            "max_rel_error": err,
+            "passed": err <= SYMBOLIC_TOL,
+        }
+        return {
+            **base,
+            "applicable": True,
+            "passed": check["passed"],
+            "checks": [check],
+            "sdot_form": "ë = −k_p e − k_d ė + d (exact on the nominal model)",
+            "vdot_form": None,
+            "sign_definite": None,
+            "fraction_vdot_negative": None,
+            "note": "computed torque has no sliding surface; the check is its error dynamics.",
+        }
+
+    # independent NumPy side
+    s_n = kp * e_n + kd * de_n + gam * np.sign(e_n) * np.abs(e_n) ** mu
+    fB = _numeric_B(arm)
+    Binv = np.array([np.linalg.inv(np.array(fB(X[0, k], X[1, k]), float)) for k in range(N)])
+    if spec.reaching == "paper":
+        w = np.sign(s_n)
+    elif spec.switching == "sign":
+        w = np.sign(s_n)
+    elif spec.switching == "sat":
+        w = np.clip(s_n / phi, -1.0, 1.0)
+    else:
+        w = np.tanh(s_n / phi)
+    Binv_w = np.einsum("kij,jk->ik", Binv, w)
+    reach = {
+        "decoupled": -Ks * w,
+        "torque": -Ks * kd * Binv_w,
+        "paper": Ks * kd * Binv_w,
+    }[spec.reaching]
+    checks = []
+    err_s = float(np.max(np.abs(s_c - s_n) / (1 + np.abs(s_n))))
+    checks.append(
+        {"name": "surface", "form": "s = K_p e + K_d ė + γ sig(e)^μ", "max_rel_error": err_s}
+    )
+    err_eq = float(np.max(np.abs(sd_eq_c - Kvd) / sc_eq_c))
+    checks.append(
+        {"name": "equivalent control alone", "form": "ṡ = K_v d", "max_rel_error": err_eq}
+    )
+    err = float(np.max(np.abs(sd_c - (reach + Kvd)) / sc_c))
+    checks.append(
+        {"name": "closed loop τ_eq + τ_s", "form": _SDOT_FORM[spec.reaching], "max_rel_error": err}
+    )
+    for c in checks:
+        c["passed"] = c["max_rel_error"] <= SYMBOLIC_TOL
+    vdot0 = np.sum(s_n * reach, axis=0)
+    return {
+        **base,
+        "applicable": True,
+        "passed": all(c["passed"] for c in checks),
+        "checks": checks,
+        "sdot_form": _SDOT_FORM[spec.reaching],
+        "vdot_form": _VDOT_FORM[spec.reaching],
+        "sign_definite": spec.reaching == "decoupled",
+        "fraction_vdot_negative": float(np.mean(vdot0 < 0)),
+        "note": "",
+    }
+
+
+# =========================================================================== sliding phase
+
+
+def _settle_time(kp: float, kd: float, gamma: float, mu: float, e0: float, frac: float) -> float:
+    """Time for ``k_d ė + k_p e + γ sig(e)^μ = 0`` to take ``|e|`` from ``e0`` to
+    ``frac·e0``: the scalar ODE is separable, ``t = ∫ k_d d(ln e) / (k_p + γ e^(μ−1))``,
+    integrated with :func:`scipy.integrate.quad`."""
+    from scipy.integrate import quad
+
+    if e0 <= 0:
+        return 0.0
+
+    def integrand(u: float) -> float:
+        return kd / (kp + gamma * math.exp((mu - 1.0) * u))
+
+    val, _ = quad(integrand, math.log(frac * e0), math.log(e0), epsabs=0.0, epsrel=1e-10)
+    return float(val)
+
+
+def sliding_dynamics(gains: Gains, e0) -> dict:
+    """Per-joint dynamics on ``s = 0`` with python-control.
+
+    Each joint obeys ``k_d ė + k_p e + γ sig(e)^μ = 0``. For ``μ = 1`` (or ``γ = 0``) it is
+    linear with the pole ``−(k_p + γ)/k_d``; for ``μ > 1`` the ``γ`` term vanishes to first
+    order at ``e = 0`` and the linearisation has the pole ``−k_p/k_d``, valid only for small
+    ``|e|`` — so the large-error behaviour is reported too: the local rate
+    ``(k_p + γ μ |e|^(μ−1))/k_d`` at ``|e| = |e(0)|`` and the time from ``|e(0)|`` to
+    ``2 % |e(0)|`` of the nonlinear scalar ODE. The (linearised) first-order system is
+    ``control.tf([a], [1, a])``; its pole from ``control.poles`` and its 2 % settling time
+    from ``control.step_info`` (for a linear first-order system the step response and the
+    decay from an initial error settle at the same time).
+
+    Computed torque: the exact (nominal) error dynamics ``ë + k_d ė + k_p e = 0`` as
+    ``control.ss``. PD: not applicable.
+
+    Parameters
+    ----------
+    gains : Gains
+    e0 : array_like (2,)
+        The error at which the large-error figures are taken (``e(0)``).
+
+    Returns
+    -------
+    dict
+        ``applicable``, ``kind`` and ``joints`` (one dict per joint).
+
+    Examples
+    --------
+    >>> r = sliding_dynamics(PRESETS["pdsmc"], [1.0, 1.0])
+    >>> round(r["joints"][0]["pole"], 4)
+    -6.6667
+    """
+    import control
+
+    e0 = np.abs(np.asarray(e0, float))
+    c = gains.controller
+    if c == "pd":
+        return {
+            "applicable": False,
+            "kind": None,
+            "joints": [],
+            "note": "PD has no sliding surface and its error dynamics B(q) ë + … depend on "
+            "the state: there is no fixed linear model to analyse.",
+        }
+    joints = []
+    for j in range(2):
+        kp = float(getattr(gains, f"kp{j + 1}"))
+        kd = float(getattr(gains, f"kd{j + 1}"))
+        if c == "ctlqr":
+            A = np.array([[0.0, 1.0], [-kp, -kd]])
+            sys = control.ss(A, [[0.0], [kp]], [[1.0, 0.0]], [[0.0]])
+            poles = np.sort_complex(control.poles(sys))
+            info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
+            wn = math.sqrt(kp)
+            joints.append(
+                {
+                    "joint": j + 1,
+                    "equation": f"ë + {kd:.6g} ė + {kp:.6g} e = 0",
+                    "poles": [[float(z.real), float(z.imag)] for z in poles],
+                    "natural_frequency": wn,
+                    "damping": kd / (2 * wn),
+                    "time_constant": 1.0 / float(np.min(np.abs(poles.real))),
+                    "settling_time": float(info["SettlingTime"]),
+                    "overshoot_percent": float(info["Overshoot"]),
+                }
+            )
+            continue
+        g, mu = float(gains.gamma), float(gains.mu)
+        linear = mu == 1.0 or g == 0.0
+        a = (kp + g) / kd if linear else kp / kd
+        sys = control.tf([a], [1.0, a])
+        pole = float(np.real(control.poles(sys))[0])
+        info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
+        ej = float(e0[j])
+        rate = (kp + g * mu * ej ** (mu - 1.0)) / kd if ej > 0 or mu == 1.0 else kp / kd
+        joints.append(
+            {
+                "joint": j + 1,
+                "equation": f"{kd:.6g} ė + {kp:.6g} e + {g:.6g} sig(e)^{mu:.6g} = 0",
+                "kind": "linear" if linear else "linearised at e = 0",
+                "pole": pole,
+                "time_constant": -1.0 / pole,
+                "settling_time": float(info["SettlingTime"]),
+                "e0": ej,
+                "rate_at_e0": float(rate),
+                "time_to_2pct_from_e0": _settle_time(kp, kd, g, mu, ej, SETTLE_FRACTION),
+                "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a,
+            }
+        )
+    kind = "error dynamics (computed torque)" if c == "ctlqr" else "sliding phase"
+    return {"applicable": True, "kind": kind, "joints": joints, "note": ""}
+
+
+# =========================================================================== the audit
+
+
+@dataclass
+class AuditReport:
+    """The audit of one trajectory: figures, intervals, symbolic audit, sliding phase.
+
+    Attributes
+    ----------
+    name : str
+        Report name (file stem).
+    verdict : str
+        ``pass``, ``fail`` or ``not applicable``.
+    reasons : list of str
+        Why, in sentences.
+    figures : dict
+        The headline figures (see :meth:`to_dict`).
+    violations, band_exits : list of dict
+        Every interval (``t_start``, ``t_end``, ``n_samples``, …).
+    symbolic : dict
+        :func:`symbolic_audit` of the law.
+    sliding : dict
+        :func:`sliding_dynamics` of the gains at ``e(0)``.
+    sim : SimResult
+    signals : Signals
+    elapsed : float
+        Seconds spent (not compared by ``--check``).
+    """
+
+    name: str
+    verdict: str
+    reasons: list[str]
+    figures: dict
+    violations: list[dict]
+    band_exits: list[dict]
+    symbolic: dict
+    sliding: dict
+    sim: SimResult = field(repr=False)
+    signals: Signals = field(repr=False)
+    elapsed: float = 0.0
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def passed(self) -> bool:
+        return self.verdict == PASS
+
+    @property
+    def spec(self) -> laws.LawSpec:
+        return laws.LawSpec.for_scenario(self.sim.scenario, self.sim.gains.controller)
+
+    def to_dict(self) -> dict:
+        """The JSON document (``run`` holds machine-dependent values, ignored by checks)."""
+        scn, g = self.sim.scenario, self.sim.gains
+        return _jsonable(
+            {
+                "schema": SCHEMA,
+                "name": self.name,
+                "verdict": self.verdict,
+                "reasons": self.reasons,
+                "controller": g.controller,
+                "preset": preset_name(g),
+                "law": {
+                    "law": self.spec.law,
+                    "reaching": scn.reaching if g.controller in SLIDING else None,
+                    "switching": scn.switching if g.controller in SLIDING else None,
+                },
+                "figures": self.figures,
+                "violations": self.violations,
+                "band_exits": self.band_exits,
+                "symbolic": self.symbolic,
+                "sliding_phase": self.sliding,
+                "assumptions": self.assumptions(),
+                "run": {
+                    "backend": self.sim.backend,
+                    "elapsed_s": self.elapsed,
+                    "armsmc": __version__,
+                },
+            }
+        )
+
+    def assumptions(self) -> dict:
+        scn, g = self.sim.scenario, self.sim.gains
+        return {
+            "scenario": scn.name,
+            "scenario_digest": scn.digest(),
+            "arm": scn.arm.as_dict(),
+            "arm_note": "the paper gives no arm parameters: these are assumed",
+            "plant": scn.plant_params.as_dict(),
+            "model_mismatch": scn.plant is not None and scn.plant != scn.arm,
+            "reference": list(scn.reference),
+            "q0": list(scn.q0),
+            "dq0": list(scn.dq0),
+            "horizon": scn.horizon,
+            "dt": scn.dt,
+            "integrator": "fixed-step RK4 (compiled CasADi rollout)",
+            "noise_std": scn.noise_std,
+            "seed": scn.seed,
+            "torque_limit": list(scn.torque_limit) if scn.torque_limit else None,
+            "phi": scn.phi,
+            "gains": g.as_dict(),
+            "sdot": "exact: ∂s/∂x·ẋ + ∂s/∂t by CasADi, ẋ the closed loop's with the plant, "
+            "the torque limit and the step's held disturbance",
+            "band_rule": self.figures["band_rule"],
+            "norms": "on the surface: ‖s‖∞ ≤ band; η = min −V̇/‖s‖₂ (Euclidean); "
+            "η_c = min −sign(s_i)ṡ_i over off-band components",
+        }
+
+    # ----------------------------------------------------------------- output
+    def write(self, out_dir: str | Path = "reports/audit", *, plots: bool = True) -> list[Path]:
+        """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically)."""
+        out_dir = Path(out_dir)
+        paths = []
+        if plots:
+            paths += self.plot(out_dir)
+        paths.append(atomic_write_text(out_dir / f"{self.name}.md", self.to_markdown()))
+        text = json.dumps(self.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
+        paths.append(atomic_write_text(out_dir / f"{self.name}.json", text + "\n"))
+        return paths
+
+    def plot(self, out_dir: str | Path) -> list[Path]:
+        """``<name>-lyapunov.png`` (s, V, V̇ with violations shaded) and ``<name>-phase.png``."""
+        return [plot_lyapunov(self, Path(out_dir) / f"{self.name}-lyapunov.png"),
+                plot_phase(self, Path(out_dir) / f"{self.name}-phase.png")]  # fmt: skip
+
+    def to_markdown(self) -> str:
+        """The report: verdict first, figures, intervals, symbolic audit, sliding phase,
+        plots and assumptions."""
+        return _markdown(self)
+
+    def summary(self) -> dict:
+        """One row of the index."""
+        f = self.figures
+        return _jsonable(
+            {
+                "name": self.name,
+                "controller": self.sim.gains.controller,
+                "preset": preset_name(self.sim.gains),
+                "reaching": self.to_dict()["law"]["reaching"],
+                "switching": self.to_dict()["law"]["switching"],
+                "verdict": self.verdict,
+                "fraction_vdot_negative": f["fraction_vdot_negative"],
+                "worst_vdot": f["worst_vdot"],
+                "eta": f["eta"],
+                "t_reach": f["t_reach"],
+                "t_reach_bound_inf": f["t_reach_bound_inf"],
+                "n_violations": f["n_violations"],
+                "diverged": f["diverged"],
+                "J": f["J"],
+            }
+        )
+
+
+def summary(rep: AuditReport) -> dict:
+    """The headline row of ``rep`` (:meth:`AuditReport.summary`): name, controller, law,
+    verdict and the key figures."""
+    return rep.summary()
+
+
+def _interval_rows(
+    idx: list[tuple[int, int]], sig: dict, Ks: float | None, kind: str
+) -> list[dict]:
+    rows = []
+    t, Vdot, V0, Kvd, s = sig["t"], sig["Vdot"], sig["Vdot_nominal"], sig["Kvd_inf"], sig["s"]
+    for i0, i1 in idx:
+        sl = slice(i0, i1 + 1)
+        n = i1 - i0 + 1
+        neg0 = V0[sl] < 0
+        cause = "disturbance" if neg0.all() else ("law" if not neg0.any() else "mixed")
+        row = {
+            "t_start": float(t[i0]),
+            "t_end": float(t[i1]),
+            "n_samples": n,
+            "worst_vdot": float(np.max(Vdot[sl])),
+            "max_s_inf": float(np.max(np.abs(s[sl]))),
+            "max_Kvd_inf": float(np.max(Kvd[sl])),
+            "cause": cause,
+        }
+        if Ks is not None:
+            row["n_Ks_gt_Kvd"] = int(np.sum(Ks > Kvd[sl]))
+        if kind == "band_exit":
+            row.pop("worst_vdot")
+        rows.append(row)
+    return rows
+
+
+def audit_trajectory(
+    res: SimResult,
+    *,
+    band: float | None = None,
+    name: str | None = None,
+    symbolic: bool = True,
+    n_points: int = 500,
+) -> AuditReport:
+    """Audit the Lyapunov reaching condition along a simulated trajectory.
+
+    Parameters
+    ----------
+    res : SimResult
+        From :func:`armsmc.simulate.simulate` (any controller and scenario).
+    band : float, optional
+        Half-width of the surface band (``‖s‖∞ ≤ band`` is on the surface); default
+        ``φ`` for ``sat``/``tanh`` and ``2·dt·max‖K_v B_p⁻¹ τ_s‖∞`` for ``sign`` (see the
+        module docstring).
+    name : str, optional
+        Report name; default :func:`default_name`.
+    symbolic : bool
+        Also run :func:`symbolic_audit` for the law (``n_points`` random points).
+
+    Returns
+    -------
+    AuditReport
+
+    Examples
+    --------
+    >>> from armsmc.params import PAPER, preset
+    >>> from armsmc.simulate import simulate
+    >>> rep = audit_trajectory(simulate(PAPER.replace(horizon=0.5), preset("smc")))
+    >>> rep.verdict, rep.figures["fraction_vdot_negative"]
+    ('pass', 1.0)
+    """
+    t0 = time.perf_counter()
+    scn, gains = res.scenario, res.gains
+    sliding = gains.controller in SLIDING
+    if band is not None:
+        band = float(band)
+        if not math.isfinite(band) or band <= 0:
+            raise ParameterError(f"--band must be a positive number; got {band!r}")
+    name = check_name(name) if name is not None else default_name(scn, gains)
+    raw = trajectory_signals(res)
+    m = len(raw["t"])
+    n_total = len(res.t)
+    s, sdot, sw = raw["s"], raw["sdot"], raw["sdot_switch"]
+    V = 0.5 * np.sum(s * s, axis=1)
+    Vdot = np.sum(s * sdot, axis=1)
+    Vdot0 = np.sum(s * raw["sdot_nominal"], axis=1)
+    Kv = np.array([gains.kd1, gains.kd2])
+    Kvd = np.max(np.abs(raw["d"] * Kv), axis=1) if m else np.zeros(0)
+
+    # ---- band
+    if band is not None:
+        rule = "given (--band)"
+    elif sliding and scn.switching in ("sat", "tanh"):
+        band = scn.phi
+        rule = f"φ (boundary layer of {scn.switching})"
+    elif sliding:
+        band = BAND_FACTOR * scn.dt * float(np.max(np.abs(sw))) if m else 0.0
+        rule = "sign: 2·dt·max_k ‖K_v B_p(q_k)⁻¹ τ_s(x_k)‖∞ (= 2 K_s dt for decoupled, nominal)"
+    else:
+        band = 0.0
+        rule = "none (no switching term): every sample with s ≠ 0 is off the surface"
+
+    s_inf = np.max(np.abs(s), axis=1) if m else np.zeros(0)
+    s_l2 = np.sqrt(np.sum(s * s, axis=1)) if m else np.zeros(0)
+    on = s_inf <= band
+    off = ~on
+    viol = off & ~(Vdot < 0)
+
+    # ---- reaching
+    n_off = int(off.sum())
+    n_neg = int(np.sum(off & (Vdot < 0)))
+    frac = n_neg / n_off if n_off else None
+    if n_off:
+        k_worst = int(np.flatnonzero(off)[np.argmax(Vdot[off])])
+        worst, t_worst = float(Vdot[k_worst]), float(raw["t"][k_worst])
+        eta = float(np.min(-Vdot[off] / s_l2[off]))
+    else:
+        worst = t_worst = eta = None
+    comp_off = np.abs(s) > band
+    eta_c = float(np.min(-np.sign(s[comp_off]) * sdot[comp_off])) if comp_off.any() else None
+    s0 = s[0] if m else np.full(2, math.nan)
+    s0_inf, s0_l2 = float(np.max(np.abs(s0))), float(np.sqrt(np.sum(s0**2)))
+    bound_l2 = s0_l2 / eta if eta is not None and eta > 0 else None
+    bound_inf = s0_inf / eta_c if eta_c is not None and eta_c > 0 else None
+    k_reach = int(np.argmax(on)) if on.any() else None
+    t_reach = float(raw["t"][k_reach]) if k_reach is not None else None
+    t_reach_joint = []
+    for j in range(2):
+        onj = np.abs(s[:, j]) <= band
+        t_reach_joint.append(float(raw["t"][int(np.argmax(onj))]) if onj.any() else None)
+    exits = np.zeros(m, bool)
+    if k_reach is not None:
+        exits[k_reach:] = off[k_reach:]
+    stays = None if k_reach is None else not exits.any()
+
+    sig = {"t": raw["t"], "Vdot": Vdot, "Vdot_nominal": Vdot0, "Kvd_inf": Kvd, "s": s}
+    Ks = float(gains.Ks) if sliding else None
+    violations = _interval_rows(_intervals(viol), sig, Ks, "violation")
+    band_exits = _interval_rows(_intervals(exits), sig, Ks, "band_exit")
+
+    # ---- disturbance margin
+    dist = {"noise_std": scn.noise_std, "seed": scn.seed}
+    if m:
+        dist["max_Kvd_inf"] = float(np.max(Kvd))
+    if sliding and m:
+        ok = Ks > Kvd
+        dist["fraction_Ks_gt_Kvd"] = float(np.mean(ok))
+        dist["violation_samples_Ks_gt_Kvd"] = int(np.sum(viol & ok))
+        dist["violation_samples_Ks_le_Kvd"] = int(np.sum(viol & ~ok))
+    causes = {c: sum(r["n_samples"] for r in violations if r["cause"] == c)
+              for c in ("law", "disturbance", "mixed")}  # fmt: skip
+    dist["violation_samples_by_cause"] = causes
+
+    figures = {
+        "n_samples": n_total,
+        "n_audited": m,
+        "t_audited_end": float(raw["t"][-1]) if m else None,
+        "band": band,
+        "band_rule": rule,
+        "n_off_surface": n_off,
+        "n_off_vdot_negative": n_neg,
+        "fraction_vdot_negative": frac,
+        "worst_vdot": worst,
+        "t_worst_vdot": t_worst,
+        "eta": eta,
+        "eta_componentwise": eta_c,
+        "s0": s0.tolist(),
+        "s0_inf": s0_inf,
+        "s0_l2": s0_l2,
+        "t_reach": t_reach,
+        "t_reach_joint": t_reach_joint,
+        "t_reach_bound_inf": bound_inf,
+        "t_reach_bound_l2": bound_l2,
+        "reached": k_reach is not None,
+        "stays_in_band": stays,
+        "n_band_exit_samples": int(exits.sum()),
+        "n_violations": len(violations),
+        "n_violation_samples": int(viol.sum()),
+        "disturbance": dist,
+        "diverged": res.diverged,
+        "t_diverged": _finite_or_none(res.t_diverged),
+        "diagnosis": res.diagnosis,
+        "J": res.J,
+        "horizon": scn.horizon,
+    }
+
+    # ---- verdict
+    reasons: list[str] = []
+    if res.diverged:
+        verdict = FAIL
+        reasons.append(
+            f"the trajectory diverged — {res.diagnosis}; the {m} sample(s) before the "
+            "divergence are audited below"
+        )
+    if not sliding:
+        if not res.diverged:
+            verdict = NOT_APPLICABLE
+        reasons.append(
+            f"{gains.controller} has no sliding surface and no reaching law: the reaching "
+            "condition does not apply; the figures audit s = K_p e + K_d ė for information only"
+        )
+    else:
+        if violations:
+            first = violations[0]
+            causes_txt = ", ".join(f"{k} {v}" for k, v in causes.items() if v)
+            reasons.append(
+                f"V̇ = sᵀṡ ≥ 0 at {int(viol.sum())} of {n_off} off-surface samples in "
+                f"{len(violations)} interval(s), the first from t = {_fmt(first['t_start'])} s "
+                f"(samples by cause: {causes_txt})"
+            )
+        elif n_off:
+            reasons.append(
+                f"V̇ = sᵀṡ < 0 at every one of the {n_off} off-surface samples "
+                f"(η = {_fmt(eta)}, η_c = {_fmt(eta_c)})"
+            )
+        if band_exits:
+            reasons.append(
+                f"after reaching the band at t = {_fmt(t_reach)} s the trajectory leaves it "
+                f"at {int(exits.sum())} samples in {len(band_exits)} interval(s)"
+            )
+        elif k_reach is not None:
+            reasons.append(
+                f"the surface (‖s‖∞ ≤ {_fmt(band)}) is reached at t = {_fmt(t_reach)} s and "
+                "the trajectory stays in the band afterwards"
+            )
+        elif not res.diverged:
+            b = (
+                f"reaching-time bound ‖s(0)‖∞/η_c = {_fmt(bound_inf)} s"
+                if bound_inf
+                else "no reaching-time bound: η_c ≤ 0"
+            )
+            reasons.append(f"the surface is not reached within T = {_fmt(scn.horizon)} s ({b})")
+        if not res.diverged:
+            verdict = FAIL if (violations or band_exits) else PASS
+
+    signals = Signals(
+        t=raw["t"], e=raw["e"], de=raw["de"], s=s, sdot=sdot, sdot_switch=sw, V=V, Vdot=Vdot,
+        Vdot_nominal=Vdot0, Kvd_inf=Kvd, on=on, violation=viol, band_exit=exits,
+    )  # fmt: skip
+    spec = laws.LawSpec.for_scenario(scn, gains.controller)
+    sym = symbolic_audit(spec, arm=scn.arm, n_points=n_points) if symbolic else {}
+    sld = sliding_dynamics(gains, initial_error(scn))
+    return AuditReport(
+        name=name,
+        verdict=verdict,
+        reasons=reasons,
+        figures=_jsonable(figures),
+        violations=violations,
+        band_exits=band_exits,
+        symbolic=_jsonable(sym),
+        sliding=_jsonable(sld),
+        sim=res,
+        signals=signals,
+        elapsed=time.perf_counter() - t0,
+    )
+
+
+def audit(
+    scn: Scenario,
+    gains: Gains | None = None,
+    *,
+    band: float | None = None,
+    name: str | None = None,
+    backend: str = "auto",
+    symbolic: bool = True,
+) -> AuditReport:
+    """Simulate ``gains`` (default the scenario's) under ``scn`` and audit the trajectory.
+
+    Examples
+    --------
+    >>> from armsmc.params import PAPER, preset
+    >>> audit(PAPER.replace(horizon=0.5, reaching="paper"), preset("nsmc-egwo")).verdict
+    'fail'
+    """
+    t0 = time.perf_counter()
+    gains = gains or scn.gains
+    if gains.controller != scn.controller:
+        scn = scn.replace(controller=gains.controller)
+    res = simulate(scn, gains, backend=backend)
+    rep = audit_trajectory(res, band=band, name=name, symbolic=symbolic)
+    rep.elapsed = time.perf_counter() - t0
+    return rep
+
+
+# =========================================================================== figures
+
+
+def _plt():
+    from .report import _plt as plt
+
+    return plt()
+
+
+def _shade(ax, t, mask, color, label, alpha=0.25):
+    if mask.any():
+        ax.fill_between(t, 0, 1, where=mask, color=color, alpha=alpha, lw=0, step="mid",
+                        transform=ax.get_xaxis_transform(), label=label)  # fmt: skip
+
+
+def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
+    """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
+    violations shaded red and band exits orange."""
+    from .report import save_figure
+
+    plt = _plt()
+    sg = rep.signals
+    band = float(rep.figures["band"])
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    t = sg.t
+    for j in range(2):
+        a = ax[j]
+        a.plot(t, sg.s[:, j], lw=0.9)
+        if band > 0:
+            a.axhline(band, color="k", ls=":", lw=0.8, label=f"± band {band:.3g}")
+            a.axhline(-band, color="k", ls=":", lw=0.8)
+        smax = float(np.nanmax(np.abs(sg.s[:, j]), initial=1.0))
+        lin = band if band > 0 else max(1e-9, 1e-6 * smax)
+        a.set_yscale("symlog", linthresh=lin)
+        top = 2.0 * max(smax if np.isfinite(smax) else 1.0, band, lin)
+        a.set_ylim(-top, top)  # symmetric: 0 and the band in the middle
+        a.set_ylabel(f"s{j + 1}")
+    ax[2].plot(t, np.maximum(sg.V, 1e-300), lw=0.9)
+    ax[2].set_yscale("log")
+    ax[2].set_ylabel("V = ½ sᵀs")
+    ax[3].plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
+    if rep.sim.scenario.noise_std > 0:
+        ax[3].plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
+    vmax = float(np.nanmax(np.abs(sg.Vdot), initial=1.0))
+    ax[3].set_yscale("symlog", linthresh=max(1e-9, 1e-4 * vmax))
+    ax[3].set_ylim(-2.0 * vmax, 2.0 * vmax)
+    ax[3].axhline(0, color="k", lw=0.6)
+    ax[3].set_ylabel("V̇")
+    ax[3].set_xlabel("t [s]")
+    for a in ax:
+        _shade(a, t, sg.violation, "red", "violation (V̇ ≥ 0 off the surface)")
+        _shade(a, t, sg.band_exit, "orange", "band exit")
+        _shade(a, t, sg.on, "green", "on the surface (‖s‖∞ ≤ band)", alpha=0.08)
+        a.grid(True, alpha=0.3)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(loc="best", fontsize=7)
+    fig.suptitle(f"{rep.name}: {rep.verdict.upper()}")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_phase(rep: AuditReport, path: Path) -> Path:
+    """Phase portrait ``(e, ė)`` per joint with the sliding line (curve, for NSMC)."""
+    from .report import save_figure
+
+    plt = _plt()
+    sg = rep.signals
+    g = rep.sim.gains
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    for j in range(2):
+        a = ax[j]
+        e, de = sg.e[:, j], sg.de[:, j]
+        a.plot(e, de, lw=0.9, label="trajectory")
+        if len(e):
+            a.plot(e[0], de[0], "o", color="C2", label="start")
+            a.plot(e[-1], de[-1], "s", color="C3", label="end")
+        if g.controller in SLIDING and len(e):
+            kp, kd = getattr(g, f"kp{j + 1}"), getattr(g, f"kd{j + 1}")
+            lo, hi = min(float(np.min(e)), 0.0), max(float(np.max(e)), 0.0)
+            span = max(hi - lo, 1e-6)
+            ee = np.linspace(lo - 0.05 * span, hi + 0.05 * span, 400)
+            line = -(kp * ee + g.gamma * np.sign(ee) * np.abs(ee) ** g.mu) / kd
+            ylo, yhi = float(np.min(de)), float(np.max(de))
+            pad = 0.1 * max(yhi - ylo, 1e-6)
+            a.plot(ee, line, "k--", lw=1, label="s = 0")
+            a.set_ylim(ylo - pad, yhi + pad)
+        a.set_xlabel(f"e{j + 1} [rad]")
+        a.set_ylabel(f"ė{j + 1} [rad/s]")
+        a.grid(True, alpha=0.3)
+        a.legend(loc="best", fontsize=7)
+    fig.suptitle(f"{rep.name}: phase portrait")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+# =========================================================================== Markdown
+
+
+def _markdown(rep: AuditReport) -> str:
+    f = rep.figures
+    scn, g = rep.sim.scenario, rep.sim.gains
+    sliding = g.controller in SLIDING
+    spec = rep.spec
+    title = f"{preset_name(g) or g.controller}"
+    if sliding:
+        title += f", {scn.reaching} reaching, {scn.switching} switching"
+    L = [f"# Lyapunov audit: {title}", ""]
+    L.append(f"**Verdict: {rep.verdict.upper()}**")
+    L.append("")
+    for r in rep.reasons:
+        L.append(f"- {r}")
+    L += ["", "Regenerate with `armsmc audit` (see *Assumptions* for the scenario).", ""]
+
+    # ---- figures
+    dist = f["disturbance"]
+    frac = f["fraction_vdot_negative"]
+    rows = [
+        ("audited samples", f"{f['n_audited']} of {f['n_samples']} "
+         f"(t ∈ [0, {_fmt(f['t_audited_end'])}] s)"),
+        ("band (on the surface: ‖s‖∞ ≤ band)", f"{_fmt(f['band'])} — {f['band_rule']}"),
+        ("off-surface samples", str(f["n_off_surface"])),
+        ("off-surface samples with V̇ < 0",
+         "—" if frac is None else f"{_fmt(100 * frac)} % ({f['n_off_vdot_negative']})"),
+        ("worst (largest) off-surface V̇", f"{_fmt(f['worst_vdot'])} at t = "
+         f"{_fmt(f['t_worst_vdot'])} s"),
+        ("η = min −V̇/‖s‖₂ (Euclidean)", _fmt(f["eta"])),
+        ("η_c = min −sign(s_i) ṡ_i (componentwise)", _fmt(f["eta_componentwise"])),
+        ("s(0); ‖s(0)‖∞", f"({_fmt(f['s0'][0])}, {_fmt(f['s0'][1])}); {_fmt(f['s0_inf'])}"),
+        ("reaching-time bound ‖s(0)‖∞/η_c", _seconds(f["t_reach_bound_inf"], "η_c ≤ 0")),
+        ("reaching-time bound ‖s(0)‖₂/η", _seconds(f["t_reach_bound_l2"], "η ≤ 0")),
+        ("surface reached at", "not within the audited samples" if not f["reached"] else
+         f"t = {_fmt(f['t_reach'])} s (joint 1: {_fmt(f['t_reach_joint'][0])} s, "
+         f"joint 2: {_fmt(f['t_reach_joint'][1])} s)"),
+        ("stays in the band afterwards", {None: "—", True: "yes", False:
+         f"no ({f['n_band_exit_samples']} samples outside)"}[f["stays_in_band"]]),
+        ("violation intervals (samples)", f"{f['n_violations']} ({f['n_violation_samples']})"),
+        ("diverged", "no" if not f["diverged"] else f"yes, at t = {_fmt(f['t_diverged'])} s"),
+        ("J (eq. 27)", _fmt(f["J"], 6)),
+    ]  # fmt: skip
+    L += ["## Figures", "", "| figure | value |", "|---|---|"]
+    L += [f"| {a} | {b} |" for a, b in rows]
+    L.append("")
+    if not sliding:
+        L += ["These figures are informational: the controller has no sliding surface.", ""]
+
+    # ---- disturbance
+    L += ["## Disturbance margin", ""]
+    if scn.noise_std == 0:
+        L.append("No disturbance (σ = 0): every violation is the law's (or the model's).")
+    else:
+        L.append(f"σ = {_fmt(scn.noise_std)} (seed {scn.seed}); max ‖K_v d‖∞ = "
+                 f"{_fmt(dist.get('max_Kvd_inf'))}.")  # fmt: skip
+        if sliding:
+            L.append(
+                f"K_s = {_fmt(g.Ks)} > ‖K_v d‖∞ at {_fmt(100 * dist['fraction_Ks_gt_Kvd'])} % "
+                f"of the samples; at violations it held at {dist['violation_samples_Ks_gt_Kvd']}"
+                f" and failed at {dist['violation_samples_Ks_le_Kvd']} samples."
+            )
+    by = dist["violation_samples_by_cause"]
+    L += [
+        "",
+        "Violation samples by cause (V̇ with d = 0 negative → disturbance; ≥ 0 → law): "
+        f"law {by['law']}, disturbance {by['disturbance']}, mixed {by['mixed']}.",
+        "",
+    ]
+
+    # ---- intervals
+    L += ["## Violations" if sliding else "## Intervals with V̇ ≥ 0 (informational)", ""]
+    L += _interval_table(rep.violations, sliding, vdot=True)
+    L += ["## Band exits after reaching", ""]
+    L += _interval_table(rep.band_exits, sliding, vdot=False)
+
+    # ---- symbolic
+    L += ["## Symbolic audit", ""]
+    L += _symbolic_lines(rep.symbolic)
+
+    # ---- sliding phase
+    L += _sliding_lines(rep.sliding)
+
+    # ---- plots
+    L += ["## Plots", "",
+          f"![s, V and V̇ with violations shaded]({rep.name}-lyapunov.png)", "",
+          f"![phase portrait]({rep.name}-phase.png)", ""]  # fmt: skip
+
+    # ---- assumptions
+    a = rep.assumptions()
+    arm = ", ".join(f"{k} = {_fmt(v)}" for k, v in a["arm"].items())
+    plant = ", ".join(f"{k} = {_fmt(v)}" for k, v in a["plant"].items())
+    gains = ", ".join(f"{k} = {_fmt(v, 8)}" for k, v in a["gains"].items())
+    law_txt = ""
+    if sliding:
+        law_txt = f", reaching {scn.reaching}, switching {scn.switching}"
+        if scn.switching != "sign":
+            law_txt += f", φ = {_fmt(scn.phi)}"
+    lim = "none" if a["torque_limit"] is None else ", ".join(_fmt(x) for x in a["torque_limit"])
+    L += [
+        "## Assumptions",
+        "",
+        f"- arm (controller's nominal model): {arm} — {a['arm_note']}",
+        f"- plant: {plant}" + (" (model mismatch)" if a["model_mismatch"] else " (= nominal)"),
+        f"- law: {spec.law}{law_txt}",
+        f"- gains: {gains}",
+        f"- reference q_d = ({a['reference'][0]}, {a['reference'][1]}); q(0) = "
+        f"({_fmt(a['q0'][0], 6)}, {_fmt(a['q0'][1], 6)}), q̇(0) = ({_fmt(a['dq0'][0])}, "
+        f"{_fmt(a['dq0'][1])})",
+        f"- T = {_fmt(a['horizon'])} s, dt = {_fmt(a['dt'])} s, {a['integrator']}",
+        f"- disturbance σ = {_fmt(a['noise_std'])}, seed {a['seed']}; torque limit: {lim}",
+        f"- ṡ: {a['sdot']}",
+        f"- band: {a['band_rule']}",
+        f"- norms: {a['norms']}",
+        "- verdict: fail on divergence, on any off-surface sample with V̇ ≥ 0, or on leaving "
+        "the band after first reaching it; a surface not reached within T is not a failure "
+        "of the reaching condition (the bound says when it would be reached)",
+        f"- scenario '{a['scenario']}', digest {a['scenario_digest']}",
+        "",
+    ]
+    return "\n".join(L)
+
+
+def _seconds(x, why: str) -> str:
+    return f"— ({why})" if x is None else f"{_fmt(x)} s"
+
+
+def _interval_table(rows: list[dict], sliding: bool, *, vdot: bool) -> list[str]:
+    if not rows:
+        return ["None.", ""]
+    head = "| # | t start [s] | t end [s] | samples |"
+    sep = "|---|---|---|---|"
+    if vdot:
+        head += " worst V̇ |"
+        sep += "---|"
+    head += " max ‖s‖∞ | max ‖K_v d‖∞ |"
+    sep += "---|---|"
+    if sliding:
+        head += " K_s > ‖K_v d‖∞ at |"
+        sep += "---|"
+    head += " cause |"
+    sep += "---|"
+    out = [head, sep]
+    for i, r in enumerate(rows[:MD_MAX_INTERVALS]):
+        line = f"| {i + 1} | {_fmt(r['t_start'])} | {_fmt(r['t_end'])} | {r['n_samples']} |"
+        if vdot:
+            line += f" {_fmt(r['worst_vdot'])} |"
+        line += f" {_fmt(r['max_s_inf'])} | {_fmt(r['max_Kvd_inf'])} |"
+        if sliding:
+            line += f" {r['n_Ks_gt_Kvd']} of {r['n_samples']} |"
+        line += f" {r['cause']} |"
+        out.append(line)
+    if len(rows) > MD_MAX_INTERVALS:
+        out.append("")
+        out.append(f"… and {len(rows) - MD_MAX_INTERVALS} more intervals (all are in the JSON).")
+    out.append("")
+    return out
+
+
+def _symbolic_lines(sym: dict) -> list[str]:
+    if not sym:
+        return ["Not run.", ""]
+    if not sym["applicable"]:
+        return [f"Not applicable: {sym['note']}", ""]
+    verdict = "passes" if sym["passed"] else "FAILS"
+    out = [
+        f"The law {verdict}: CasADi evaluation of the closed loop at {sym['n_points']} random "
+        f"points (seed {sym['seed']}; {sym['points']}) against an independent NumPy/SymPy "
+        f"evaluation of the intended form; error relative to the cancellation scale "
+        f"1 + Σ|∂s/∂x·ẋ| + |∂s/∂t|, tolerance {sym['tolerance']:g}.",
+        "",
+        "| check | intended form | max relative error | result |",
+        "|---|---|---|---|",
+    ]
+    for c in sym["checks"]:
+        res = "pass" if c["passed"] else "FAIL"
+        out.append(f"| {c['name']} | {c['form']} | {c['max_rel_error']:.2e} | {res} |")
+    out.append("")
+    if sym.get("vdot_form"):
+        out.append(f"- {sym['vdot_form']}.")
+        out.append(
+            f"- sᵀṡ (d = 0) is negative at {_fmt(100 * sym['fraction_vdot_negative'])} % of "
+            "the random points" + ("" if sym["sign_definite"] else " — not sign-definite") + "."
+        )
+    if sym.get("note"):
+        out.append(f"- {sym['note']}")
+    out.append("")
+    return out
+
+
+def _sliding_lines(sld: dict) -> list[str]:
+    if not sld["applicable"]:
+        return ["## Sliding-phase dynamics", "", f"Not applicable: {sld['note']}", ""]
+    if sld["kind"] == "sliding phase":
+        out = [
+            "## Sliding-phase dynamics",
+            "",
+            "On s = 0 each joint obeys k_d ė + k_p e + γ sig(e)^μ = 0 (python-control: "
+            "`control.tf`, `control.poles`, `control.step_info`, 2 % settling). For μ > 1 the "
+            "γ term vanishes to first order at e = 0: the linearisation holds only for small "
+            "|e|, so the local rate at |e(0)| and the time of the nonlinear scalar ODE "
+            "(integrated) from |e(0)| to 2 % of it are given too.",
+            "",
+            "| joint | equation | model | pole [1/s] | time constant [s] | settling time [s] "
+            "| \\|e(0)\\| | rate at \\|e(0)\\| [1/s] | nonlinear time to 2 % [s] |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for j in sld["joints"]:
+            out.append(
+                f"| {j['joint']} | {j['equation']} | {j['kind']} | {_fmt(j['pole'])} | "
+                f"{_fmt(j['time_constant'])} | {_fmt(j['settling_time'])} | {_fmt(j['e0'])} | "
+                f"{_fmt(j['rate_at_e0'])} | {_fmt(j['time_to_2pct_from_e0'])} |"
+            )
+        out.append("")
+        return out
+    out = [
+        "## Error dynamics (no sliding phase)",
+        "",
+        "Computed torque has no sliding surface; on the nominal model its error obeys the "
+        "linear system below exactly (python-control `control.ss`, `control.poles`, "
+        "`control.step_info`, 2 % settling).",
+        "",
+        "| joint | equation | poles [1/s] | ω_n [rad/s] | damping | settling time [s] "
+        "| overshoot [%] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for j in sld["joints"]:
+        poles = ", ".join(f"{_fmt(r)}{'+' if i >= 0 else '-'}{_fmt(abs(i))}j"
+                          for r, i in j["poles"])  # fmt: skip
+        out.append(
+            f"| {j['joint']} | {j['equation']} | {poles} | {_fmt(j['natural_frequency'])} | "
+            f"{_fmt(j['damping'])} | {_fmt(j['settling_time'])} | "
+            f"{_fmt(j['overshoot_percent'])} |"
+        )
+    out.append("")
+    return out
+
+
+# =========================================================================== Table 1 set
+
+
+def table1_reports(*, backend: str = "auto") -> list[AuditReport]:
+    """Audit every entry of :data:`TABLE1` under the paper scenario (``sign`` switching)."""
+    from .params import preset
+
+    out = []
+    for name, reaching in TABLE1:
+        g = preset(name)
+        scn = PAPER.replace(reaching=reaching, controller=g.controller)
+        out.append(audit(scn, g, backend=backend))
+    return out
+
+
+def symbolic_table(*, n_points: int = 500, seed: int = 0) -> list[dict]:
+    """:func:`symbolic_audit` of every sliding law (3 reaching × 3 switching) and of
+    computed torque, for the index."""
+    rows = []
+    for reaching in ("decoupled", "torque", "paper"):
+        for switching in ("sign", "sat", "tanh"):
+            if reaching == "paper" and switching != "sign":
+                continue  # eq. 22 always uses sign(s): one law
+            spec = laws.LawSpec("sliding", reaching, switching)
+            rows.append(symbolic_audit(spec, n_points=n_points, seed=seed))
+    rows.append(symbolic_audit(laws.LawSpec("ct"), n_points=n_points, seed=seed))
+    return [_jsonable(r) for r in rows]
+
+
+def index_markdown(reports: list[AuditReport], symbolic_rows: list[dict]) -> str:
+    """``reports/audit/README.md``: one row per report and the symbolic audit of every law."""
+    L = [
+        "# Lyapunov reaching-condition audits",
+        "",
+        "Table 1's presets (and the PD, SMC and computed-torque/LQR baselines) under the "
+        "paper scenario (DESIGN §3: T = 10 s, dt = 1 ms, sign switching, no disturbance, "
+        "assumed arm parameters), plus NSMC-EGWO under the `torque` and `paper` (eq. 22 as "
+        "printed) reaching laws. Generated by `armsmc audit --table1`; "
+        "`armsmc audit --table1 --check` exits 1 when these files differ from a fresh run.",
+        "",
+        "Definitions (band, norms, causes, verdict): see any report's *Assumptions* and the "
+        "docstring of `armsmc.audit`.",
+        "",
+        "| report | controller | reaching | verdict | off-surface V̇ < 0 | worst V̇ | η | "
+        "surface reached [s] | bound ‖s(0)‖∞/η_c [s] | violations | J |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in reports:
+        s = r.summary()
+        frac = s["fraction_vdot_negative"]
+        frac = "—" if frac is None else f"{_fmt(100 * frac)} %"
+        reach = _fmt(s["t_reach"]) if s["t_reach"] is not None else "not within T"
+        verdict = s["verdict"] + (" (diverged)" if s["diverged"] else "")
+        L.append(
+            f"| [{s['name']}]({s['name']}.md) | {s['controller']} | {s['reaching'] or '—'} | "
+            f"{verdict} | {frac} | {_fmt(s['worst_vdot'])} | {_fmt(s['eta'])} | {reach} | "
+            f"{_fmt(s['t_reach_bound_inf'])} | {s['n_violations']} | {_fmt(s['J'], 6)} |"
+        )
+    L += [
+        "",
+        "## Symbolic audit of every law",
+        "",
+        f"CasADi evaluation at random points ({symbolic_rows[0]['points']}) against an "
+        "independent NumPy/SymPy evaluation of the intended closed loop; tolerance "
+        f"{SYMBOLIC_TOL:g} relative to the cancellation scale.",
+        "",
+        "| law | reaching | switching | intended form | max relative error | result | "
+        "sᵀṡ < 0 at (d = 0) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in symbolic_rows:
+        err = max(c["max_rel_error"] for c in r["checks"])
+        res = "pass" if r["passed"] else "FAIL"
+        fr = r["fraction_vdot_negative"]
+        fr = "—" if fr is None else f"{_fmt(100 * fr)} % of points"
+        L.append(
+            f"| {r['law']} | {r['reaching'] or '—'} | {r['switching'] or '—'} | "
+            f"{r['sdot_form']} | {err:.2e} | {res} | {fr} |"
+        )
+    L.append("")
+    return "\n".join(L)
+
+
+def index_json(reports: list[AuditReport], symbolic_rows: list[dict]) -> dict:
+    """The index as JSON (``index.json``)."""
+    return _jsonable(
+        {"schema": SCHEMA, "reports": [r.summary() for r in reports], "symbolic": symbolic_rows}
+    )
+
+
+def render_table1(*, backend: str = "auto") -> tuple[list[AuditReport], dict[str, str]]:
+    """Run the Table 1 set; return the reports and the text files ``{name: text}`` (the
+    reports' ``.md``/``.json`` and the index ``README.md``/``index.json``)."""
+    reports = table1_reports(backend=backend)
+    sym = symbolic_table()
+    files: dict[str, str] = {}
+    for r in reports:
+        files[f"{r.name}.md"] = r.to_markdown()
+        files[f"{r.name}.json"] = _dump(r.to_dict())
+    files["README.md"] = index_markdown(reports, sym)
+    files["index.json"] = _dump(index_json(reports, sym))
+    return reports, files
+
+
+def _dump(obj: dict) -> str:
+    return json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write_table1(out_dir: str | Path = "reports/audit", *, backend: str = "auto"):
+    """Regenerate the committed reports (text files and PNGs) into ``out_dir``."""
+    out_dir = Path(out_dir)
+    reports, files = render_table1(backend=backend)
+    paths = []
+    for r in reports:
+        paths += r.plot(out_dir)
+    for fname, text in files.items():
+        paths.append(atomic_write_text(out_dir / fname, text))
+    return reports, paths
+
+
+# --------------------------------------------------------------------------- --check
+
+#: JSON keys whose values are machine-dependent and never compared.
+IGNORED_KEYS = frozenset({"run"})
+CHECK_RTOL, CHECK_ATOL = 1e-6, 1e-9
+_NUM_RE = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _close(a: float, b: float, rtol: float, atol: float) -> bool:
+    return abs(a - b) <= atol + rtol * max(abs(a), abs(b))
+
+
+def json_differences(old: object, new: object, *, where: str = "", rtol: float = CHECK_RTOL,
+                     atol: float = CHECK_ATOL) -> list[str]:  # fmt: skip
+    """Where two JSON documents differ: numbers within ``rtol``/``atol`` count as equal and
+    the keys in :data:`IGNORED_KEYS` are skipped."""
+    num = (int, float)
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new)):
+            if k in IGNORED_KEYS:
+                continue
+            if k not in old or k not in new:
+                out.append(f"{where}.{k}: only in {'new' if k in new else 'committed'}")
+                continue
+            out += json_differences(old[k], new[k], where=f"{where}.{k}", rtol=rtol, atol=atol)
+        return out
+    if isinstance(old, list) and isinstance(new, list):
+        if len(old) != len(new):
+            return [f"{where}: length {len(old)} != {len(new)}"]
+        out = []
+        for i, (a, b) in enumerate(zip(old, new, strict=True)):
+            out += json_differences(a, b, where=f"{where}[{i}]", rtol=rtol, atol=atol)
+        return out
+    if isinstance(old, bool) or isinstance(new, bool):
+        return [] if old == new else [f"{where}: {old!r} != {new!r}"]
+    if isinstance(old, num) and isinstance(new, num):
+        return [] if _close(float(old), float(new), rtol, atol) else [f"{where}: {old} != {new}"]
+    return [] if old == new else [f"{where}: {old!r} != {new!r}"]
+
+
+def text_differences(old: str, new: str, *, rtol: float = 2e-3) -> list[str]:
+    """Where two Markdown texts differ: the words must match exactly, the numbers within
+    ``rtol`` (the reports print 4 significant digits, so rounding may move the last one)."""
+    out = []
+    a, b = old.splitlines(), new.splitlines()
+    if len(a) != len(b):
+        return [f"{len(a)} lines != {len(b)} lines"]
+    for i, (la, lb) in enumerate(zip(a, b, strict=True)):
+        if la == lb:
+            continue
+        if _NUM_RE.sub("#", la) != _NUM_RE.sub("#", lb):
+            out.append(f"line {i + 1}: text differs")
+            continue
+        na = [float(x) for x in _NUM_RE.findall(la)]
+        nb = [float(x) for x in _NUM_RE.findall(lb)]
+        if not all(_close(x, y, rtol, 1e-12) for x, y in zip(na, nb, strict=True)):
+            out.append(f"line {i + 1}: numbers differ")
+    return out
+
+
+def check_files(files: dict[str, str], out_dir: str | Path) -> dict[str, list[str]]:
+    """Compare fresh texts ``{file name: text}`` with the files in ``out_dir``; return
+    ``{file name: differences}`` for every stale or missing file."""
+    out_dir = Path(out_dir)
+    stale: dict[str, list[str]] = {}
+    for fname, text in files.items():
+        path = out_dir / fname
+        try:
+            old = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            stale[fname] = ["missing"]
+            continue
+        if fname.endswith(".json"):
+            try:
+                diffs = json_differences(json.loads(old), json.loads(text))
+            except json.JSONDecodeError:
+                diffs = ["committed file is not JSON"]
+        else:
+            diffs = text_differences(old, text)
+        if diffs:
+            stale[fname] = diffs
+    return stale
+
+
+# =========================================================================== CLI
+
+
+def register_cli(sub) -> None:
+    """Add the ``audit`` subcommand to the ``armsmc`` parser."""
+    from .cli import add_scenario_args
+
+    p = sub.add_parser(
+        "audit",
+        help="audit the Lyapunov reaching condition along a trajectory and write a report",
+        description="Simulate a controller, compute s and ṡ exactly along the trajectory "
+        "(CasADi derivatives of the closed loop), check V̇ = sᵀṡ < 0 off the surface, audit "
+        "the control law symbolically and the sliding-phase dynamics (python-control), and "
+        "write <out-dir>/<name>.{md,json} and PNG plots. --table1 regenerates the committed "
+        "reports for Table 1's presets under the paper scenario.",
+    )
+    add_scenario_args(p)
+    g = p.add_argument_group("audit")
+    g.add_argument("--band", type=float, help="surface band: on the surface when ‖s‖∞ <= band "
+                   "(default φ for sat/tanh, 2·dt·max‖K_v B⁻¹ τ_s‖∞ for sign)")  # fmt: skip
+    g.add_argument("--name", help="report name (default: preset/controller + reaching + "
+                   "switching, plus a hash when the scenario is not the paper's)")  # fmt: skip
+    g.add_argument("--out-dir", type=Path, default=Path("reports/audit"),
+                   help="output folder (default reports/audit)")  # fmt: skip
+    g.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    g.add_argument("--strict", action="store_true", help="exit 1 when a verdict is fail")
+    g.add_argument(
+        "--table1",
+        action="store_true",
+        help="audit Table 1's presets under the paper scenario and write the index",
+    )
+    g.add_argument("--check", action="store_true",
+                   help="write nothing; exit 1 if the reports in --out-dir differ from a "
+                   "fresh run (numbers within tolerance, timings and PNGs ignored)")  # fmt: skip
+    p.set_defaults(func=_cmd_audit)
+
+
+_SCENARIO_OPTS = ("config", "preset", "controller", "gains", "gains_file", "reaching",
+                  "switching", "phi", "noise_std", "seed", "dt", "horizon", "torque_limit",
+                  "band", "name")  # fmt: skip
+
+
+def _cmd_audit(args) -> int:
+    from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
+
+    if args.band is not None and not (math.isfinite(args.band) and args.band > 0):
+        raise UsageError(f"--band must be a positive number; got {args.band!r}")
+    if args.name is not None:
+        try:
+            check_name(args.name)
+        except ParameterError as exc:
+            raise UsageError(str(exc)) from None
+    if args.table1:
+        given = [o for o in _SCENARIO_OPTS if getattr(args, o, None) is not None]
+        if given:
+            opts = ", ".join("--" + o.replace("_", "-") for o in given)
+            raise UsageError(f"--table1 runs the paper scenario; it takes no {opts}")
+        return _cmd_table1(args)
+
+    scn, gains = scenario_from_args(args)
+    rep = audit(scn, gains, band=args.band, name=args.name, backend=args.backend)
+    failed = args.strict and rep.verdict == FAIL
+    if args.check:
+        files = {f"{rep.name}.md": rep.to_markdown(), f"{rep.name}.json": _dump(rep.to_dict())}
+        stale = check_files(files, args.out_dir)
+        if args.json:
+            emit_json({"check": "stale" if stale else "fresh", "stale": stale,
+                       "verdict": rep.verdict})  # fmt: skip
+        else:
+            _print_check(stale, args.out_dir)
+        return EXIT_CHECK_FAILED if stale or failed else EXIT_OK
+    paths = rep.write(args.out_dir)
+    if args.json:
+        emit_json({**rep.to_dict(), "written": [str(p) for p in paths]})
+    else:
+        _print_report(rep)
+        for path in paths:
+            print(f"  wrote {path}")
+    return EXIT_CHECK_FAILED if failed else EXIT_OK
+
+
+def _cmd_table1(args) -> int:
+    from .cli import EXIT_CHECK_FAILED, EXIT_OK, emit_json
+
+    if args.check:
+        reports, files = render_table1(backend=args.backend)
+        stale = check_files(files, args.out_dir)
+        failed = args.strict and any(r.verdict == FAIL for r in reports)
+        if args.json:
+            emit_json({"check": "stale" if stale else "fresh", "stale": stale})
+        else:
+            _print_check(stale, args.out_dir)
+        return EXIT_CHECK_FAILED if stale or failed else EXIT_OK
+    reports, paths = write_table1(args.out_dir, backend=args.backend)
+    failed = args.strict and any(r.verdict == FAIL for r in reports)
+    if args.json:
+        emit_json({"reports": [r.summary() for r in reports],
+                   "written": [str(p) for p in paths]})  # fmt: skip
+    else:
+        for r in reports:
+            _print_report(r)
+        print(f"wrote {len(paths)} files into {args.out_dir}")
+    return EXIT_CHECK_FAILED if failed else EXIT_OK
+
+
+def _print_check(stale: dict[str, list[str]], out_dir: Path) -> None:
+    import sys
+
+    if not stale:
+        print(f"fresh: the reports in {out_dir} match a fresh run")
+        return
+    print(
+        f"stale: {', '.join(stale)} in {out_dir} differ from a fresh run; run "
+        "'armsmc audit --table1' (or the same audit) and commit the result",
+        file=sys.stderr,
+    )
+    for fname, diffs in stale.items():
+        for d in diffs[:5]:
+            print(f"  {fname}: {d}", file=sys.stderr)
+
+
+def _print_report(rep: AuditReport) -> None:
+    f = rep.figures
+    frac = f["fraction_vdot_negative"]
+    print(f"{rep.name}: {rep.verdict.upper()}")
+    for r in rep.reasons:
+        print(f"  - {r}")
+    print(
+        f"  off-surface V̇ < 0: {'—' if frac is None else f'{100 * frac:.4g} %'}; worst V̇ "
+        f"{_fmt(f['worst_vdot'])}; η {_fmt(f['eta'])}; violations {f['n_violations']}"
+    )
