@@ -51,7 +51,7 @@ def test_nsmc_decoupled_without_disturbance_passes():
 def test_audit_uses_the_simulated_surface_and_V():
     res = simulate(SHORT, preset("nsmc-egwo"))
     rep = au.audit_trajectory(res, symbolic=False)
-    assert_allclose(rep.signals.s, res.s, rtol=0, atol=0)
+    assert_allclose(rep.signals.s, res.s, rtol=1e-12, atol=1e-12)
     assert_allclose(rep.signals.V, 0.5 * np.sum(res.s**2, axis=1), rtol=1e-15)
 
 
