@@ -965,6 +965,7 @@ def audit_trajectory(
         "n_band_exit_samples": int(exits.sum()),
         "n_violations": len(violations),
         "n_violation_samples": int(viol.sum()),
+        "n_sdot_nonfinite": int(np.sum(~np.isfinite(Vdot))),
         "disturbance": dist,
         "diverged": res.diverged,
         "t_diverged": _finite_or_none(res.t_diverged),
@@ -1001,6 +1002,13 @@ def audit_trajectory(
             reasons.append(
                 f"V̇ = sᵀṡ < 0 at every one of the {n_off} off-surface samples "
                 f"(η = {_fmt(eta)}, η_c = {_fmt(eta_c)})"
+            )
+        bad = ~np.isfinite(Vdot)
+        if bad.any():
+            reasons.append(
+                f"ṡ is not finite at {int(bad.sum())} sample(s) of a finite state (first at "
+                f"t = {_fmt(float(raw['t'][np.argmax(bad)]))} s): the derivative of s is "
+                "undefined there; those off the surface count as violations"
             )
         if band_exits:
             reasons.append(
