@@ -1,0 +1,802 @@
+"""``armsmc reproduce``: the paper's whole experiment, end to end, into ``reports/paper/``.
+
+Stages: derive (Appendix A check) → codegen (compile the libraries) → tune NSMC with GWO and
+EGWO → simulate every controller with Table 1's gains and with ours, plus a computed-torque
+/ LQR baseline → audit every run → figures answering the paper's Figs. 4–8 and a torque
+figure → ``README.md`` with the assumptions, the tables, the findings and a verdict for
+each claim of the paper, and ``results.json`` with every number.
+
+Claim verdicts are computed from ``results.json`` by :func:`check_claims` — never written by
+hand — so a result in which a claim fails flips its verdict.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import ParameterError
+from .io import atomic_write_json, atomic_write_text
+from .params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
+
+#: Error band for "settled" (|e| stays below it from then on) — our assumption.
+SETTLE_BAND = 0.05  # rad
+#: Velocity band for "velocity settled" (|ė| stays below it) — our assumption.
+SETTLE_BAND_V = 0.25  # rad/s
+#: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
+NOISE_TOLERANCE = 1.10
+#: "Reaches its optimum" = first iteration whose best J is within this relative distance
+#: of the run's final best J.
+OPTIMUM_RTOL = 1e-3
+
+TABLE1_RUNS = ("pd", "smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")
+LABELS = {
+    "pd": "PD",
+    "smc": "SMC",
+    "pdsmc": "PDSMC",
+    "nsmc": "NSMC",
+    "nsmc-gwo": "NSMC-GWO (Table 1)",
+    "nsmc-egwo": "NSMC-EGWO (Table 1)",
+    "nsmc-gwo-ours": "NSMC-GWO (our tuning)",
+    "nsmc-egwo-ours": "NSMC-EGWO (our tuning)",
+    "nsmc-dt1e-4": "NSMC, dt = 0.1 ms",
+    "ctlqr": "CT/LQR (baseline)",
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What one reproduction runs (recorded in ``results.json`` as its inputs)."""
+
+    wolves: int = 20
+    iterations: int = 100
+    seed_gwo: int = 1
+    seed_egwo: int = 1
+    horizon: float = 10.0
+    noise_std: float = 2.0
+    noise_seed: int = 29
+    quick: bool = False
+
+    @classmethod
+    def quick_settings(cls) -> Settings:
+        return cls(wolves=6, iterations=6, horizon=1.0, quick=True)
+
+    def scenario(self) -> Scenario:
+        return PAPER.replace(horizon=self.horizon)
+
+    def inputs(self) -> dict:
+        scn = self.scenario()
+        return {
+            "armsmc_version": __version__,
+            "scenario": scn.to_dict(),
+            "scenario_digest": scn.digest(),
+            "optimizer": {
+                "wolves": self.wolves,
+                "iterations": self.iterations,
+                "emphasis_egwo": [1.1, 1.0, 0.9],
+                "bounds": {k: list(v) for k, v in scn.bounds_dict.items()},
+            },
+            "seeds": {"gwo": self.seed_gwo, "egwo": self.seed_egwo, "noise": self.noise_seed},
+            "noise_std": self.noise_std,
+            "quick": self.quick,
+        }
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
+    """Smallest ``t_s`` with ``|err(t)| <= band`` for all ``t >= t_s`` (``inf`` if never,
+    including when the run diverged: NaN samples count as outside the band)."""
+    inside = np.abs(err) <= band  # NaN → False
+    if not inside[-1]:
+        return math.inf
+    outside = np.flatnonzero(~inside)
+    return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
+
+
+def overshoot(t: np.ndarray, err: np.ndarray, band: float) -> float:
+    """Largest ``|err|`` after the error first enters the band (NaN if it never does)."""
+    inside = np.flatnonzero(np.abs(err) <= band)
+    if inside.size == 0:
+        return math.nan
+    return float(np.nanmax(np.abs(err[inside[0] :])))
+
+
+def run_metrics(sim) -> dict:
+    """The numbers of one simulated run that the report's tables use."""
+    e, de, t = sim.e, sim.de, sim.t
+    return {
+        "controller": sim.gains.controller,
+        "gains": sim.gains.as_dict(),
+        "J": sim.J,
+        "ise": [float(x) for x in sim.ise],
+        "diverged": sim.diverged,
+        "t_diverged": sim.t_diverged,
+        "diagnosis": sim.diagnosis,
+        "dt": sim.scenario.dt,
+        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(2)],
+        "velocity_settling_time": [settling_time(t, de[:, j], SETTLE_BAND_V) for j in range(2)],
+        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(2)],
+        "peak_torque": [
+            float(np.nanmax(np.abs(sim.tau[:, j])))
+            if np.isfinite(sim.tau[:, j]).any()
+            else math.nan
+            for j in range(2)
+        ],  # fmt: skip
+        "max_abs_error_last_second": [
+            float(np.nanmax(np.abs(e[t >= t[-1] - 1.0, j]))) if not sim.diverged else math.inf
+            for j in range(2)
+        ],
+    }
+
+
+def iterations_to_optimum(history: list[float], rtol: float = OPTIMUM_RTOL) -> int:
+    """First iteration (1-based) whose best J is within ``rtol`` of the final best J."""
+    h = np.asarray(history, float)
+    final = h[-1]
+    ok = np.flatnonzero(h <= final + rtol * abs(final))
+    return int(ok[0]) + 1
+
+
+# --------------------------------------------------------------------------- claims
+
+
+def _worst(v: list[float]) -> float:
+    return max(v) if all(math.isfinite(x) for x in v) else math.inf
+
+
+def check_claims(results: dict) -> list[dict]:
+    """Each claim of the paper (``paper-data.json``) with a verdict and its evidence.
+
+    Verdicts are ``holds``, ``fails`` or ``partly`` and are computed only from ``results``.
+    """
+    runs = results["runs"]
+    tun = results["tuning"]
+    claims: list[dict] = []
+
+    def J(name):
+        return runs[name]["J"]
+
+    def fmt(x):
+        return "inf" if x == math.inf else f"{x:.4g}"
+
+    rivals = ["smc", "pdsmc", "nsmc", "nsmc-gwo"]
+    # 1. NSMC-EGWO best (Table 1 gains, and with our tuning)
+    for variant, egwo, gwo in (("Table 1 gains", "nsmc-egwo", "nsmc-gwo"),
+                               ("our tuning", "nsmc-egwo-ours", "nsmc-gwo-ours")):  # fmt: skip
+        others = [r if r != "nsmc-gwo" else gwo for r in rivals]
+        better_J = all(J(egwo) < J(o) for o in others)
+        ts = _worst(runs[egwo]["settling_time"])
+        faster = all(ts < _worst(runs[o]["settling_time"]) or not math.isfinite(
+            _worst(runs[o]["settling_time"])) and math.isfinite(ts) for o in others)  # fmt: skip
+        ok = better_J and faster and math.isfinite(ts)
+        claims.append({
+            "claim": "NSMC-EGWO tracks the reference faster and with less error than SMC, "
+                     f"PDSMC, NSMC and NSMC-GWO (Figs. 4-5) — {variant}",
+            "verdict": "holds" if ok else ("partly" if better_J else "fails"),
+            "evidence": f"J: NSMC-EGWO {fmt(J(egwo))} vs "
+            + ", ".join(f"{LABELS[o]} {fmt(J(o))}" for o in others)
+            + f"; settling time (|e| <= {SETTLE_BAND} rad, worst joint): NSMC-EGWO {fmt(ts)} s"
+            + (f" of T = {results['inputs']['scenario']['horizon']:g} s" if True else ""),
+        })  # fmt: skip
+    # 2. NSMC-GWO second best among the paper's sliding controllers (Table 1 gains)
+    pool = ["smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo"]
+    order = sorted(pool, key=J)
+    rank = order.index("nsmc-gwo") + 1
+    claims.append({
+        "claim": "NSMC-GWO is second best (Fig. 4) — Table 1 gains",
+        "verdict": "holds" if rank == 2 else "fails",
+        "evidence": "ranking by J: " + " < ".join(f"{LABELS[n]} {fmt(J(n))}" for n in order),
+    })  # fmt: skip
+    # 3. NSMC-EGWO reduces the overshoot and settles in finite time
+    for variant, egwo in (("Table 1 gains", "nsmc-egwo"), ("our tuning", "nsmc-egwo-ours")):
+        r = runs[egwo]
+        ts = _worst(r["settling_time"])
+        ov = r["overshoot"]
+        others = [o for o in rivals if o != "nsmc-gwo"]
+        ov_others = [max(runs[o]["overshoot"]) for o in others]
+        lower = all(not math.isfinite(x) or (math.isfinite(max(ov)) and max(ov) < x)
+                    for x in ov_others)  # fmt: skip
+        settled = math.isfinite(ts)
+        claims.append({
+            "claim": "NSMC-EGWO reduces the maximum overshoot and settles in finite time "
+                     f"(Figs. 4-5) — {variant}",
+            "verdict": "holds" if settled and lower else ("partly" if settled else "fails"),
+            "evidence": f"settling time {fmt(ts)} s; overshoot after first entering the band "
+            f"{', '.join(fmt(x) for x in ov)} rad vs "
+            + ", ".join(f"{LABELS[o]} {fmt(x)}" for o, x in zip(others, ov_others, strict=True)),
+        })  # fmt: skip
+    # 4. fastest joint-velocity settling
+    for variant, egwo, gwo in (("Table 1 gains", "nsmc-egwo", "nsmc-gwo"),
+                               ("our tuning", "nsmc-egwo-ours", "nsmc-gwo-ours")):  # fmt: skip
+        names = ["smc", "pdsmc", "nsmc", gwo, egwo]
+        tv = {n: _worst(runs[n]["velocity_settling_time"]) for n in names}
+        best = min(tv.values())
+        ok = math.isfinite(tv[egwo]) and tv[egwo] == best and sum(
+            v == best for v in tv.values()) == 1  # fmt: skip
+        claims.append({
+            "claim": f"NSMC-EGWO gives the fastest joint-velocity settling (Fig. 6) — {variant}",
+            "verdict": "holds" if ok else "fails",
+            "evidence": f"velocity settling time (|ė - q̇_d| <= {SETTLE_BAND_V} rad/s): "
+            + ", ".join(f"{LABELS[n]} {fmt(v)} s" for n, v in tv.items()),
+        })  # fmt: skip
+    # 5. EGWO reaches its optimum in under 40 iterations; GWO does not reach it within 100
+    he, hg = tun["egwo"]["history"], tun["gwo"]["history"]
+    it_e = iterations_to_optimum(he)
+    gwo_reaches = min(hg) <= he[-1] + OPTIMUM_RTOL * abs(he[-1])
+    ok5 = it_e < 40 and not gwo_reaches
+    claims.append({
+        "claim": "EGWO reaches its optimal objective value in under 40 iterations; GWO does "
+                 f"not reach it within {len(hg)} (Fig. 7)",
+        "verdict": "holds" if ok5 else ("partly" if it_e < 40 or not gwo_reaches else "fails"),
+        "evidence": f"EGWO within {OPTIMUM_RTOL:g} (relative) of its final J = {fmt(he[-1])} "
+        f"after {it_e} iterations; GWO's best {fmt(min(hg))} "
+        + ("reaches" if gwo_reaches else "does not reach") + " it"
+        + f" (one seed each: {tun['egwo']['seed']}, {tun['gwo']['seed']})",
+    })  # fmt: skip
+    # 6. EGWO lower than GWO
+    claims.append({
+        "claim": "EGWO reaches a lower objective value than GWO (Fig. 7)",
+        "verdict": "holds" if he[-1] < hg[-1] else "fails",
+        "evidence": f"final J: EGWO {fmt(he[-1])}, GWO {fmt(hg[-1])} (one run each; see "
+                    "`armsmc campaign` for 30 runs and a significance test)",
+    })  # fmt: skip
+    # 7. noise suppression
+    noise = results["noise_runs"]
+    parts = []
+    oks = []
+    for name in ("nsmc-egwo", "nsmc-egwo-ours"):
+        clean, noisy = runs[name]["J"], noise[name]["J"]
+        ratio = noisy / clean if math.isfinite(noisy) and clean > 0 else math.inf
+        oks.append(ratio <= NOISE_TOLERANCE)
+        parts.append(f"{LABELS[name]}: J {fmt(clean)} clean, {fmt(noisy)} with d = "
+                     f"{results['inputs']['noise_std']:g}·randn (ratio {fmt(ratio)})")  # fmt: skip
+    claims.append({
+        "claim": "The proposed controller suppresses the random noise d(t) = 2*randn (Fig. 8)",
+        "verdict": "holds" if all(oks) else ("partly" if any(oks) else "fails"),
+        "evidence": "; ".join(parts) + f" — 'suppresses' taken as J within "
+                    f"{NOISE_TOLERANCE:g}× the noise-free J",
+    })  # fmt: skip
+    # 8. Lyapunov stability
+    aud = results["lyapunov"]
+    printed, fixed = aud["paper"], aud["decoupled"]
+    claims.append({
+        "claim": "The NSMC is stable by Lyapunov's theory (eqs. 17-22)",
+        "verdict": "fails" if printed != "pass" else "holds",
+        "evidence": f"audit of NSMC-EGWO (Table 1) with eq. 22 as printed (u_s = +K_s sign s): "
+        f"{printed}; with the reaching term sign-corrected and decoupled "
+        f"(-B K_v⁻¹ K_s sign s): {fixed}; with -K_s sign s as a torque: {aud['torque']}",
+    })  # fmt: skip
+    return claims
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def _progress(enabled: bool) -> Callable[[str], None]:
+    import sys
+
+    start = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if enabled:
+            print(f"[{time.perf_counter() - start:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: int) -> dict:
+    """Tune the NSMC gains (the paper's X) with GWO/EGWO over the compiled batch rollout."""
+    from .optimize import minimize
+    from .simulate import rollout_batch
+
+    bounds = [scn.bounds_dict[n] for n in GAIN_NAMES]
+    t0 = time.perf_counter()
+    res = minimize(
+        lambda X: rollout_batch(scn, "nsmc", X),
+        bounds,
+        method=method,
+        n_agents=wolves,
+        max_iter=iterations,
+        seed=seed,
+        batch=True,
+    )
+    return {
+        "method": method,
+        "seed": seed,
+        "x": [float(v) for v in res.x],
+        "gains": dict(zip(GAIN_NAMES, (float(v) for v in res.x), strict=True)),
+        "J": float(res.fun),
+        "history": [float(v) for v in res.history],
+        "nfev": int(res.nfev),
+        "nit": int(res.nit),
+        "wall_time": time.perf_counter() - t0,
+    }
+
+
+def _audit(sim) -> dict:
+    """Audit verdict and headline figures of one run (armsmc.audit)."""
+    from . import audit
+
+    rep = audit.audit_trajectory(sim)
+    return audit.summary(rep)
+
+
+def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = True) -> dict:
+    """Run the whole reproduction and write ``out`` (README.md, results.json, figures).
+
+    Returns
+    -------
+    dict
+        The content of ``results.json``.
+    """
+    from .model import compare_appendix_a
+    from .simulate import simulate
+
+    settings = settings or Settings()
+    say = _progress(progress)
+    timings: dict[str, float] = {}
+    scn = settings.scenario()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    t0 = time.perf_counter()
+    say("derive: Euler–Lagrange model and the Appendix A comparison")
+    appendix = compare_appendix_a()
+    timings["derive"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    say("codegen: generating and compiling the closed-loop libraries")
+    for c in ("nsmc", "pd", "ctlqr"):
+        simulate(scn.replace(horizon=scn.dt), preset("pd" if c == "pd" else c))
+    timings["codegen"] = time.perf_counter() - t0
+
+    tuning = {}
+    for method, seed in (("gwo", settings.seed_gwo), ("egwo", settings.seed_egwo)):
+        t0 = time.perf_counter()
+        say(f"tune: {method.upper()} {settings.wolves} wolves x {settings.iterations} "
+            f"iterations, seed {seed}")  # fmt: skip
+        tuning[method] = tune_nsmc(scn, method, seed, settings.wolves, settings.iterations)
+        say(f"      best J = {tuning[method]['J']:.6g}")
+        timings[f"tune_{method}"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    say("simulate: Table 1 gains, our tuned gains, the CT/LQR baseline")
+    plan: dict[str, tuple[Scenario, Gains]] = {n: (scn, preset(n)) for n in TABLE1_RUNS}
+    plan["nsmc-dt1e-4"] = (scn.replace(dt=1e-4), preset("nsmc"))
+    for m in ("gwo", "egwo"):
+        plan[f"nsmc-{m}-ours"] = (scn, Gains.from_vector("nsmc", tuning[m]["x"]))
+    plan["ctlqr"] = (scn, preset("ctlqr"))
+    sims = {name: simulate(s, g) for name, (s, g) in plan.items()}
+    noisy_scn = scn.replace(noise_std=settings.noise_std, seed=settings.noise_seed)
+    noise_names = ("nsmc-egwo", "nsmc-egwo-ours", "pd", "ctlqr")
+    noisy = {n: simulate(noisy_scn, plan[n][1]) for n in noise_names}
+    timings["simulate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    say("audit: Lyapunov reaching condition along every run")
+    runs = {}
+    for name, sim in sims.items():
+        runs[name] = run_metrics(sim) | {"label": LABELS[name], "audit": _audit(sim)}
+    noise_runs = {}
+    for name, sim in noisy.items():
+        noise_runs[name] = run_metrics(sim) | {"label": LABELS[name], "audit": _audit(sim)}
+    lyap = {}
+    for reaching in ("paper", "decoupled", "torque"):
+        sim = simulate(scn.replace(reaching=reaching), preset("nsmc-egwo"))
+        lyap[reaching] = _audit(sim)["verdict"]
+    timings["audit"] = time.perf_counter() - t0
+
+    results = {
+        "inputs": settings.inputs(),
+        "appendix_a": appendix,
+        "tuning": tuning,
+        "runs": runs,
+        "noise_runs": noise_runs,
+        "lyapunov": lyap,
+        "table1": {n: preset(n).as_dict() for n in ("pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")},
+    }
+    results["claims"] = check_claims(results)
+
+    t0 = time.perf_counter()
+    say("report: figures and README.md")
+    figures = write_figures(out, sims, noisy, tuning)
+    results["figures"] = figures
+    timings["report"] = time.perf_counter() - t0
+    results["timings"] = timings
+    atomic_write_json(out / "results.json", _clean(results))
+    atomic_write_text(out / "README.md", render_readme(_clean(results)))
+    say(f"wrote {out}/README.md, results.json and {len(figures)} figures")
+    return results
+
+
+def _clean(obj):
+    """JSON-safe copy: non-finite floats as the strings 'inf', '-inf', 'nan'."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        if math.isnan(x):
+            return "nan"
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return x
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def _unclean(obj):
+    """Inverse of :func:`_clean`: the strings 'inf', '-inf', 'nan' back to floats."""
+    if isinstance(obj, dict):
+        return {k: _unclean(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_unclean(v) for v in obj]
+    if obj in ("inf", "-inf", "nan"):
+        return float(obj)
+    return obj
+
+
+def load_results(path: Path) -> dict:
+    """Read ``results.json`` back (non-finite numbers as floats)."""
+    return _unclean(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+# --------------------------------------------------------------------------- figures
+
+FIG_SIZE = (10, 7)
+FIG_DPI = 100
+_STYLE = {
+    "smc": dict(color="tab:orange", ls="-"),
+    "pdsmc": dict(color="tab:green", ls="-"),
+    "nsmc": dict(color="tab:red", ls="-"),
+    "nsmc-gwo": dict(color="tab:purple", ls="--"),
+    "nsmc-egwo": dict(color="tab:blue", ls="--"),
+    "nsmc-gwo-ours": dict(color="tab:purple", ls="-"),
+    "nsmc-egwo-ours": dict(color="tab:blue", ls="-", lw=1.8),
+    "pd": dict(color="tab:gray", ls=":"),
+    "ctlqr": dict(color="black", ls="-."),
+    "nsmc-dt1e-4": dict(color="tab:brown", ls=":"),
+}
+FIGURE_RUNS = ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo", "nsmc-gwo-ours",
+               "nsmc-egwo-ours", "ctlqr")  # fmt: skip
+
+
+def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False):
+    from .report import _plt, save_figure
+
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
+    for j in range(2):
+        if reference:
+            any_sim = next(iter(sims.values()))
+            ax[j].plot(any_sim.t, any_sim.qd[:, j], color="k", lw=2.2, alpha=0.35,
+                       label="reference")  # fmt: skip
+        for n in names:
+            sim = sims[n]
+            ax[j].plot(sim.t, signal(sim)[:, j], lw=_STYLE[n].get("lw", 1.1),
+                       color=_STYLE[n]["color"], ls=_STYLE[n]["ls"], label=LABELS[n])  # fmt: skip
+        ax[j].set_ylabel(ylabel.format(j=j + 1))
+        ax[j].grid(True, alpha=0.3)
+    ax[1].set_xlabel("t [s]")
+    ax[0].legend(loc="upper right", fontsize=7, ncol=3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=FIG_DPI)
+
+
+def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]:
+    """The PNGs of the report; returns their file names."""
+    from .report import _plt, save_figure
+
+    names = [n for n in FIGURE_RUNS if n in sims]
+    files = []
+    _signal_figure(
+        sims,
+        names,
+        lambda s: s.q,
+        "q{j} [rad]",
+        "Fig. 4: joint tracking",
+        out / "fig4_tracking.png",
+        reference=True,
+    )
+    files.append("fig4_tracking.png")
+    _signal_figure(
+        sims,
+        names,
+        lambda s: s.e,
+        "e{j} = q{j} - qd{j} [rad]",
+        "Fig. 5: tracking error",
+        out / "fig5_error.png",
+    )
+    files.append("fig5_error.png")
+    _signal_figure(
+        sims,
+        names,
+        lambda s: s.dq,
+        "dq{j}/dt [rad/s]",
+        "Fig. 6: joint velocities",
+        out / "fig6_velocity.png",
+    )
+    files.append("fig6_velocity.png")
+    _signal_figure(sims, names, lambda s: s.tau, "tau{j} [N m]",
+                   "Joint torques (not in the paper)", out / "fig_torque.png")  # fmt: skip
+    files.append("fig_torque.png")
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=FIG_SIZE)
+    for m, ls in (("gwo", "--"), ("egwo", "-")):
+        h = tuning[m]["history"]
+        ax.plot(
+            np.arange(1, len(h) + 1),
+            h,
+            ls=ls,
+            lw=1.6,
+            label=f"{m.upper()} (seed {tuning[m]['seed']}), final J = {h[-1]:.5g}",
+        )
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("best objective J (eq. 27)")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    ax.set_title("Fig. 7: convergence of GWO and EGWO")
+    fig.tight_layout()
+    save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI)
+    files.append("fig7_convergence.png")
+
+    fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
+    for j in range(2):
+        for n, color in (("nsmc-egwo", "tab:blue"), ("nsmc-egwo-ours", "tab:green")):
+            ax[j].plot(sims[n].t, sims[n].e[:, j], color=color, lw=1.0, alpha=0.5,
+                       label=f"{LABELS[n]}, no noise")  # fmt: skip
+            ax[j].plot(noisy[n].t, noisy[n].e[:, j], color=color, lw=1.0, ls="--",
+                       label=f"{LABELS[n]}, d = {noisy[n].scenario.noise_std:g} randn")  # fmt: skip
+        ax[j].set_ylabel(f"e{j + 1} [rad]")
+        ax[j].grid(True, alpha=0.3)
+    ax[1].set_xlabel("t [s]")
+    ax[0].legend(fontsize=7)
+    fig.suptitle("Fig. 8: tracking error under the random disturbance of eq. 29")
+    fig.tight_layout()
+    save_figure(fig, out / "fig8_noise.png", dpi=FIG_DPI)
+    files.append("fig8_noise.png")
+    return files
+
+
+# --------------------------------------------------------------------------- README
+
+
+def _f(x, digits: int = 4) -> str:
+    if isinstance(x, str):
+        return x
+    if x is None:
+        return "—"
+    if isinstance(x, float) and math.isnan(x):
+        return "—"
+    if isinstance(x, float) and math.isinf(x):
+        return "∞"
+    return f"{x:.{digits}g}"
+
+
+def render_readme(results: dict) -> str:
+    """The Markdown report (from the JSON-clean results)."""
+    res = _unclean(results)
+    inp = res["inputs"]
+    scn = inp["scenario"]
+    runs = res["runs"]
+    lines = [
+        "# Reproduction of the paper's experiment",
+        "",
+        '"New Sliding Mode Control of 2-DOF Robot Manipulator Based on Extended Grey Wolf '
+        'Optimizer" — re-run end to end by `armsmc reproduce`'
+        + (
+            " (**quick mode: short horizon, few iterations — not the paper's settings**)"
+            if inp["quick"]
+            else ""
+        )
+        + ". Generated; do not edit.",  # fmt: skip
+        "",
+        "## Verdicts on the paper's claims",
+        "",
+        "| # | claim | verdict | evidence |",
+        "|---|---|---|---|",
+    ]
+    for i, c in enumerate(res["claims"], 1):
+        lines.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
+    lines += [
+        "",
+        "## Findings",
+        "",
+    ]
+    bad = [r for r in res["appendix_a"] if not r["matches"]]
+    for r in bad:
+        lines.append(
+            f"- **Appendix A, term {r['term']}, is wrong.** Printed `{r['printed']}`; the "
+            f"Euler–Lagrange equations give `{r['derived']}` (difference `{r['difference']}`)."
+            " armsmc uses the derived model (see `symbolic/arm2dof.md`)."
+        )
+    ly = res["lyapunov"]
+    lines.append(
+        f"- **Eq. 22's sign.** With `e = q − q_d`, the printed reaching law `u_s = +K_s sign(s)` "
+        f"drives `s` away from zero: the audit of NSMC-EGWO (Table 1) says **{ly['paper']}**. "
+        f"With the sign corrected and the term decoupled (`−B K_v⁻¹ K_s sign s`, what the "
+        f"Lyapunov argument of eqs. 17–22 needs) it says **{ly['decoupled']}**; as a plain "
+        f"torque (`−K_s sign s`) **{ly['torque']}**."
+    )
+    e1 = runs["nsmc-egwo"]
+    lines.append(
+        f"- **Table 1's gains under the equations as printed.** With decoupled reaching the "
+        f"surface is reached only after about `|s(0)|/K_s`; NSMC-EGWO (Table 1) has J = "
+        f"{_f(e1['J'])}, its error in the last second is still up to "
+        f"{_f(max(e1['max_abs_error_last_second']))} rad, while plain PD reaches J = "
+        f"{_f(runs['pd']['J'])} and the CT/LQR baseline J = {_f(runs['ctlqr']['J'])}."
+    )
+    n = runs["nsmc"]
+    lines.append(
+        f"- **The NSMC row of Table 1 is stiff.** {n['diagnosis'] or 'It did not diverge.'} "
+        f"At dt = 0.1 ms it runs: J = {_f(runs['nsmc-dt1e-4']['J'])}."
+    )
+    tg, te = res["tuning"]["gwo"], res["tuning"]["egwo"]
+    lines.append(
+        f"- **Our tuning** (same objective, bounds below, {inp['optimizer']['wolves']} wolves × "
+        f"{inp['optimizer']['iterations']} iterations): GWO J = {_f(tg['J'])}, EGWO J = "
+        f"{_f(te['J'])}, against {_f(e1['J'])} for Table 1's NSMC-EGWO gains."
+    )
+    lines += [
+        "",
+        "## Results",
+        "",
+        f"T = {scn['horizon']:g} s, dt = {scn['dt']:g} s, reaching `{scn['reaching']}`, "
+        f"switching `{scn['switching']}`, no disturbance unless stated. Settling: "
+        f"|e| ≤ {SETTLE_BAND} rad (|ė| ≤ {SETTLE_BAND_V} rad/s) from then on, worst joint.",
+        "",
+        "| controller | J | ISE₁ | ISE₂ | settling [s] | velocity settling [s] | "
+        "peak τ₁ [N m] | peak τ₂ [N m] | audit |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in list(runs.items()) + [(f"{k} (noise)", v) for k, v in
+                                         res["noise_runs"].items()]:  # fmt: skip
+        label = r["label"] + (f", d = {inp['noise_std']:g}·randn" if "(noise)" in name else "")
+        lines.append(
+            f"| {label} | {_f(r['J'])} | {_f(r['ise'][0])} | {_f(r['ise'][1])} | "
+            f"{_f(_worst(r['settling_time']))} | {_f(_worst(r['velocity_settling_time']))} | "
+            f"{_f(r['peak_torque'][0])} | {_f(r['peak_torque'][1])} | {r['audit']['verdict']} |"
+        )
+    lines += [
+        "",
+        "## Table 1 as printed, beside our tuned gains",
+        "",
+        "| | " + " | ".join(GAIN_NAMES) + " | J (ours, eq. 27) |",
+        "|---|" + "---|" * (len(GAIN_NAMES) + 1),
+    ]
+    for key, label in (("nsmc-gwo", "NSMC-GWO, Table 1"), ("nsmc-egwo", "NSMC-EGWO, Table 1")):
+        g = res["table1"][key]
+        lines.append(f"| {label} | " + " | ".join(_f(g[k], 7) for k in GAIN_NAMES)
+                     + f" | {_f(runs[key]['J'])} |")  # fmt: skip
+    for m, label in (("gwo", "NSMC-GWO, ours"), ("egwo", "NSMC-EGWO, ours")):
+        g = res["tuning"][m]["gains"]
+        lines.append(f"| {label} (seed {res['tuning'][m]['seed']}) | "
+                     + " | ".join(_f(g[k], 7) for k in GAIN_NAMES)
+                     + f" | {_f(res['tuning'][m]['J'])} |")  # fmt: skip
+    lines += [
+        "",
+        "## Figures",
+        "",
+    ]
+    for fname in res.get("figures", []):
+        lines.append(f"![{fname}]({fname})")
+        lines.append("")
+    lines += [
+        "## Assumptions (the paper is silent)",
+        "",
+        "| quantity | value | why |",
+        "|---|---|---|",
+        f"| arm parameters | M1 = {scn['arm']['M1']:g} kg, M2 = {scn['arm']['M2']:g} kg, "
+        f"L1 = {scn['arm']['L1']:g} m, L2 = {scn['arm']['L2']:g} m, g = {scn['arm']['g']:g} "
+        "m/s² | not given in the paper |",
+        f"| horizon T | {scn['horizon']:g} s | eq. 27 integrates to ∞ |",
+        f"| step dt | {scn['dt']:g} s, fixed-step RK4 | not given |",
+        f"| switching w(s) | {scn['switching']} | eq. 22 |",
+        f"| reaching term | {scn['reaching']}: −B K_v⁻¹ K_s w(s) | eq. 22's sign is wrong "
+        "(finding above) |",
+        "| `e^μ` of eq. 14 | sig(e)^μ = sign(e)·\\|e\\|^μ, μ ≥ 1 | e^μ is undefined for e < 0 |",
+        "| K_s, γ, μ | one value for both joints | Table 1 gives one |",
+        f"| disturbance | d_k ~ {inp['noise_std']:g}·N(0,1) per joint, held over each step, "
+        f"seed {inp['seeds']['noise']} | eq. 29 |",
+        "| tuning bounds | "
+        + ", ".join(f"{k} ∈ [{v[0]:g}, {v[1]:g}]" for k, v in inp["optimizer"]["bounds"].items())
+        + " | they contain Table 1 |",  # fmt: skip
+        f"| settling band | {SETTLE_BAND} rad, {SETTLE_BAND_V} rad/s | for the tables |",
+        f"| noise suppressed | J with noise ≤ {NOISE_TOLERANCE:g} × J without | for claim 7 |",
+        "",
+        f"Inputs: armsmc {inp['armsmc_version']}, scenario digest `{inp['scenario_digest']}`, "
+        f"seeds GWO {inp['seeds']['gwo']}, EGWO {inp['seeds']['egwo']}, noise "
+        f"{inp['seeds']['noise']}. Every number here is in `results.json`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def check_inputs(out: Path, settings: Settings) -> list[str]:
+    """Which recorded inputs of ``out/results.json`` differ from ``settings`` (empty: fresh)."""
+    path = Path(out) / "results.json"
+    if not path.is_file():
+        return ["results.json is missing"]
+    try:
+        recorded = json.loads(path.read_text(encoding="utf-8"))["inputs"]
+    except (json.JSONDecodeError, KeyError):
+        return ["results.json is unreadable"]
+    now = _clean(settings.inputs())
+    return [k for k in now if recorded.get(k) != now[k]]
+
+
+def register_cli(sub) -> None:
+    from .cli import EXIT_CHECK_FAILED, EXIT_OK, emit_json
+
+    p = sub.add_parser(
+        "reproduce",
+        help="re-run the paper's whole experiment and write reports/paper/",
+        description="Derive, generate code, tune NSMC with GWO and EGWO, simulate and audit "
+        "every controller, and write reports/paper/ (README.md, results.json, figures).",
+    )
+    p.add_argument("--out", type=Path, default=Path("reports/paper"), help="output folder")
+    p.add_argument("--quick", action="store_true", help="short horizon, few iterations")
+    p.add_argument("--seed", type=int, help="seed of both tuning runs (default 1)")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 1 if the inputs recorded in --out differ from this version's",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print the claims as JSON")
+
+    def run(args) -> int:
+        settings = Settings.quick_settings() if args.quick else Settings()
+        if args.seed is not None:
+            if args.seed < 0:
+                raise ParameterError(f"--seed must be >= 0; got {args.seed}")
+            import dataclasses
+
+            settings = dataclasses.replace(settings, seed_gwo=args.seed, seed_egwo=args.seed)
+        if args.check:
+            stale = check_inputs(args.out, settings)
+            if args.json:
+                emit_json({"check": "stale" if stale else "fresh", "stale": stale})
+            elif stale:
+                import sys
+
+                print(
+                    f"stale: {', '.join(stale)} in {args.out}/results.json differ; run "
+                    "'armsmc reproduce' and commit reports/paper/",
+                    file=sys.stderr,
+                )
+            else:
+                print(f"fresh: {args.out}/results.json records this version's inputs")
+            return EXIT_CHECK_FAILED if stale else EXIT_OK
+        results = reproduce(args.out, settings, progress=not args.quiet and not args.json)
+        if args.json:
+            emit_json({"claims": results["claims"], "out": str(args.out)})
+        else:
+            for c in results["claims"]:
+                print(f"{c['verdict']:>7}  {c['claim']}")
+            print(f"report: {args.out / 'README.md'}")
+        return EXIT_OK
+
+    p.set_defaults(func=run)
+
+
+__all__ = ["reproduce", "check_claims", "Settings", "DEFAULT_BOUNDS"]

@@ -1,0 +1,152 @@
+"""``armsmc reproduce --quick`` end to end, the report's tables, and data-driven verdicts."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import re
+import struct
+
+import pytest
+
+from armsmc import reproduce as R
+from armsmc.cli import main
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    assert main(["reproduce", "--quick", "--quiet", "--out", str(out)]) == 0
+    return out, R.load_results(out / "results.json")
+
+
+def png_size(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+def test_every_file_is_produced(quick):
+    out, res = quick
+    names = {p.name for p in out.iterdir()}
+    assert {"README.md", "results.json"} <= names
+    expected = {"fig4_tracking.png", "fig5_error.png", "fig6_velocity.png",
+                "fig7_convergence.png", "fig8_noise.png", "fig_torque.png"}  # fmt: skip
+    assert expected <= names
+    assert set(res["figures"]) == expected
+    for f in expected:
+        w, h = png_size(out / f)
+        assert (w, h) == (R.FIG_SIZE[0] * R.FIG_DPI, R.FIG_SIZE[1] * R.FIG_DPI)
+        assert (out / f).stat().st_size > 10_000
+
+
+def _table(md: str, header_start: str) -> list[list[str]]:
+    lines = md.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith(header_start))
+    rows = []
+    for ln in lines[i + 2 :]:
+        if not ln.startswith("|"):
+            break
+        rows.append([c.strip() for c in ln.strip("|").split("|")])
+    return rows
+
+
+def _num(cell: str) -> float:
+    if cell == "∞":
+        return math.inf
+    if cell == "—":
+        return math.nan
+    return float(cell)
+
+
+def test_results_table_agrees_with_json(quick):
+    out, res = quick
+    md = (out / "README.md").read_text()
+    rows = _table(md, "| controller | J |")
+    by_label = {r[0]: r for r in rows}
+    for name, run in res["runs"].items():
+        row = by_label[run["label"]]
+        for cell, value in ((row[1], run["J"]), (row[2], run["ise"][0]), (row[3], run["ise"][1]),
+                            (row[6], run["peak_torque"][0])):  # fmt: skip
+            v = _num(cell)
+            if math.isinf(value):
+                assert math.isinf(v)
+            else:
+                assert v == pytest.approx(value, rel=1e-3), name
+        assert row[8] == run["audit"]["verdict"]
+
+
+def test_claims_table_agrees_with_json(quick):
+    out, res = quick
+    md = (out / "README.md").read_text()
+    rows = _table(md, "| # | claim |")
+    assert len(rows) == len(res["claims"]) == len(R.check_claims(res))
+    for row, claim in zip(rows, res["claims"], strict=True):
+        assert row[2] == f"**{claim['verdict']}**"
+    # The verdicts in the file are what check_claims computes from the numbers in it.
+    assert [c["verdict"] for c in R.check_claims(res)] == [c["verdict"] for c in res["claims"]]
+
+
+def _claim(res, needle):
+    return next(c for c in R.check_claims(res) if needle in c["claim"])
+
+
+def test_verdicts_flip_with_the_numbers(quick):
+    _, res = quick
+    r = copy.deepcopy(res)
+    # EGWO lower than GWO: make GWO's history better than EGWO's and back.
+    r["tuning"]["gwo"]["history"] = [x * 0.5 for x in r["tuning"]["egwo"]["history"]]
+    assert _claim(r, "lower objective")["verdict"] == "fails"
+    r["tuning"]["gwo"]["history"] = [x * 2.0 for x in r["tuning"]["egwo"]["history"]]
+    assert _claim(r, "lower objective")["verdict"] == "holds"
+    # Noise: a noisy J far above the clean one fails the suppression claim.
+    r["noise_runs"]["nsmc-egwo"]["J"] = 10 * r["runs"]["nsmc-egwo"]["J"]
+    r["noise_runs"]["nsmc-egwo-ours"]["J"] = 10 * r["runs"]["nsmc-egwo-ours"]["J"]
+    assert _claim(r, "suppresses")["verdict"] == "fails"
+    r["noise_runs"]["nsmc-egwo"]["J"] = r["runs"]["nsmc-egwo"]["J"]
+    r["noise_runs"]["nsmc-egwo-ours"]["J"] = r["runs"]["nsmc-egwo-ours"]["J"]
+    assert _claim(r, "suppresses")["verdict"] == "holds"
+    # Lyapunov: a passing audit of eq. 22 as printed would make the claim hold.
+    r["lyapunov"]["paper"] = "pass"
+    assert _claim(r, "Lyapunov")["verdict"] == "holds"
+    r["lyapunov"]["paper"] = "fail"
+    assert _claim(r, "Lyapunov")["verdict"] == "fails"
+    # Ranking: NSMC-GWO second best or not.
+    for n in ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo"):
+        r["runs"][n]["J"] = {"nsmc-egwo": 1.0, "nsmc-gwo": 2.0}.get(n, 3.0)
+    assert _claim(r, "second best")["verdict"] == "holds"
+    r["runs"]["pdsmc"]["J"] = 1.5
+    assert _claim(r, "second best")["verdict"] == "fails"
+
+
+def test_check_reports_fresh_and_stale(quick, tmp_path):
+    out, _ = quick
+    assert main(["reproduce", "--quick", "--check", "--out", str(out)]) == 0
+    assert main(["reproduce", "--check", "--out", str(out)]) == 1  # other settings
+    data = json.loads((out / "results.json").read_text())
+    data["inputs"]["armsmc_version"] = "0.0.0"
+    (tmp_path / "results.json").write_text(json.dumps(data))
+    assert main(["reproduce", "--quick", "--check", "--out", str(tmp_path)]) == 1
+
+
+def test_settling_metrics():
+    import numpy as np
+
+    t = np.linspace(0, 1, 11)
+    e = np.array([1, 0.5, 0.01, 0.2, 0.01, 0, 0, 0, 0, 0, 0.0])
+    assert R.settling_time(t, e, 0.05) == pytest.approx(0.4)
+    assert R.overshoot(t, e, 0.05) == pytest.approx(0.2)
+    assert R.settling_time(t, e + 1, 0.05) == math.inf
+    e2 = e.copy()
+    e2[-3:] = np.nan
+    assert R.settling_time(t, e2, 0.05) == math.inf
+    assert R.iterations_to_optimum([5, 4, 3, 3, 3]) == 3
+
+
+def test_readme_names_the_findings(quick):
+    out, res = quick
+    md = (out / "README.md").read_text()
+    assert "Appendix A, term Cqdot2, is wrong" in md
+    assert "Eq. 22's sign" in md
+    assert re.search(r"NSMC row of Table 1 is stiff", md)
