@@ -12,7 +12,10 @@ of ``N`` steps and a batch size, :func:`build_functions` makes these CasADi func
     ``t_div`` records ``t_k + dt``.
 ``armsmc_rollout(x0[4], p, arm, plant, cfg, sc, U[3xN]) -> (J, ise[2], diverged, t_div, xN[4])``
     ``fold`` of the step over N steps (MX; the step itself is SX, expanded); ``J =
-    sqrt(z1) + sqrt(z2)``, or ``inf`` if the rollout diverged — never NaN.
+    sqrt(z1) + sqrt(z2)``, or ``inf`` if the rollout diverged — never NaN for valid
+    inputs. A library of a ``nominal_plant`` spec (the closed loop with
+    ``B⁻¹ B`` cancelled, :func:`armsmc.laws.nominal_accel`) returns NaN everywhere when
+    called with ``plant != arm`` or a finite torque limit, for which it is not valid.
 ``armsmc_traj(...) -> X[8 x N]``
     The same with every intermediate state (``mapaccum``).
 ``armsmc_batch(x0, P[7 x n], ...) -> (J[1 x n], ise[2 x n], diverged[1 x n], t_div[1 x n])``
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -42,6 +46,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .errors import BuildError, ParameterError, check_choice
 from .io import atomic_write_text
@@ -142,6 +147,11 @@ def build_functions(key: BuildKey) -> dict[str, ca.Function]:
     U = ca.MX.sym("U", 3, N)
     X0 = ca.vertcat(x0, ca.MX.zeros(4, 1))
     XN = step.fold(N)(X0, p, arm, plant, cfg, sc, U)
+    if key.spec.nominal_plant:
+        # The specialised loop is only valid for plant == arm and no torque limit: any
+        # other input makes every output NaN (checked once per call, not per step).
+        ok = ca.sum1(ca.vertcat(plant != arm, cfg[1:3] != ca.inf)) == 0
+        XN = ca.if_else(ok, XN, math.nan)
     J = ca.if_else(XN[6] > 0, ca.inf, ca.sqrt(XN[4]) + ca.sqrt(XN[5]))
     ise = ca.if_else(XN[6] > 0, ca.DM([ca.inf, ca.inf]), XN[4:6])
     ins = [x0, p, arm, plant, cfg, sc, U]
@@ -151,6 +161,8 @@ def build_functions(key: BuildKey) -> dict[str, ca.Function]:
         ["J", "ise", "diverged", "t_div", "xN"],
     )  # fmt: skip
     Xall = step.mapaccum(N)(X0, p, arm, plant, cfg, sc, U)
+    if key.spec.nominal_plant:
+        Xall = ca.if_else(ok, Xall, math.nan)
     traj = ca.Function("armsmc_traj", ins, [Xall], names, ["X"])
 
     P = ca.MX.sym("P", N_P, key.batch)
@@ -321,6 +333,64 @@ class Library:
     def __getitem__(self, name: str) -> ca.Function:
         return self.functions[name]
 
+    def call(self, name: str, *args) -> list[np.ndarray]:
+        """Evaluate function ``name`` on NumPy inputs without converting them to ``DM``.
+
+        The inputs are handed to ``Function.buffer()`` as memory views (a 2-D input of
+        shape ``(rows, cols)`` is copied once into CasADi's column-major order), which
+        avoids the per-call conversion cost of ``DM`` (about 1.5 ms for a ``3 x 10000``
+        input). Same values as ``self[name](*args)``.
+
+        Parameters
+        ----------
+        name : str
+            One of the library's function names.
+        *args : array_like
+            One array per input, with the input's number of entries; 2-D arrays must have
+            the input's shape.
+
+        Returns
+        -------
+        list of ndarray
+            One array per output, shaped ``(rows, cols)`` like ``numpy.array(DM)``.
+        """
+        fn = self.functions[name]
+        if len(args) != fn.n_in():
+            raise ParameterError(f"{name} takes {fn.n_in()} inputs; got {len(args)}")
+        buf, trigger = fn.buffer()  # one buffer per call: safe from several threads
+        keep = []
+        for i, a in enumerate(args):
+            keep.append(_column_major(fn, i, a))
+            buf.set_arg(i, memoryview(keep[-1]))
+        outs = []
+        for i in range(fn.n_out()):
+            outs.append(np.empty(fn.nnz_out(i)))
+            buf.set_res(i, memoryview(outs[-1]))
+        trigger()
+        if buf.ret():
+            raise BuildError(f"evaluating {name} failed (return flag {buf.ret()})")
+        return [o.reshape(fn.size2_out(i), fn.size1_out(i)).T for i, o in enumerate(outs)]
+
+
+def _column_major(fn: ca.Function, i: int, a) -> np.ndarray:
+    """Input ``i`` of ``fn`` as a contiguous float array in CasADi's (column-major) order."""
+    a = np.asarray(a, dtype=float)
+    shape = (fn.size1_in(i), fn.size2_in(i))
+    if not fn.sparsity_in(i).is_dense():
+        raise ParameterError(f"input {fn.name_in(i)} of {fn.name()} is not dense")
+    if a.ndim == 2 and min(shape) > 1:
+        if a.shape != shape:
+            raise ParameterError(
+                f"input {fn.name_in(i)} of {fn.name()} must have shape {shape}; got {a.shape}"
+            )
+        return np.ascontiguousarray(a.T).ravel()
+    if a.size != shape[0] * shape[1]:
+        raise ParameterError(
+            f"input {fn.name_in(i)} of {fn.name()} needs {shape[0] * shape[1]} entries; "
+            f"got {a.size}"
+        )
+    return np.ascontiguousarray(a).ravel()
+
 
 _LIBS: dict[tuple, Library] = {}
 _WARNED = False
@@ -372,14 +442,19 @@ _FUNCTION_NAMES = ("armsmc_step", "armsmc_rollout", "armsmc_traj", "armsmc_batch
 
 
 def paper_keys() -> list[BuildKey]:
-    """The libraries committed under ``generated/``: the paper scenario's three laws."""
+    """The libraries committed under ``generated/``: the paper scenario's three laws, each
+    in its general form (any plant, torque limits) and, where it exists, in the specialised
+    form the paper scenario's rollouts run (plant = nominal model, no limit; see
+    :meth:`LawSpec.for_rollout`)."""
     from .params import PAPER
 
     n = PAPER.n_steps
-    return [
-        BuildKey(LawSpec.for_scenario(PAPER, c), n, batch=20, threads=2)
-        for c in ("nsmc", "pd", "ctlqr")
-    ]
+    keys = []
+    for c in ("nsmc", "pd", "ctlqr"):
+        general = LawSpec.for_scenario(PAPER, c)
+        fast = LawSpec.for_rollout(PAPER, c)
+        keys += [BuildKey(s, n, batch=20, threads=2) for s in dict.fromkeys([general, fast])]
+    return keys
 
 
 def render_generated() -> dict[str, str]:

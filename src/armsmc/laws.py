@@ -20,13 +20,13 @@ none). Structural choices (law, reaching, switching, reference) are compile-time
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import casadi as ca
 
 from . import model
-from .errors import check_choice
+from .errors import ParameterError, check_choice
 from .expr import reference_functions
 from .params import CONTROLLERS, REACHING, SLIDING, SWITCHING, Scenario
 from .symcas import matrix_to_casadi
@@ -34,6 +34,8 @@ from .symcas import matrix_to_casadi
 #: Which compiled law each controller uses.
 LAW_OF = {"pd": "pd", "smc": "sliding", "pdsmc": "sliding", "nsmc": "sliding", "ctlqr": "ct"}
 LAWS = ("sliding", "pd", "ct")
+#: Laws whose closed loop simplifies when the plant is the nominal model (``B⁻¹ B = I``).
+NOMINAL_LAWS = ("sliding", "ct")
 
 N_P, N_ARM, N_CFG = 7, 5, 3
 
@@ -56,11 +58,19 @@ class LawSpec:
     reaching: str = "decoupled"
     switching: str = "sign"
     reference: tuple[str, str] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
+    nominal_plant: bool = False
 
     def __post_init__(self) -> None:
         check_choice("law", self.law, LAWS)
         check_choice("reaching", self.reaching, REACHING)
         check_choice("switching", self.switching, SWITCHING)
+        if not isinstance(self.nominal_plant, bool):
+            raise ParameterError(f"nominal_plant must be True or False; got {self.nominal_plant!r}")
+        if self.nominal_plant and self.law not in NOMINAL_LAWS:
+            raise ParameterError(
+                f"nominal_plant=True is only defined for the laws {', '.join(NOMINAL_LAWS)} "
+                f"(where B⁻¹B cancels); got law {self.law!r}"
+            )
 
     @classmethod
     def for_scenario(cls, scn: Scenario, controller: str | None = None) -> LawSpec:
@@ -71,11 +81,32 @@ class LawSpec:
         # reaching/switching do not enter PD or CT: normalise so they share one library.
         return cls(LAW_OF[c], "decoupled", "sign", tuple(scn.reference))
 
+    @classmethod
+    def for_rollout(cls, scn: Scenario, controller: str | None = None) -> LawSpec:
+        """The structure the fast rollouts use for ``controller`` in ``scn``.
+
+        This is :meth:`for_scenario` with ``nominal_plant=True`` exactly when the
+        specialisation is valid: the plant equals the nominal model (same five parameters)
+        and there is no torque limit, and the law cancels ``B⁻¹ B`` (sliding family, computed
+        torque). Otherwise it is :meth:`for_scenario` unchanged.
+        """
+        spec = cls.for_scenario(scn, controller)
+        if spec.law in NOMINAL_LAWS and nominal_applies(scn):
+            return replace(spec, nominal_plant=True)
+        return spec
+
     @property
     def tag(self) -> str:
+        nom = "_nominal" if self.nominal_plant else ""
         if self.law == "sliding":
-            return f"sliding_{self.reaching}_{self.switching}"
-        return self.law
+            return f"sliding_{self.reaching}_{self.switching}{nom}"
+        return f"{self.law}{nom}"
+
+
+def nominal_applies(scn: Scenario) -> bool:
+    """Whether ``scn`` simulates the nominal model without a torque limit (the condition of
+    the ``nominal_plant`` specialisation)."""
+    return scn.torque_limit is None and scn.plant_params.as_vector() == scn.arm.as_vector()
 
 
 @dataclass(frozen=True)
@@ -128,16 +159,26 @@ def sig(e: ca.SX, mu: ca.SX) -> ca.SX:
     return ca.sign(e) * ca.fabs(e) ** mu
 
 
+def _abs_pow_m1(e: ca.SX, mu: ca.SX) -> ca.SX:
+    """``|e|^(μ−1)``, the one ``pow`` per joint that ``s`` and ``φ'`` share."""
+    return ca.fabs(e) ** (mu - 1)
+
+
 def surface(e: ca.SX, de: ca.SX, p: ca.SX) -> ca.SX:
-    """``s = K_e e + K_v ė + γ sig(e)^μ`` (per joint)."""
+    """``s = K_e e + K_v ė + γ sig(e)^μ`` (per joint).
+
+    ``sig(e)^μ`` is formed as ``e |e|^(μ−1)`` (``sign(e)|e| = e`` exactly) so that it
+    shares its ``pow`` with :func:`dphi_de`: one ``pow`` per joint and stage instead of
+    two, equal to ``sign(e)|e|^μ`` up to rounding.
+    """
     Ke, Kv, _, gamma, mu = unpack_gains(p)
-    return Ke * e + Kv * de + gamma * sig(e, mu)
+    return Ke * e + Kv * de + gamma * (e * _abs_pow_m1(e, mu))
 
 
 def dphi_de(e: ca.SX, p: ca.SX) -> ca.SX:
     """``φ'(e) = γ μ |e|^(μ−1)`` elementwise (``|0|^0 = 1``, as C's ``pow`` gives)."""
     _, _, _, gamma, mu = unpack_gains(p)
-    return gamma * mu * ca.fabs(e) ** (mu - 1)
+    return gamma * mu * _abs_pow_m1(e, mu)
 
 
 def switch(s: ca.SX, kind: str, phi: ca.SX) -> ca.SX:
@@ -232,6 +273,40 @@ def plant_accel(x: ca.SX, tau: ca.SX, plant: ca.SX, d: ca.SX) -> ca.SX:
     return solve2(pl.B, tau - pl.Cq - pl.G) + d
 
 
+def nominal_accel(
+    spec: LawSpec, x: ca.SX, ref: Reference, p: ca.SX, arm: ca.SX, cfg: ca.SX, d: ca.SX
+) -> ca.SX:
+    """``q̈`` of the closed loop with ``τ = τ_eq + τ_s`` substituted into the nominal plant.
+
+    Valid only when the plant *is* the nominal model and ``τ`` is not limited
+    (``spec.nominal_plant``): then ``B⁻¹ (τ − C q̇ − G)`` cancels to
+
+    - sliding, ``decoupled``: ``q̈ = q̈_d − K_v⁻¹ (K_e ė + φ'(e) ė + K_s w(s)) + d``;
+    - sliding, ``torque``/``paper``: ``q̈ = q̈_d − K_v⁻¹ (K_e ė + φ'(e) ė) + B⁻¹ τ_s + d``;
+    - computed torque: ``q̈ = q̈_d − k_p e − k_d ė + d``.
+
+    Mathematically equal to :func:`plant_accel` of :func:`control` there, with no ``C``,
+    ``G`` and (decoupled, CT) no ``B`` left to evaluate; the two differ by rounding only.
+    """
+    if not spec.nominal_plant:
+        raise ParameterError("nominal_accel needs a LawSpec with nominal_plant=True")
+    e = x[0:2] - ref.qd
+    de = x[2:4] - ref.dqd
+    Ke, Kv, Ks, _, _ = unpack_gains(p)
+    if spec.law == "ct":
+        return ref.ddqd - Ke * e - Kv * de + d
+    s = surface(e, de, p)
+    if spec.reaching == "decoupled":
+        w = switch(s, spec.switching, cfg[0])
+        return ref.ddqd - (Ke * de + dphi_de(e, p) * de + Ks * w) / Kv + d
+    if spec.reaching == "torque":
+        tau_s = -Ks * switch(s, spec.switching, cfg[0])
+    else:  # "paper"
+        tau_s = Ks * ca.sign(s)
+    B = arm_sx(x, arm).B
+    return ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv + solve2(B, tau_s) + d
+
+
 @dataclass(frozen=True)
 class ClosedLoop:
     """Symbols and expressions of one closed loop, shared by codegen and the audit."""
@@ -264,7 +339,10 @@ def closed_loop(spec: LawSpec) -> ClosedLoop:
     d = ca.SX.sym("d", 2)
     tau_raw, s = control(spec, x, ref, p, arm, cfg)
     tau = limit(tau_raw, cfg)
-    ddq = plant_accel(x, tau, plant, d)
+    if spec.nominal_plant:
+        ddq = nominal_accel(spec, x, ref, p, arm, cfg, d)
+    else:
+        ddq = plant_accel(x, tau, plant, d)
     xdot = ca.vertcat(x[2:4], ddq)
     return ClosedLoop(
         spec=spec,

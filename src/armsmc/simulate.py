@@ -46,10 +46,20 @@ def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
 
 def library(
     scn: Scenario, controller: str | None = None, *, backend: str = "auto", batch: int = 20,
-    threads: int = 0,
+    threads: int = 0, specialise: bool = True,
 ) -> Library:  # fmt: skip
-    """The loaded library for ``controller`` (default the scenario's) under ``scn``."""
-    spec = LawSpec.for_scenario(scn, controller)
+    """The loaded library for ``controller`` (default the scenario's) under ``scn``.
+
+    With ``specialise`` (the default) the library is the one of
+    :meth:`LawSpec.for_rollout`: when ``scn`` simulates the nominal model without a torque
+    limit, the closed loop with ``B⁻¹ B`` cancelled (see :func:`armsmc.laws.nominal_accel`);
+    its compiled functions must then be called with ``plant == arm`` and infinite limits
+    (they return NaN otherwise). ``specialise=False`` gives the general closed loop.
+    """
+    if specialise:
+        spec = LawSpec.for_rollout(scn, controller)
+    else:
+        spec = LawSpec.for_scenario(scn, controller)
     return load(BuildKey(spec, scn.n_steps, batch=batch, threads=threads), backend)
 
 
@@ -80,16 +90,21 @@ def rollout(
     *,
     backend: str = "auto",
     disturbance: np.ndarray | None = None,
+    specialise: bool = True,
 ) -> RolloutResult:
-    """Run one rollout of ``gains`` under ``scn`` through the compiled library."""
-    lib = library(scn, gains.controller, backend=backend)
-    J, ise, div, tdiv, _ = lib["armsmc_rollout"](*_inputs(scn, gains, disturbance))
-    diverged = bool(float(div) > 0)
+    """Run one rollout of ``gains`` under ``scn`` through the compiled library.
+
+    ``specialise=False`` forces the general closed loop (see :func:`library`); both give
+    the same ``J`` up to rounding.
+    """
+    lib = library(scn, gains.controller, backend=backend, specialise=specialise)
+    J, ise, div, tdiv, _ = lib.call("armsmc_rollout", *_inputs(scn, gains, disturbance))
+    diverged = bool(div.item() > 0)
     return RolloutResult(
-        J=float(J),
-        ise=np.array(ise, float).ravel(),
+        J=J.item(),
+        ise=ise.ravel(),
         diverged=diverged,
-        t_diverged=float(tdiv) if diverged else math.nan,
+        t_diverged=tdiv.item() if diverged else math.nan,
     )
 
 
@@ -101,6 +116,7 @@ def rollout_batch(
     backend: str = "auto",
     threads: int = 0,
     disturbance: np.ndarray | None = None,
+    specialise: bool = True,
 ) -> np.ndarray:
     """Objective ``J`` of every row of ``X`` (gain vectors, shape ``(n, 7)``), in one call.
 
@@ -112,13 +128,13 @@ def rollout_batch(
     if X.ndim != 2 or X.shape[1] != 7:
         raise ParameterError(f"X must have shape (n, 7); got {X.shape}")
     n = X.shape[0]
-    lib = library(scn, controller, backend=backend, batch=n, threads=threads)
+    lib = library(scn, controller, backend=backend, batch=n, threads=threads,
+                  specialise=specialise)  # fmt: skip
     base = Gains.from_vector(controller, X[0]) if _valid_row(controller, X[0]) else None
     x0, _, arm, plant, cfg, sc, U = _inputs(scn, base or scn.gains, disturbance)
     valid = np.array([_valid_row(controller, r) for r in X])
     P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
-    J, _, _, _ = lib["armsmc_batch"](x0, P, arm, plant, cfg, sc, U)
-    J = np.array(J, float).ravel()
+    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U)[0].ravel()
     J[~valid] = np.inf
     J[~np.isfinite(J)] = np.inf
     return J
@@ -231,6 +247,7 @@ def simulate(
     *,
     backend: str = "auto",
     disturbance: np.ndarray | None = None,
+    specialise: bool = True,
 ) -> SimResult:
     """Simulate ``gains`` (default the scenario's) under ``scn`` and record everything.
 
@@ -242,9 +259,9 @@ def simulate(
     ((501, 2), False)
     """
     gains = gains or scn.gains
-    lib = library(scn, gains.controller, backend=backend)
+    lib = library(scn, gains.controller, backend=backend, specialise=specialise)
     ins = _inputs(scn, gains, disturbance)
-    X = np.array(lib["armsmc_traj"](*ins), float)  # (8, n)
+    X = lib.call("armsmc_traj", *ins)[0]  # (8, n)
     n = scn.n_steps
     t = np.arange(n + 1) * scn.dt
     x0 = ins[0]
@@ -259,9 +276,9 @@ def simulate(
     R = fref.map(n + 1)(t[None, :])
     qd = np.array(R[0], float).T
     dqd = np.array(R[1], float).T
-    tau, s = lib["armsmc_signals"](states[:, 0:4].T, t[None, :], *ins[1:3], ins[4])
-    tau = np.array(tau, float).T
-    s = np.array(s, float).T
+    tau, s = lib.call("armsmc_signals", states[:, 0:4].T, t[None, :], *ins[1:3], ins[4])
+    tau = tau.T
+    s = s.T
     if gains.controller not in SLIDING:
         s = np.full_like(s, np.nan)
     J = math.inf if flag else float(np.sqrt(z[0]) + np.sqrt(z[1]))
