@@ -1,0 +1,377 @@
+"""Executors: where the rollouts of one population run (serial, threads, processes).
+
+An executor evaluates the objective ``J`` (eq. 27) of every row of a population of gain
+vectors through the compiled rollout. All executors give bit-identical values for the same
+rows: each row is one independent rollout of the same compiled step, whatever the batch it
+runs in, so the optimizer's result does not depend on the executor (tested).
+
+``serial``
+    One call into the compiled batch map, one thread (:class:`SerialExecutor`).
+``threads``
+    One call into the compiled batch map with ``workers`` threads inside C
+    (:class:`ThreadExecutor`; default all cores).
+``processes``
+    A :class:`concurrent.futures.ProcessPoolExecutor` (``forkserver`` or ``spawn``, never
+    ``fork``); each worker loads the library from the content-hash cache and evaluates a
+    contiguous slice of the population (:class:`ProcessExecutor`).
+
+The interface is small so that other back-ends (a Dask cluster, say) slot in: subclass
+:class:`Executor`, implement :meth:`Executor.map_population` (``scn, controller, X -> J``)
+and, if it holds resources, :meth:`Executor.close`; add the class to :data:`EXECUTORS`.
+:func:`evaluate_rows` is a plain module-level function that any remote worker can run, and
+:func:`split_rows` cuts a population into contiguous slices.
+
+Examples
+--------
+>>> import numpy as np
+>>> from armsmc.params import PAPER, preset
+>>> X = np.array([preset("nsmc-egwo").as_vector()] * 2)
+>>> with make_executor("serial") as ex:
+...     J = ex.map_population(PAPER.replace(horizon=0.2), "nsmc", X)
+>>> J.shape, bool(J[0] == J[1])
+((2,), True)
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import operator
+import os
+import signal
+import threading
+from abc import ABC, abstractmethod
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .errors import ParameterError, check_choice
+from .params import Scenario
+
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "ThreadExecutor",
+    "evaluate_rows",
+    "make_executor",
+    "split_rows",
+]
+
+
+def cpu_count() -> int:
+    """Cores this process may run on (the affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _check_workers(name: str, workers: object) -> int | None:
+    if workers is None:
+        return None
+    if isinstance(workers, bool):
+        raise ParameterError(f"workers must be an integer >= 1; got {workers!r}")
+    try:
+        n = operator.index(workers)  # type: ignore[arg-type]
+    except TypeError:
+        raise ParameterError(f"workers must be an integer >= 1; got {workers!r}") from None
+    if n < 1:
+        raise ParameterError(f"workers must be an integer >= 1; got {n}")
+    return n
+
+
+def _check_population(X: object) -> np.ndarray:
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] != 7:
+        raise ParameterError(f"X must have shape (n, 7) with n >= 1; got {X.shape}")
+    return X
+
+
+def evaluate_rows(
+    scn: Scenario, controller: str, X: np.ndarray, backend: str = "auto", threads: int = 1
+) -> np.ndarray:
+    """Objective ``J`` of every row of ``X`` in one call into the compiled batch map.
+
+    A thin, picklable wrapper of :func:`armsmc.simulate.rollout_batch` for workers in
+    other processes (or on other machines): it loads the library for ``(scn, controller,
+    len(X), threads)`` from the content-hash cache, compiling it once if needed.
+
+    Parameters
+    ----------
+    scn : Scenario
+    controller : str
+        Controller of the compiled law (``"nsmc"`` when tuning).
+    X : ndarray, shape (n, 7)
+        Gain vectors ``[kp1, kd1, kp2, kd2, Ks, gamma, mu]``.
+    backend : {"auto", "c", "vm"}
+    threads : int
+        Threads inside the compiled map (1: serial; 0: all cores).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``J`` per row, ``inf`` for diverged or invalid rows.
+    """
+    from .simulate import rollout_batch
+
+    return rollout_batch(scn, controller, X, backend=backend, threads=threads)
+
+
+def split_rows(n: int, parts: int) -> list[slice]:
+    """``min(parts, n)`` contiguous slices covering ``range(n)``, sizes differing by <= 1.
+
+    Examples
+    --------
+    >>> split_rows(5, 2)
+    [slice(0, 3, None), slice(3, 5, None)]
+    """
+    parts = max(1, min(parts, n))
+    q, r = divmod(n, parts)
+    out, start = [], 0
+    for i in range(parts):
+        stop = start + q + (1 if i < r else 0)
+        out.append(slice(start, stop))
+        start = stop
+    return out
+
+
+class Executor(ABC):
+    """Evaluates populations of gain vectors; the base class of every executor.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Degree of parallelism (its meaning depends on the executor); None for its default.
+    backend : {"auto", "c", "vm"}, default "auto"
+        Compiled C or the CasADi virtual machine (see :func:`armsmc.codegen.load`).
+
+    Notes
+    -----
+    Executors are context managers; :meth:`close` releases what they hold (a process pool,
+    a cluster connection) and is safe to call twice.
+    """
+
+    #: The name under which the executor is registered in :data:`EXECUTORS`.
+    name: ClassVar[str] = ""
+
+    def __init__(self, workers: int | None = None, *, backend: str = "auto") -> None:
+        from .codegen import BACKENDS
+
+        self._workers = _check_workers(self.name, workers)
+        self.backend = check_choice("backend", backend, BACKENDS)
+
+    @property
+    def workers(self) -> int:
+        """Degree of parallelism actually used."""
+        return self._workers or cpu_count()
+
+    @abstractmethod
+    def map_population(self, scn: Scenario, controller: str, X: np.ndarray) -> np.ndarray:
+        """``J`` of every row of ``X`` (shape ``(n, 7)``) under ``scn``; shape ``(n,)``.
+
+        Diverged or invalid rows give ``inf``; the values do not depend on the executor.
+        """
+
+    def close(self) -> None:  # noqa: B027 - optional hook, not abstract
+        """Release resources (nothing for in-process executors)."""
+
+    def describe(self) -> dict[str, Any]:
+        """``{"executor": name, "workers": n, "backend": backend}`` for result files."""
+        return {"executor": self.name, "workers": self.workers, "backend": self.backend}
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(workers={self.workers}, backend={self.backend!r})"
+
+
+class SerialExecutor(Executor):
+    """The whole population in one call into the compiled map, on one thread."""
+
+    name = "serial"
+
+    def __init__(self, workers: int | None = None, *, backend: str = "auto") -> None:
+        super().__init__(workers, backend=backend)
+        if self._workers not in (None, 1):
+            raise ParameterError(
+                f"workers must be 1 (or not given) with the serial executor; got "
+                f"{self._workers} (use executor 'threads' or 'processes')"
+            )
+
+    @property
+    def workers(self) -> int:
+        return 1
+
+    def map_population(self, scn: Scenario, controller: str, X: np.ndarray) -> np.ndarray:
+        return evaluate_rows(scn, controller, _check_population(X), self.backend, threads=1)
+
+
+class ThreadExecutor(Executor):
+    """The whole population in one call into the compiled map, ``workers`` threads in C.
+
+    ``workers`` defaults to the cores available; the compiled map uses at most one thread
+    per row.
+    """
+
+    name = "threads"
+
+    def map_population(self, scn: Scenario, controller: str, X: np.ndarray) -> np.ndarray:
+        X = _check_population(X)
+        return evaluate_rows(scn, controller, X, self.backend, threads=self.workers)
+
+
+def _watch_main(main: int, pidfd: int | None) -> None:  # pragma: no cover - in workers
+    """Exit this worker as soon as the main process is gone (e.g. killed with -9).
+
+    Under ``forkserver`` a worker's parent is the fork server, which itself stays alive
+    while any worker does, so the main process is watched directly: through a pidfd where
+    Linux has one (readable once the process has terminated), else by polling.
+    """
+    if pidfd is not None:
+        import select
+
+        poller = select.poll()
+        poller.register(pidfd, select.POLLIN)
+        poller.poll()
+        os._exit(1)
+    import time
+
+    parent = os.getppid()
+    while True:
+        time.sleep(0.5)
+        try:
+            os.kill(main, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:
+            pass
+        if os.getppid() != parent and parent == main:
+            os._exit(1)
+
+
+def _worker_init(main: int) -> None:  # pragma: no cover - runs in the workers
+    # Ctrl-C in a terminal reaches the whole process group: only the main process reacts
+    # (it saves nothing new and shuts the pool down); the workers finish their slice.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A pool whose main process was killed must not outlive it.
+    try:
+        pidfd = os.pidfd_open(main)
+    except (AttributeError, OSError):
+        pidfd = None
+    threading.Thread(target=_watch_main, args=(main, pidfd), daemon=True).start()
+
+
+#: Start methods a :class:`ProcessExecutor` accepts (``fork`` is unsafe once CasADi or the
+#: compiled map has started threads in the parent).
+START_METHODS = ("forkserver", "spawn")
+
+
+class ProcessExecutor(Executor):
+    """A pool of worker processes, each evaluating a contiguous slice of the population.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Number of processes (default: the cores available). A population of ``n`` rows is
+        cut into ``min(workers, n)`` slices by :func:`split_rows`.
+    backend : {"auto", "c", "vm"}
+    start_method : {"forkserver", "spawn"}, optional
+        Default ``forkserver`` where the platform has it, else ``spawn``.
+
+    Notes
+    -----
+    The pool starts at the first :meth:`map_population`. Each worker pays, once, the cost
+    of importing armsmc and building the CasADi functions (the compiled library itself comes
+    from the content-hash cache; the first worker to need a slice size compiles it).
+    Workers ignore SIGINT (the main process handles Ctrl-C) and exit when the main process
+    disappears.
+    """
+
+    name = "processes"
+
+    def __init__(
+        self,
+        workers: int | None = None,
+        *,
+        backend: str = "auto",
+        start_method: str | None = None,
+    ) -> None:
+        super().__init__(workers, backend=backend)
+        available = multiprocessing.get_all_start_methods()
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in available else "spawn"
+        check_choice("start_method", start_method, [m for m in START_METHODS if m in available])
+        self.start_method = start_method
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            ctx = multiprocessing.get_context(self.start_method)
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=ctx,
+                initializer=_worker_init,
+                initargs=(os.getpid(),),
+            )
+        return self._pool
+
+    def map_population(self, scn: Scenario, controller: str, X: np.ndarray) -> np.ndarray:
+        X = _check_population(X)
+        pool = self._get_pool()
+        futures = [
+            pool.submit(evaluate_rows, scn, controller, X[sl], self.backend, 1)
+            for sl in split_rows(X.shape[0], self.workers)
+        ]
+        try:
+            return np.concatenate([np.asarray(f.result(), dtype=float) for f in futures])
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "start_method": self.start_method}
+
+
+#: Executors by name; :func:`make_executor` and ``armsmc tune --executor`` look names up
+#: here (add an entry to register another executor, e.g. one that runs on Dask).
+EXECUTORS: dict[str, type[Executor]] = {
+    "serial": SerialExecutor,
+    "threads": ThreadExecutor,
+    "processes": ProcessExecutor,
+}
+
+
+def make_executor(
+    name: str = "threads", workers: int | None = None, *, backend: str = "auto", **options: Any
+) -> Executor:
+    """The executor registered as ``name`` in :data:`EXECUTORS`.
+
+    Parameters
+    ----------
+    name : str
+        ``"serial"``, ``"threads"`` (default) or ``"processes"``, or any registered name.
+    workers : int, optional
+        Threads or processes (default: all cores; must be 1 or None for ``"serial"``).
+    backend : {"auto", "c", "vm"}
+    **options
+        Passed to the executor class (e.g. ``start_method`` for ``"processes"``).
+
+    Raises
+    ------
+    armsmc.errors.ParameterError
+        For an unknown name, ``workers < 1`` or an unknown backend.
+    """
+    check_choice("executor", name, EXECUTORS)
+    return EXECUTORS[name](workers, backend=backend, **options)

@@ -1,0 +1,853 @@
+"""Tuning the NSMC gains with GWO / EGWO over the compiled rollout (``armsmc tune``).
+
+The objective is ``J`` of eq. 27 (``sqrt(∫e1²) + sqrt(∫e2²)`` over the horizon) of the NSMC
+closed loop, for the tuning vector ``X = [kp1, kd1, kp2, kd2, Ks, gamma, mu]``; a diverged
+rollout has ``J = inf`` and ranks last. A whole population is evaluated per call into the
+compiled library, by an executor of :mod:`armsmc.executors` (serial, threads or processes:
+the same seed gives the same result on every one).
+
+Files
+-----
+``result.json`` (``--out``, default ``tune-result.json`` in the current folder)
+    One JSON object, the schema of :meth:`TuneResult.to_dict`: ``controller`` ("nsmc") and
+    ``gains`` by name (what ``armsmc simulate --gains-file`` reads), ``J``, ``initial_J``,
+    ``history`` (best ``J`` after each iteration), ``nfev``, ``nit``, ``seed``,
+    ``optimizer`` (method, wolves, iterations, emphasis, bounds), ``executor``,
+    ``scenario_digest`` and ``scenario``, ``armsmc_version``, ``wall_time`` [s] and
+    ``evaluations_per_second``. Non-finite numbers are written as ``null``.
+``<out stem>.png``
+    The convergence plot, beside the result.
+checkpoint (``--checkpoint``, default ``<out stem>.checkpoint.json``)
+    Written atomically after the initial population and after every iteration: the solver
+    state (:meth:`armsmc.optimize.GreyWolfSolver.get_state`: positions, leaders, iteration,
+    RNG state), the tuning settings and the scenario. ``--resume`` continues from it and
+    ends with exactly the result of an uninterrupted run (Ctrl-C or ``kill -9`` at any
+    moment). The default checkpoint is deleted when the run completes; one named with
+    ``--checkpoint`` is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import secrets
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .errors import ArmsmcError, ParameterError, check_choice
+from .executors import EXECUTORS, Executor, make_executor
+from .io import atomic_write_json
+from .optimize import METHODS, GreyWolfSolver
+from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
+
+__all__ = [
+    "ArmObjective",
+    "TuneError",
+    "TuneResult",
+    "TuneSettings",
+    "default_checkpoint",
+    "parse_bounds",
+    "read_checkpoint",
+    "register_cli",
+    "tune",
+    "write_result",
+]
+
+#: The controller whose gains are tuned.
+TUNED_CONTROLLER = "nsmc"
+RESULT_FORMAT = "armsmc.tune.result/1"
+CHECKPOINT_FORMAT = "armsmc.tune.checkpoint/1"
+DEFAULT_OUT = Path("tune-result.json")
+
+
+class TuneError(ArmsmcError, ValueError):
+    """A tuning run cannot start or resume as asked (bad checkpoint, other settings)."""
+
+
+# --------------------------------------------------------------------------- settings
+
+
+def parse_bounds(text: str) -> dict[str, tuple[float, float]]:
+    """Bounds from ``"kp1=1:500,mu=1:3"`` (names of :data:`~armsmc.params.GAIN_NAMES`).
+
+    Only the syntax is checked here; :func:`tuning_bounds` checks names and values.
+
+    Examples
+    --------
+    >>> parse_bounds("kp1=1:500, mu=1:2.5")
+    {'kp1': (1.0, 500.0), 'mu': (1.0, 2.5)}
+    """
+    out: dict[str, tuple[float, float]] = {}
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, sep, rng = item.partition("=")
+        name = name.strip()
+        lo, sep2, hi = rng.partition(":")
+        if not sep or not sep2 or not name:
+            raise ParameterError(f"--bounds: expected name=lo:hi (e.g. kp1=1:500); got {item!r}")
+        try:
+            pair = (float(lo), float(hi))
+        except ValueError:
+            raise ParameterError(
+                f"--bounds: {name} needs two numbers lo:hi; got {rng.strip()!r}"
+            ) from None
+        if name in out:
+            raise ParameterError(f"--bounds: {name} is given twice")
+        out[name] = pair
+    if not out:
+        raise ParameterError(f"--bounds: expected name=lo:hi pairs; got {text!r}")
+    return out
+
+
+def tuning_bounds(
+    scn: Scenario, overrides: Mapping[str, tuple[float, float]] | None = None
+) -> dict[str, tuple[float, float]]:
+    """The scenario's bounds with ``overrides`` applied, validated (lo < hi, mu >= 1, ...)."""
+    b = scn.bounds_dict
+    b.update(overrides or {})
+    return validate_bounds(b)
+
+
+@dataclass(frozen=True)
+class TuneSettings:
+    """Settings of one tuning run (validated on construction).
+
+    Attributes
+    ----------
+    method : {"egwo", "gwo"}
+        The paper's extended GWO (default) or Mirjalili's GWO.
+    wolves : int
+        Population size, >= 3 (paper: 20).
+    iterations : int
+        Iterations, >= 1 (paper: 100); a run costs ``wolves * (iterations + 1)`` rollouts.
+    seed : int or None
+        Seed of the optimizer's generator; None draws a fresh one (recorded in the result).
+    emphasis : (float, float, float) or None
+        EGWO's ``(alpha_F, beta_F, delta_F)``; None for the method's default.
+    bounds : dict or None
+        Name → ``(lo, hi)`` for some of :data:`~armsmc.params.GAIN_NAMES`, over the
+        scenario's bounds; None for the scenario's.
+    """
+
+    method: str = "egwo"
+    wolves: int = 20
+    iterations: int = 100
+    seed: int | None = None
+    emphasis: tuple[float, float, float] | None = None
+    bounds: Mapping[str, tuple[float, float]] | None = None
+
+    def __post_init__(self) -> None:
+        check_choice("method", self.method, METHODS)
+        for name, minimum in (("wolves", 3), ("iterations", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+                raise ParameterError(f"{name} must be an integer >= {minimum}; got {v!r}")
+            object.__setattr__(self, name, int(v))
+        s = self.seed
+        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
+            raise ParameterError(f"seed must be an integer >= 0 or None; got {s!r}")
+        if s is not None:
+            object.__setattr__(self, "seed", int(s))
+        if self.emphasis is not None:
+            try:
+                e = tuple(float(v) for v in self.emphasis)
+            except (TypeError, ValueError):
+                e = ()
+            if len(e) != 3 or not all(math.isfinite(v) for v in e):
+                raise ParameterError(
+                    f"emphasis must be three finite numbers alpha_F,beta_F,delta_F; got "
+                    f"{self.emphasis!r}"
+                )
+            if self.method == "gwo" and e != METHODS["gwo"]:
+                raise ParameterError(
+                    f"emphasis must be 1,1,1 (or not given) with method gwo; got {self.emphasis!r}"
+                )
+            object.__setattr__(self, "emphasis", e)
+        if self.bounds is not None:
+            b = {str(k): (float(v[0]), float(v[1])) for k, v in dict(self.bounds).items()}
+            validate_bounds(b)  # names and values; the scenario supplies the rest
+            object.__setattr__(self, "bounds", b)
+
+    def resolve(self, scn: Scenario) -> TuneSettings:
+        """A copy with the seed drawn (if None), the default emphasis and all seven bounds."""
+        return replace(
+            self,
+            seed=secrets.randbelow(2**32) if self.seed is None else self.seed,
+            emphasis=self.emphasis or METHODS[self.method],
+            bounds=tuning_bounds(scn, self.bounds),
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict (``bounds`` as name → ``[lo, hi]``)."""
+        return {
+            "method": self.method,
+            "wolves": self.wolves,
+            "iterations": self.iterations,
+            "seed": self.seed,
+            "emphasis": None if self.emphasis is None else list(self.emphasis),
+            "bounds": None
+            if self.bounds is None
+            else {k: [float(v[0]), float(v[1])] for k, v in self.bounds.items()},
+        }
+
+    @property
+    def bounds_array(self) -> list[tuple[float, float]]:
+        """The bounds in the order of the tuning vector (after :meth:`resolve`)."""
+        if self.bounds is None or set(self.bounds) != set(GAIN_NAMES):
+            raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
+        return [tuple(self.bounds[n]) for n in GAIN_NAMES]  # type: ignore[misc]
+
+
+# --------------------------------------------------------------------------- objective
+
+
+class ArmObjective:
+    """Batch objective of the optimizer: ``J`` of eq. 27 for every row of a population.
+
+    Parameters
+    ----------
+    scn : Scenario
+        The experiment (horizon, step, reference, disturbance, ...).
+    executor : Executor
+        Where the rollouts run.
+    controller : str, default "nsmc"
+
+    Attributes
+    ----------
+    nfev : int
+        Rollouts done by this object.
+    seconds : float
+        Wall time spent in the executor.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from armsmc.executors import make_executor
+    >>> from armsmc.params import PAPER, preset
+    >>> fun = ArmObjective(PAPER.replace(horizon=0.2), make_executor("serial"))
+    >>> fun(np.array([preset("nsmc-egwo").as_vector()])).shape
+    (1,)
+    """
+
+    def __init__(self, scn: Scenario, executor: Executor, controller: str = TUNED_CONTROLLER):
+        self.scn = scn
+        self.executor = executor
+        self.controller = controller
+        self.nfev = 0
+        self.seconds = 0.0
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        J = self.executor.map_population(self.scn, self.controller, X)
+        self.seconds += time.perf_counter() - t0
+        self.nfev += len(J)
+        return J
+
+
+# --------------------------------------------------------------------------- result
+
+
+def _finite_or_none(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _none_to_inf(v: float | None) -> float:
+    return math.inf if v is None else float(v)
+
+
+@dataclass
+class TuneResult:
+    """Outcome of :func:`tune` (written by :func:`write_result`, schema in :meth:`to_dict`).
+
+    Attributes
+    ----------
+    gains : Gains
+        The best gains found (alpha), controller ``"nsmc"``.
+    J : float
+        Their objective (``inf`` if no rollout stayed finite).
+    history : ndarray (nit,)
+        Best ``J`` after each iteration; ``initial_J`` is the best of the initial population.
+    nfev, nit : int
+        Rollouts and iterations done (``nfev = wolves * (nit + 1)``).
+    success : bool
+        All iterations done and ``J`` finite.
+    message : str
+    settings : TuneSettings
+        Resolved settings (the seed actually used, the emphasis and all seven bounds).
+    scenario : Scenario
+    wall_time : float
+        Seconds of computation over all sessions of the run (an interrupted session counts
+        up to its last checkpoint).
+    sessions : int
+        1 for an uninterrupted run, plus one per resume.
+    executor : dict
+        :meth:`armsmc.executors.Executor.describe` of the last session.
+    evaluations_per_second : float
+        Rollouts per second of wall time in the last session.
+    """
+
+    gains: Gains
+    J: float
+    initial_J: float
+    history: np.ndarray
+    nfev: int
+    nit: int
+    success: bool
+    message: str
+    settings: TuneSettings
+    scenario: Scenario
+    wall_time: float
+    sessions: int = 1
+    executor: dict = field(default_factory=dict)
+    evaluations_per_second: float = math.nan
+
+    @property
+    def controller(self) -> str:
+        return self.gains.controller
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``result.json`` (non-finite numbers as ``None``)."""
+        s = self.settings
+        return {
+            "format": RESULT_FORMAT,
+            "controller": self.controller,
+            "gains": self.gains.as_dict(),
+            "J": _finite_or_none(self.J),
+            "initial_J": _finite_or_none(self.initial_J),
+            "history": [_finite_or_none(v) for v in self.history],
+            "nfev": self.nfev,
+            "nit": self.nit,
+            "success": self.success,
+            "message": self.message,
+            "seed": s.seed,
+            "optimizer": {
+                "method": s.method,
+                "wolves": s.wolves,
+                "iterations": s.iterations,
+                "emphasis": list(s.emphasis) if s.emphasis else None,
+                "bounds": s.as_dict()["bounds"],
+            },
+            "executor": dict(self.executor),
+            "scenario_digest": self.scenario.digest(),
+            "scenario": self.scenario.to_dict(),
+            "armsmc_version": __version__,
+            "wall_time": self.wall_time,
+            "sessions": self.sessions,
+            "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
+        }
+
+
+def plot_convergence(result: TuneResult, path: str | Path) -> Path:
+    """Best ``J`` against iteration (iteration 0: the initial population), as PNG."""
+    from matplotlib.figure import Figure
+
+    from .report import save_figure
+
+    y = np.array([result.initial_J, *result.history], dtype=float)
+    it = np.arange(y.size)
+    fig = Figure(figsize=(7, 4.2))
+    ax = fig.add_subplot()
+    ok = np.isfinite(y)
+    ax.step(it[ok], y[ok], where="post", lw=1.6, label=f"best J ({result.settings.method})")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("J = sqrt(∫e1²) + sqrt(∫e2²)")
+    ax.grid(True, alpha=0.3)
+    s, scn = result.settings, result.scenario
+    ax.set_title(
+        f"{s.method.upper()}, {s.wolves} wolves × {s.iterations} iterations, seed {s.seed}: "
+        f"J = {result.J:.6g}\nscenario '{scn.name}', T = {scn.horizon:g} s, dt = {scn.dt:g} s",
+        fontsize=9,
+    )
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def write_result(result: TuneResult, path: str | Path, plot: bool = True) -> list[Path]:
+    """Write ``result.json`` (atomically) and, with ``plot``, ``<stem>.png`` beside it."""
+    path = Path(path)
+    written = [atomic_write_json(path, result.to_dict())]
+    if plot:
+        written.append(plot_convergence(result, path.with_suffix(".png")))
+    return written
+
+
+def default_checkpoint(out: str | Path) -> Path:
+    """``<out stem>.checkpoint.json`` beside ``out``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.checkpoint.json")
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read and check a checkpoint written by :func:`tune`."""
+    import json
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise TuneError(f"no checkpoint at {path}") from None
+    except OSError as exc:
+        raise TuneError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise TuneError(f"checkpoint {path} is not JSON ({exc.msg})") from None
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        got = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise TuneError(
+            f"{path} is not a checkpoint of 'armsmc tune' (format {CHECKPOINT_FORMAT!r}); "
+            f"got {got!r}"
+        )
+    for key in ("settings", "scenario_digest", "scenario", "solver"):
+        if key not in data:
+            raise TuneError(f"checkpoint {path} has no {key!r} entry")
+    return data
+
+
+def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _differences(saved: Mapping[str, Any], given: Mapping[str, Any]) -> list[str]:
+    a, b = _flat(saved), _flat(given)
+    return [
+        f"{k} {a.get(k, '(none)')!r} (checkpoint) vs {b.get(k, '(none)')!r} (now)"
+        for k in sorted(set(a) | set(b))
+        if a.get(k) != b.get(k)
+    ]
+
+
+def _check_resume(path: Path, ckpt: Mapping[str, Any], settings: TuneSettings, scn: Scenario):
+    """The resolved settings of this run, refusing anything that contradicts ``ckpt``."""
+    saved = dict(ckpt["settings"])
+    if settings.seed is None:  # not given: the checkpoint's
+        seed = saved.get("seed")
+        settings = replace(settings, seed=seed if isinstance(seed, int) else None)
+    given = settings.resolve(scn).as_dict()
+    diffs = _differences(saved, given)
+    if scn.digest() != ckpt["scenario_digest"]:
+        skip = {"gains", "controller"}
+        a = {k: v for k, v in dict(ckpt["scenario"]).items() if k not in skip}
+        b = {k: v for k, v in scn.to_dict().items() if k not in skip}
+        diffs += [f"scenario.{d}" for d in _differences(a, b)] or ["scenario digest"]
+    if diffs:
+        raise TuneError(
+            f"--resume: checkpoint {path} is of another run; give the same settings and "
+            f"scenario options as the interrupted run ({'; '.join(diffs)})"
+        )
+    return TuneSettings(
+        method=saved["method"],
+        wolves=saved["wolves"],
+        iterations=saved["iterations"],
+        seed=saved["seed"],
+        emphasis=tuple(saved["emphasis"]),
+        bounds={k: tuple(v) for k, v in saved["bounds"].items()},
+    )
+
+
+def _checkpoint_dict(
+    settings: TuneSettings, scn: Scenario, state: dict[str, Any], initial_J: float,
+    elapsed: float, sessions: int,
+) -> dict[str, Any]:  # fmt: skip
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "armsmc_version": __version__,
+        "controller": TUNED_CONTROLLER,
+        "settings": settings.as_dict(),
+        "scenario_digest": scn.digest(),
+        "scenario": scn.to_dict(),
+        "initial_J": _finite_or_none(initial_J),
+        "elapsed": elapsed,
+        "sessions": sessions,
+        "solver": state,
+    }
+
+
+# --------------------------------------------------------------------------- progress
+
+
+class _Progress:
+    """tqdm bar on stderr: iteration, best J, evaluations per second (or nothing)."""
+
+    def __init__(self, enabled: bool, settings: TuneSettings, start: int):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=settings.iterations,
+                initial=start,
+                desc=settings.method.upper(),
+                unit="it",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                leave=True,
+            )
+
+    def update(self, nit: int, best: float, rate: float) -> None:
+        if self.bar is not None:
+            self.bar.n = nit
+            self.bar.set_postfix_str(f"best J={best:.6g}, {rate:.0f} eval/s", refresh=False)
+            self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# --------------------------------------------------------------------------- tuning
+
+
+def tune(
+    scn: Scenario,
+    settings: TuneSettings | None = None,
+    *,
+    executor: str | Executor = "threads",
+    workers: int | None = None,
+    backend: str = "auto",
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress: bool | None = False,
+    callback: Callable[[Any], Any] | None = None,
+) -> TuneResult:
+    """Tune the NSMC gains under ``scn`` with GWO or EGWO over the compiled rollout.
+
+    Parameters
+    ----------
+    scn : Scenario
+        The experiment; its ``bounds`` are the default tuning bounds.
+    settings : TuneSettings, optional
+        Method, wolves, iterations, seed, emphasis, bounds (default: EGWO, 20 × 100).
+    executor : str or Executor, default "threads"
+        A name of :data:`armsmc.executors.EXECUTORS` (created here with ``workers`` and
+        ``backend`` and closed at the end) or an executor object (left open).
+    workers : int, optional
+        Threads or processes of a named executor (default: all cores).
+    backend : {"auto", "c", "vm"}
+    checkpoint : path, optional
+        Write the state atomically here after the initial population and after every
+        iteration.
+    resume : bool
+        Continue the run saved in ``checkpoint``. The settings and the scenario must be those
+        of the saved run (a ``seed`` of None takes the saved one).
+    progress : bool or None
+        Progress bar on stderr; None: only when stderr is a terminal.
+    callback : callable, optional
+        ``callback(intermediate OptimizeResult)`` after every iteration; a true value stops.
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    TuneError
+        ``resume`` without a usable checkpoint, or one of another run.
+    KeyboardInterrupt
+        Propagated; the checkpoint on disk then holds the last completed iteration.
+
+    Examples
+    --------
+    >>> from armsmc.params import PAPER
+    >>> r = tune(PAPER.replace(horizon=0.2), TuneSettings(wolves=5, iterations=3, seed=1),
+    ...          executor="serial")
+    >>> r.nfev, r.nit, r.history.shape
+    (20, 3, (3,))
+    """
+    t_start = time.perf_counter()
+    settings = settings or TuneSettings()
+    if not isinstance(settings, TuneSettings):
+        raise ParameterError(f"settings must be a TuneSettings; got {type(settings).__name__}")
+    ckpt_path = None if checkpoint is None else Path(checkpoint)
+    if resume and ckpt_path is None:
+        raise TuneError("resume needs a checkpoint file")
+    saved = None
+    if resume:
+        try:
+            saved = read_checkpoint(ckpt_path)
+        except TuneError as exc:
+            raise TuneError(f"--resume: {exc}") from None
+        settings = _check_resume(ckpt_path, saved, settings, scn)
+    else:
+        settings = settings.resolve(scn)
+
+    own = isinstance(executor, str)
+    ex = make_executor(executor, workers, backend=backend) if own else executor
+    if not isinstance(ex, Executor):
+        raise ParameterError(
+            f"executor must be one of {', '.join(EXECUTORS)} or an Executor; got {executor!r}"
+        )
+    if progress is None:
+        progress = sys.stderr.isatty()
+    fun = ArmObjective(scn, ex)
+    bar = None
+    try:
+        if saved is not None:
+            try:
+                solver = GreyWolfSolver.from_state(fun, saved["solver"], batch=True)
+            except ParameterError as exc:
+                raise TuneError(f"checkpoint {ckpt_path}: {exc}") from None
+            same = (
+                solver.method == settings.method
+                and solver.n_agents == settings.wolves
+                and solver.max_iter == settings.iterations
+                and tuple(solver.emphasis) == tuple(settings.emphasis)
+                and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
+            )
+            if not same:
+                raise TuneError(
+                    f"checkpoint {ckpt_path} is inconsistent: its solver state does not match "
+                    "its settings"
+                )
+            initial_J = _none_to_inf(saved.get("initial_J"))
+            before = float(saved.get("elapsed", 0.0))
+            sessions = int(saved.get("sessions", 1)) + 1
+        else:
+            solver = GreyWolfSolver(
+                fun,
+                settings.bounds_array,
+                method=settings.method,
+                n_agents=settings.wolves,
+                max_iter=settings.iterations,
+                seed=settings.seed,
+                emphasis=settings.emphasis,
+                batch=True,
+            )
+            initial_J = solver.fun_value
+            before, sessions = 0.0, 1
+
+        def elapsed() -> float:
+            return before + (time.perf_counter() - t_start)
+
+        def save(state: dict[str, Any]) -> None:
+            if ckpt_path is not None:
+                d = _checkpoint_dict(settings, scn, state, initial_J, elapsed(), sessions)
+                atomic_write_json(ckpt_path, d)
+
+        if saved is None:
+            save(solver.get_state())
+        bar = _Progress(bool(progress), settings, solver.nit)
+
+        def on_iteration(intermediate: Any) -> bool:
+            rate = fun.nfev / max(time.perf_counter() - t_start, 1e-9)
+            bar.update(intermediate.nit, intermediate.fun, rate)
+            return bool(callback(intermediate)) if callback is not None else False
+
+        res = solver.solve(callback=on_iteration, checkpoint=save)
+        wall = elapsed()
+        session_time = time.perf_counter() - t_start
+        return TuneResult(
+            gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
+            J=float(res.fun),
+            initial_J=float(initial_J),
+            history=np.asarray(res.history, dtype=float),
+            nfev=int(res.nfev),
+            nit=int(res.nit),
+            success=bool(res.success),
+            message=str(res.message),
+            settings=settings,
+            scenario=scn,
+            wall_time=wall,
+            sessions=sessions,
+            executor=ex.describe(),
+            evaluations_per_second=fun.nfev / session_time if fun.nfev else math.nan,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+        if own:
+            ex.close()
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 3:
+        raise ParameterError(
+            f"--emphasis: expected three numbers alpha_F,beta_F,delta_F (e.g. 1.1,1.0,0.9); "
+            f"got {text!r}"
+        )
+    return vals  # type: ignore[return-value]
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    """Add ``armsmc tune`` to the subcommands of the ``armsmc`` parser."""
+    from .cli import add_scenario_args
+
+    p = sub.add_parser(
+        "tune",
+        help="tune the NSMC gains with EGWO or GWO over the compiled rollout",
+        description="Tune X = [kp1, kd1, kp2, kd2, Ks, gamma, mu] of the NSMC to minimise "
+        "J = sqrt(∫e1²) + sqrt(∫e2²) (eq. 27) with the paper's EGWO or Mirjalili's GWO, "
+        "evaluating each population in one call into the compiled rollout. Writes "
+        "result.json (replay it with 'armsmc simulate --gains-file FILE' and the same "
+        "scenario options) and a convergence PNG beside it; checkpoints after every "
+        "iteration so that an interrupted run resumes exactly with --resume.",
+        conflict_handler="resolve",  # our --seed seeds the optimizer (see --noise-seed)
+    )
+    add_scenario_args(p, gains=False)
+    g = p.add_argument_group("optimizer")
+    g.add_argument("--optimizer", default="egwo", help="egwo (default, the paper's) or gwo")
+    g.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
+    g.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
+    g.add_argument(
+        "--seed",
+        type=int,
+        help="seed of the optimizer (default: a fresh random seed, recorded in the result)",
+    )
+    g.add_argument(
+        "--noise-seed",
+        type=int,
+        help="seed of the disturbance generator (the --seed of 'armsmc simulate')",
+    )
+    g.add_argument(
+        "--emphasis", help="EGWO's alpha_F,beta_F,delta_F (default 1.1,1.0,0.9; gwo: 1,1,1)"
+    )
+    g.add_argument(
+        "--bounds",
+        help="search box as name=lo:hi pairs, e.g. kp1=1:500,mu=1:3 (default: the "
+        "scenario's; names kp1 kd1 kp2 kd2 Ks gamma mu)",
+    )
+    e = p.add_argument_group("execution")
+    e.add_argument(
+        "--executor",
+        default="threads",
+        help=f"{', '.join(EXECUTORS)}: where the rollouts run (default threads: threads "
+        "inside the compiled map)",
+    )
+    e.add_argument("--workers", type=int, help="threads or processes (default: all cores)")
+    o = p.add_argument_group("output")
+    o.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help=f"result JSON (default {DEFAULT_OUT} in the current folder); the convergence "
+        "plot goes beside it as <stem>.png",
+    )
+    o.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="checkpoint file (default <out stem>.checkpoint.json, deleted when the run "
+        "completes; a file named here is kept)",
+    )
+    o.add_argument("--resume", action="store_true", help="continue the run saved in the checkpoint")
+    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.set_defaults(func=_cmd_tune)
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
+
+    ns = argparse.Namespace(**vars(args))
+    ns.seed = args.noise_seed  # the scenario's seed is the disturbance's
+    scn, _ = scenario_from_args(ns)
+    check_choice("--optimizer", args.optimizer, METHODS)
+    check_choice("--executor", args.executor, EXECUTORS)
+    settings = TuneSettings(
+        method=args.optimizer,
+        wolves=args.wolves,
+        iterations=args.iterations,
+        seed=args.seed,
+        emphasis=_parse_emphasis(args.emphasis),
+        bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
+    )
+    out = Path(args.out)
+    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
+    if ckpt.resolve() == out.resolve():
+        raise UsageError(f"--checkpoint must differ from --out; both are {out}")
+    if not args.resume and ckpt.exists():
+        try:
+            old = read_checkpoint(ckpt)
+            unfinished = old["solver"]["nit"] < old["solver"]["max_iter"]
+        except (TuneError, KeyError, TypeError):
+            unfinished = True
+        if unfinished:
+            raise UsageError(
+                f"checkpoint {ckpt} holds an unfinished run; add --resume to continue it, or "
+                "delete the file to start a new one"
+            )
+        ckpt.unlink()  # a finished run's: the new run replaces it
+    progress = not args.quiet and not args.json and sys.stderr.isatty()
+    try:
+        result = tune(
+            scn,
+            settings,
+            executor=args.executor,
+            workers=args.workers,
+            backend=args.backend,
+            checkpoint=ckpt,
+            resume=args.resume,
+            progress=progress,
+        )
+    except KeyboardInterrupt:
+        try:
+            st = read_checkpoint(ckpt)["solver"]
+            where = f"holds iteration {st['nit']} of {st['max_iter']}"
+        except (TuneError, KeyError, TypeError):
+            where = None
+        if where is None:
+            print("armsmc: interrupted before the first checkpoint; nothing to resume",
+                  file=sys.stderr)  # fmt: skip
+        else:
+            print(
+                f"armsmc: interrupted; the checkpoint {ckpt} {where}; run the same command "
+                "with --resume to continue",
+                file=sys.stderr,
+            )
+        return 130
+    files = write_result(result, out)
+    if args.checkpoint is None and ckpt.exists():
+        ckpt.unlink()
+    data = result.to_dict()
+    if args.json:
+        emit_json({**data, "files": [str(f) for f in files]})
+        return EXIT_OK
+    if args.quiet:
+        return EXIT_OK
+    s = result.settings
+    print(
+        f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
+        f"s): {s.wolves} wolves x {s.iterations} iterations, seed {s.seed}, executor "
+        f"{result.executor.get('executor')} ({result.executor.get('workers')})"
+    )
+    if math.isfinite(result.J):
+        print(f"  J = {result.J:.10g}   (best initial wolf {result.initial_J:.6g})")
+    else:
+        print("  J = inf: every rollout diverged; try a smaller --dt or other --bounds")
+    print(
+        f"  nfev {result.nfev}, wall time {result.wall_time:.3g} s"
+        + (f" over {result.sessions} sessions" if result.sessions > 1 else "")
+        + f", {result.evaluations_per_second:.0f} evaluations/s"
+    )
+    print("  gains: " + ", ".join(f"{k}={v:.6g}" for k, v in result.gains.as_dict().items()))
+    for f in files:
+        print(f"  wrote {f}")
+    print(f"  replay: armsmc simulate --gains-file {out} (with the same scenario options)")
+    return EXIT_OK
