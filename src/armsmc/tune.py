@@ -293,7 +293,9 @@ class TuneResult:
     executor : dict
         :meth:`armsmc.executors.Executor.describe` of the last session.
     evaluations_per_second : float
-        Rollouts per second of wall time in the last session.
+        Rollouts per second over the iterations of the last session (start-up, compiling
+        and the initial population not counted; checkpoint writes counted); ``nan`` if it
+        did no iteration.
     """
 
     gains: Gains
@@ -645,15 +647,20 @@ def tune(
         if saved is None:
             save(solver.get_state())
         bar = _Progress(bool(progress), settings, solver.nit)
+        # Rate of the iterations proper (start-up, compiling and the initial population not
+        # counted), checkpoints included.
+        t_loop, nfev_loop = time.perf_counter(), fun.nfev
+
+        def rate() -> float:
+            n = fun.nfev - nfev_loop
+            return n / (time.perf_counter() - t_loop) if n else math.nan
 
         def on_iteration(intermediate: Any) -> bool:
-            rate = fun.nfev / max(time.perf_counter() - t_start, 1e-9)
-            bar.update(intermediate.nit, intermediate.fun, rate)
+            bar.update(intermediate.nit, intermediate.fun, rate())
             return bool(callback(intermediate)) if callback is not None else False
 
         res = solver.solve(callback=on_iteration, checkpoint=save)
         wall = elapsed()
-        session_time = time.perf_counter() - t_start
         return TuneResult(
             gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
             J=float(res.fun),
@@ -668,7 +675,7 @@ def tune(
             wall_time=wall,
             sessions=sessions,
             executor=ex.describe(),
-            evaluations_per_second=fun.nfev / session_time if fun.nfev else math.nan,
+            evaluations_per_second=rate(),
         )
     finally:
         if bar is not None:
@@ -844,7 +851,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     print(
         f"  nfev {result.nfev}, wall time {result.wall_time:.3g} s"
         + (f" over {result.sessions} sessions" if result.sessions > 1 else "")
-        + f", {result.evaluations_per_second:.0f} evaluations/s"
+        + (
+            f", {result.evaluations_per_second:.0f} evaluations/s in the iterations"
+            if math.isfinite(result.evaluations_per_second)
+            else ""
+        )
     )
     print("  gains: " + ", ".join(f"{k}={v:.6g}" for k, v in result.gains.as_dict().items()))
     for f in files:
