@@ -294,31 +294,20 @@ def _progress(enabled: bool) -> Callable[[str], None]:
 
 
 def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: int) -> dict:
-    """Tune the NSMC gains (the paper's X) with GWO/EGWO over the compiled batch rollout."""
-    from .optimize import minimize
-    from .simulate import rollout_batch
+    """Tune the NSMC gains (the paper's X) with GWO/EGWO (:func:`armsmc.tune.tune`)."""
+    from .tune import TuneSettings, tune
 
-    bounds = [scn.bounds_dict[n] for n in GAIN_NAMES]
-    t0 = time.perf_counter()
-    res = minimize(
-        lambda X: rollout_batch(scn, "nsmc", X),
-        bounds,
-        method=method,
-        n_agents=wolves,
-        max_iter=iterations,
-        seed=seed,
-        batch=True,
-    )
+    res = tune(scn, TuneSettings(method=method, wolves=wolves, iterations=iterations, seed=seed))
     return {
         "method": method,
         "seed": seed,
-        "x": [float(v) for v in res.x],
-        "gains": dict(zip(GAIN_NAMES, (float(v) for v in res.x), strict=True)),
-        "J": float(res.fun),
+        "x": res.gains.as_vector(),
+        "gains": res.gains.as_dict(),
+        "J": float(res.J),
         "history": [float(v) for v in res.history],
         "nfev": int(res.nfev),
         "nit": int(res.nit),
-        "wall_time": time.perf_counter() - t0,
+        "wall_time": res.wall_time,
     }
 
 
