@@ -193,7 +193,8 @@ def _summary(runs: list[dict]) -> dict:
         "best": min(J) if J else None,
         "mean": float(np.mean(J)) if J else None,
         "worst": max(J) if J else None,
-        "nfev": sorted({r["nfev"] for r in runs}),
+        # Rollouts actually evaluated (scipy's nfev counts calls when vectorized=True).
+        "nfev": sorted({r.get("nfev_counted", r["nfev"]) for r in runs}),
     }
 
 
