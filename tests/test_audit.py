@@ -297,3 +297,40 @@ def test_cli_bad_input_exits_2(args, needle, tmp_path, capsys):
 def test_committed_reports_are_fresh(repo_root, capsys):
     assert main(["audit", "--table1", "--check", "--out-dir",
                  str(repo_root / "reports" / "audit")]) == 0  # fmt: skip
+
+
+def test_chain_rule_sdot_equals_automatic_differentiation_and_is_finite_at_zero_error():
+    """ṡ written out with the analytic φ'(e) equals CasADi's ∂s/∂x·ẋ + ∂s/∂t away from
+    e = 0, and stays finite (with φ'(0) = γ for μ = 1) where AD is NaN or wrong."""
+    import casadi as ca
+
+    from armsmc import laws
+    from armsmc.audit import sdot_function
+
+    spec = laws.LawSpec("sliding", "decoupled", "tanh")
+    cl = laws.closed_loop(spec)
+    ad = ca.Function(
+        "ad", [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
+        [ca.mtimes(ca.jacobian(cl.s, cl.x), cl.xdot) + ca.jacobian(cl.s, cl.t)],
+    )  # fmt: skip
+    f = sdot_function(spec)
+    rng = np.random.default_rng(3)
+    arm = np.array([1.0, 1.0, 1.0, 1.0, 9.81])
+    plant = np.array([1.2, 0.9, 1.0, 1.1, 9.81])
+    for _ in range(100):
+        x = rng.uniform(-3, 3, 4)
+        t = rng.uniform(0, 5)
+        p = np.array([rng.uniform(1, 500), rng.uniform(1, 50), rng.uniform(1, 500),
+                      rng.uniform(1, 50), rng.uniform(0.1, 50), rng.uniform(0, 1000),
+                      rng.uniform(1, 5)])  # fmt: skip
+        args = (x, t, p, arm, plant, [0.3, 1e9, 1e9], rng.normal(size=2))
+        np.testing.assert_allclose(
+            np.array(f(*args)[1]).ravel(), np.array(ad(*args)).ravel(), rtol=1e-9, atol=1e-6
+        )
+    # e = 0 exactly (q = q_d(0) = 0 at t = 0), μ = 1: φ'(0) = γ, finite.
+    p = np.array([200.0, 30.0, 200.0, 30.0, 10.0, 800.0, 1.0])
+    x0 = np.array([0.0, 0.0, 0.3, -0.2])
+    s, sd, _ = (np.array(v).ravel() for v in f(x0, 0.0, p, arm, arm, [0.3, 1e9, 1e9], [0, 0]))
+    assert np.all(np.isfinite(sd))
+    # decoupled nominal loop: ṡ = −K_s tanh(s/φ) holds at e = 0 too (it needs φ'(0) = γ).
+    np.testing.assert_allclose(sd, -10.0 * np.tanh(s / 0.3), rtol=1e-9, atol=1e-9)

@@ -220,8 +220,13 @@ def initial_error(scn: Scenario) -> np.ndarray:
 def sdot_function(spec: laws.LawSpec) -> ca.Function:
     """``(x, t, p, arm, plant, cfg, d) → (s, ṡ, ṡ_switch)`` of the closed loop of ``spec``.
 
-    ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` with CasADi's exact derivatives and ``ẋ`` the closed loop's
-    right-hand side (the plant, the torque limit and the disturbance ``d`` included).
+    ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` with ``ẋ`` the closed loop's right-hand side (the plant, the
+    torque limit and the disturbance ``d`` included), written out by the chain rule as
+    ``ṡ = K_e ė + K_v ë + φ'(e) ė`` with ``ė, ë`` from ``ẋ`` and the reference's symbolic
+    derivatives, and the analytic ``φ'(e) = γ μ |e|^(μ−1)`` (``|0|^0 = 1``). Automatic
+    differentiation of ``γ sig(e)^μ`` itself is not used: at ``e = 0`` it gives 0 instead of
+    γ for μ = 1 (through ``sign``) or NaN (through ``e |e|^(μ−1)``); away from ``e = 0`` the
+    two agree, which the tests check.
     ``ṡ_switch = K_v B_p⁻¹ τ_s`` is the switching term's share of ``ṡ`` (used for the band;
     zero for PD and computed torque).
 
@@ -232,7 +237,12 @@ def sdot_function(spec: laws.LawSpec) -> ca.Function:
     ['x', 't', 'p', 'arm', 'plant', 'cfg', 'd']
     """
     cl = laws.closed_loop(spec)
-    sdot = ca.mtimes(ca.jacobian(cl.s, cl.x), cl.xdot) + ca.jacobian(cl.s, cl.t)
+    de_dt = cl.xdot[0:2] - cl.ref.dqd
+    dde = cl.xdot[2:4] - cl.ref.ddqd
+    Ke_, Kv_ = ca.vertcat(cl.p[0], cl.p[2]), ca.vertcat(cl.p[1], cl.p[3])
+    sdot = Ke_ * de_dt + Kv_ * dde
+    if spec.law == "sliding":
+        sdot = sdot + laws.dphi_de(cl.e, cl.p) * de_dt
     _, _, _, tau_s = laws.control(spec, cl.x, cl.ref, cl.p, cl.arm, cl.cfg, parts=True)
     Kv = ca.vertcat(cl.p[1], cl.p[3])
     sw = Kv * laws.solve2(laws.arm_sx(cl.x, cl.plant).B, tau_s)
