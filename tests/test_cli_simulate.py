@@ -71,7 +71,7 @@ def test_gains_file_replays(tmp_path, capsys):
         (["--dt", "0.0003"], "whole number"),
         (["--gains-file", "/nonexistent/result.json"], "gains-file"),
         (["--backend", "gpu"], "backend"),
-        (["--seed", "x"], "seed"),
+        (["--noise-seed", "x"], "seed"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(args, needle, capsys):

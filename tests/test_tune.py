@@ -317,9 +317,15 @@ def test_cli_writes_result_and_plot_and_simulate_replays(tmp_path, capsys):
     sim = json.loads(capsys.readouterr().out)
     assert sim["gains"] == data["gains"]
     np.testing.assert_allclose(sim["J"], data["J"], rtol=1e-12)
-    # Replaying on another scenario is refused (one line, exit 2).
-    assert main(["simulate", "--gains-file", str(out), "--json"]) == 2
+    # Without options the replay runs on the scenario recorded in the file.
+    assert main(["simulate", "--gains-file", str(out), "--json"]) == 0
+    np.testing.assert_allclose(json.loads(capsys.readouterr().out)["J"], data["J"], rtol=1e-12)
+    # Replaying on another scenario is refused (one line, exit 2) unless asked for.
+    assert main(["simulate", "--gains-file", str(out), "--horizon", "1", "--json"]) == 2
     assert "scenario" in capsys.readouterr().err
+    args = ["simulate", "--gains-file", str(out), "--horizon", "1", "--any-scenario", "--json"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["horizon"] == 1.0
 
 
 def test_cli_json_quiet_and_seed_options(tmp_path, capsys):

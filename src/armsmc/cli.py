@@ -148,7 +148,7 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     g.add_argument("--switching", help="sign (default), sat or tanh")
     g.add_argument("--phi", type=float, help="boundary layer of sat/tanh (default 0.05)")
     g.add_argument("--noise-std", type=float, help="sigma of the disturbance d (eq. 29: 2)")
-    g.add_argument("--seed", type=int, help="seed of the disturbance generator")
+    g.add_argument("--noise-seed", type=int, help="seed of the disturbance generator")
     g.add_argument("--dt", type=float, help="RK4 step [s] (default 0.001)")
     g.add_argument("--horizon", type=float, help="T [s] (default 10)")
     g.add_argument("--torque-limit", type=float, help="per-joint |tau| limit [N m]")
@@ -202,12 +202,24 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
 
 def scenario_from_args(args: argparse.Namespace):
     """``(Scenario, Gains)`` from the options of :func:`add_scenario_args`."""
-    from .params import PAPER, Gains, load_scenario, preset
+    from .params import PAPER, Gains, load_scenario, preset, scenario_from_dict
 
-    scn = load_scenario(args.config) if args.config else PAPER
+    gains_file = None
+    if getattr(args, "gains_file", None) and not getattr(args, "preset", None):
+        gains_file = read_gains_file(args.gains_file)
+    if args.config:
+        scn = load_scenario(args.config)
+    elif gains_file is not None and isinstance(gains_file[2].get("scenario"), dict):
+        # Replay on the scenario the gains were tuned on, unless told otherwise.
+        try:
+            scn = scenario_from_dict(gains_file[2]["scenario"])
+        except ArmsmcError as exc:
+            raise UsageError(f"--gains-file {args.gains_file}: its scenario: {exc}") from None
+    else:
+        scn = PAPER
     changes = {}
     for opt, fld in (("reaching", "reaching"), ("switching", "switching"), ("phi", "phi"),
-                     ("noise_std", "noise_std"), ("seed", "seed"), ("dt", "dt"),
+                     ("noise_std", "noise_std"), ("noise_seed", "seed"), ("dt", "dt"),
                      ("horizon", "horizon")):  # fmt: skip
         v = getattr(args, opt, None)
         if v is not None:
@@ -228,8 +240,8 @@ def scenario_from_args(args: argparse.Namespace):
                     f"--preset {args.preset} is a {gains.controller} preset; "
                     f"it cannot be used with --controller {args.controller}"
                 )
-        elif args.gains_file:
-            ctrl, values, data = read_gains_file(args.gains_file)
+        elif gains_file is not None:
+            ctrl, values, data = gains_file
             _check_gains_file(args.gains_file, data, scn, args.any_scenario)
             gains = Gains.from_user(ctrl, values)
         controller = args.controller or gains.controller

@@ -205,6 +205,10 @@ def check_claims(results: dict) -> list[dict]:
         ov_others = [max(runs[o]["overshoot"]) for o in others]
         lower = all(not math.isfinite(x) or (math.isfinite(max(ov)) and max(ov) < x)
                     for x in ov_others)  # fmt: skip
+        if not any(math.isfinite(x) for x in ov_others):
+            ov_note = " (no rival enters the band, so its overshoot is not defined)"
+        else:
+            ov_note = ""
         settled = math.isfinite(ts)
         claims.append({
             "claim": "NSMC-EGWO reduces the maximum overshoot and settles in finite time "
@@ -212,7 +216,8 @@ def check_claims(results: dict) -> list[dict]:
             "verdict": "holds" if settled and lower else ("partly" if settled else "fails"),
             "evidence": f"settling time {fmt(ts)} s; overshoot after first entering the band "
             f"{', '.join(fmt(x) for x in ov)} rad vs "
-            + ", ".join(f"{LABELS[o]} {fmt(x)}" for o, x in zip(others, ov_others, strict=True)),
+            + ", ".join(f"{LABELS[o]} {fmt(x)}" for o, x in zip(others, ov_others, strict=True))
+            + ov_note,
         })  # fmt: skip
     # 4. fastest joint-velocity settling
     for variant, egwo, gwo in (("Table 1 gains", "nsmc-egwo", "nsmc-gwo"),
@@ -630,6 +635,24 @@ def render_readme(results: dict) -> str:
         f"{_f(e1['J'])}, its error in the last second is still up to "
         f"{_f(max(e1['max_abs_error_last_second']))} rad, while plain PD reaches J = "
         f"{_f(runs['pd']['J'])} and the CT/LQR baseline J = {_f(runs['ctlqr']['J'])}."
+    )
+    ours = runs["nsmc-egwo-ours"]
+    beaten = [k for k in ("pd", "ctlqr") if runs[k]["J"] < ours["J"]]
+    if beaten:
+        lines.append(
+            f"- **Beyond the paper's comparison set.** Even tuned, NSMC-EGWO (J = "
+            f"{_f(ours['J'])}) is beaten by "
+            + " and ".join(f"{LABELS[k]} (J = {_f(runs[k]['J'])})" for k in beaten)
+            + ". The tuned reaching gain sits at its upper bound (K_s = "
+            f"{_f(ours['gains']['Ks'])}): the decoupled reaching phase, about |s(0)|/K_s long, "
+            "is what limits the sliding controllers on this objective."
+        )
+    pdn = res["noise_runs"]["pd"]
+    lines.append(
+        f"- **PD under the eq. 29 noise.** The abstract says PD is not robust against "
+        f"disturbances; here PD's J goes from {_f(runs['pd']['J'])} to {_f(pdn['J'])} with "
+        f"d = {inp['noise_std']:g}·randn (ratio {_f(pdn['J'] / runs['pd']['J'])}): a white "
+        "disturbance held over 1 ms steps averages out in the error."
     )
     n = runs["nsmc"]
     lines.append(

@@ -716,7 +716,6 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "result.json (replay it with 'armsmc simulate --gains-file FILE' and the same "
         "scenario options) and a convergence PNG beside it; checkpoints after every "
         "iteration so that an interrupted run resumes exactly with --resume.",
-        conflict_handler="resolve",  # our --seed seeds the optimizer (see --noise-seed)
     )
     add_scenario_args(p, gains=False)
     g = p.add_argument_group("optimizer")
@@ -727,11 +726,6 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "--seed",
         type=int,
         help="seed of the optimizer (default: a fresh random seed, recorded in the result)",
-    )
-    g.add_argument(
-        "--noise-seed",
-        type=int,
-        help="seed of the disturbance generator (the --seed of 'armsmc simulate')",
     )
     g.add_argument(
         "--emphasis", help="EGWO's alpha_F,beta_F,delta_F (default 1.1,1.0,0.9; gwo: 1,1,1)"
@@ -772,9 +766,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
 
-    ns = argparse.Namespace(**vars(args))
-    ns.seed = args.noise_seed  # the scenario's seed is the disturbance's
-    scn, _ = scenario_from_args(ns)
+    scn, _ = scenario_from_args(args)
     check_choice("--optimizer", args.optimizer, METHODS)
     check_choice("--executor", args.executor, EXECUTORS)
     settings = TuneSettings(
