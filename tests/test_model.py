@@ -257,3 +257,26 @@ def test_cli_bad_input_is_one_line_exit_2(capsys):
     assert main(["derive", "--no-such-option"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--no-such-option" in err[0]
+
+
+def test_cached_derivation_is_the_derivation(tmp_path, monkeypatch):
+    """The cache returns exactly what SymPy derives; a corrupted cache file is ignored."""
+    monkeypatch.setenv("ARMSMC_CACHE", str(tmp_path))
+    model.derive.cache_clear()
+    try:
+        first = model.derive()  # derives and writes the cache
+        files = list(tmp_path.glob("model-*.json"))
+        assert len(files) == 1
+        model.derive.cache_clear()
+        cached = model.derive()
+        fresh = model.derive_uncached()
+        for a, b in ((cached.B, fresh.B), (cached.C, fresh.C), (cached.G, fresh.G)):
+            assert a == b  # structurally identical, not just equal after simplification
+        assert cached.T == fresh.T and cached.P == fresh.P and first.B == fresh.B
+        data = json.loads(files[0].read_text())
+        data["model"]["G"][1] = sp.srepr(sp.Integer(0))  # tampered: hash no longer matches
+        files[0].write_text(json.dumps(data))
+        model.derive.cache_clear()
+        assert model.derive().G == fresh.G
+    finally:
+        model.derive.cache_clear()

@@ -40,3 +40,12 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 def atomic_write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically."""
     return atomic_write_text(path, json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
+
+
+def cache_dir() -> Path:
+    """``$ARMSMC_CACHE``, or the user cache folder (``$XDG_CACHE_HOME/armsmc``)."""
+    env = os.environ.get("ARMSMC_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "armsmc"

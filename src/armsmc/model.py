@@ -23,7 +23,7 @@ from pathlib import Path
 import sympy as sp
 
 from . import __version__
-from .io import atomic_write_text
+from .io import atomic_write_json, atomic_write_text
 
 #: Symbol names of the exported model, in the order the compiled code takes them.
 STATE_NAMES = ("q1", "q2", "dq1", "dq2")
@@ -99,6 +99,56 @@ def _simp(expr: sp.Expr) -> sp.Expr:
 
 @lru_cache(maxsize=1)
 def derive() -> ArmModel:
+    """Derive the model (see :func:`derive_uncached`), reusing a cached derivation.
+
+    The derivation takes a few seconds of SymPy; its result is cached in the armsmc cache
+    folder under a key that is the hash of this module's source and the SymPy version, so a
+    change of either derives afresh. A cache file whose content hash does not match is
+    ignored and rewritten.
+    """
+    import hashlib
+
+    from .io import cache_dir
+
+    key = hashlib.sha256(Path(__file__).read_bytes() + sp.__version__.encode()).hexdigest()
+    path = cache_dir() / f"model-{key[:24]}.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        body = json.dumps(data["model"], sort_keys=True)
+        if data["sha256"] == hashlib.sha256(body.encode()).hexdigest():
+            s = symbols()
+
+            def parse(x: str) -> sp.Expr:
+                return sp.sympify(x, locals=s)
+
+            mdl = data["model"]
+            return ArmModel(
+                B=sp.ImmutableMatrix([[parse(x) for x in row] for row in mdl["B"]]),
+                C=sp.ImmutableMatrix([[parse(x) for x in row] for row in mdl["C"]]),
+                G=sp.ImmutableMatrix([parse(x) for x in mdl["G"]]),
+                T=parse(mdl["T"]),
+                P=parse(mdl["P"]),
+                syms=s,
+            )
+    except (OSError, ValueError, KeyError, TypeError, sp.SympifyError):
+        pass
+    m = derive_uncached()
+    mdl = {
+        "B": [[sp.srepr(m.B[i, j]) for j in range(2)] for i in range(2)],
+        "C": [[sp.srepr(m.C[i, j]) for j in range(2)] for i in range(2)],
+        "G": [sp.srepr(m.G[i]) for i in range(2)],
+        "T": sp.srepr(m.T),
+        "P": sp.srepr(m.P),
+    }
+    body = json.dumps(mdl, sort_keys=True)
+    try:
+        atomic_write_json(path, {"model": mdl, "sha256": hashlib.sha256(body.encode()).hexdigest()})
+    except OSError:
+        pass  # a read-only cache only costs time
+    return m
+
+
+def derive_uncached() -> ArmModel:
     """Derive ``B``, ``C`` and ``G`` from ``L = T − P`` with the Euler–Lagrange equations.
 
     The derivation works with joint angles as functions of time, forms
