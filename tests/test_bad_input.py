@@ -175,3 +175,11 @@ def test_allowed_expressions_evaluate(text, value):
     t = ca.SX.sym("t")
     f = ca.Function("f", [t], [parse(text, t)])
     assert float(f(0.3)) == pytest.approx(value, rel=1e-14)
+
+
+def test_example_scenario_file_is_the_paper_scenario(repo_root):
+    from armsmc.params import PAPER, load_scenario
+
+    scn = load_scenario(repo_root / "examples" / "paper.toml")
+    assert scn.digest() == PAPER.digest()
+    assert scn.gains == PAPER.gains and scn == PAPER
