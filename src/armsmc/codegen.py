@@ -329,6 +329,7 @@ class Library:
         self.backend = backend
         self.functions = functions
         self.path = path
+        self._layouts: dict[str, _Layout] = {}
 
     def __getitem__(self, name: str) -> ca.Function:
         return self.functions[name]
@@ -355,41 +356,62 @@ class Library:
             One array per output, shaped ``(rows, cols)`` like ``numpy.array(DM)``.
         """
         fn = self.functions[name]
-        if len(args) != fn.n_in():
-            raise ParameterError(f"{name} takes {fn.n_in()} inputs; got {len(args)}")
+        lay = self._layouts.get(name)
+        if lay is None:
+            lay = self._layouts[name] = _Layout.of(fn)
+        if len(args) != len(lay.shape_in):
+            raise ParameterError(f"{name} takes {len(lay.shape_in)} inputs; got {len(args)}")
         buf, trigger = fn.buffer()  # one buffer per call: safe from several threads
-        keep = []
-        for i, a in enumerate(args):
-            keep.append(_column_major(fn, i, a))
-            buf.set_arg(i, memoryview(keep[-1]))
-        outs = []
-        for i in range(fn.n_out()):
-            outs.append(np.empty(fn.nnz_out(i)))
-            buf.set_res(i, memoryview(outs[-1]))
+        keep = [lay.column_major(i, a) for i, a in enumerate(args)]
+        for i, a in enumerate(keep):
+            buf.set_arg(i, memoryview(a))
+        outs = [np.empty(r * c) for r, c in lay.shape_out]
+        for i, o in enumerate(outs):
+            buf.set_res(i, memoryview(o))
         trigger()
         if buf.ret():
             raise BuildError(f"evaluating {name} failed (return flag {buf.ret()})")
-        return [o.reshape(fn.size2_out(i), fn.size1_out(i)).T for i, o in enumerate(outs)]
+        return [o.reshape(c, r).T for o, (r, c) in zip(outs, lay.shape_out, strict=True)]
 
 
-def _column_major(fn: ca.Function, i: int, a) -> np.ndarray:
-    """Input ``i`` of ``fn`` as a contiguous float array in CasADi's (column-major) order."""
-    a = np.asarray(a, dtype=float)
-    shape = (fn.size1_in(i), fn.size2_in(i))
-    if not fn.sparsity_in(i).is_dense():
-        raise ParameterError(f"input {fn.name_in(i)} of {fn.name()} is not dense")
-    if a.ndim == 2 and min(shape) > 1:
-        if a.shape != shape:
-            raise ParameterError(
-                f"input {fn.name_in(i)} of {fn.name()} must have shape {shape}; got {a.shape}"
-            )
-        return np.ascontiguousarray(a.T).ravel()
-    if a.size != shape[0] * shape[1]:
-        raise ParameterError(
-            f"input {fn.name_in(i)} of {fn.name()} needs {shape[0] * shape[1]} entries; "
-            f"got {a.size}"
+@dataclass(frozen=True)
+class _Layout:
+    """Names and dense shapes of a function's inputs and outputs (queried once)."""
+
+    name: str
+    names_in: tuple[str, ...]
+    shape_in: tuple[tuple[int, int], ...]
+    shape_out: tuple[tuple[int, int], ...]
+
+    @classmethod
+    def of(cls, fn: ca.Function) -> _Layout:
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise ParameterError(f"input {fn.name_in(i)} of {fn.name()} is not dense")
+        return cls(
+            fn.name(),
+            tuple(fn.name_in()),
+            tuple((fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())),
+            tuple((fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())),
         )
-    return np.ascontiguousarray(a).ravel()
+
+    def column_major(self, i: int, a) -> np.ndarray:
+        """Input ``i`` as a contiguous float array in CasADi's (column-major) order."""
+        a = np.asarray(a, dtype=float)
+        shape = self.shape_in[i]
+        if a.ndim == 2 and min(shape) > 1:
+            if a.shape != shape:
+                raise ParameterError(
+                    f"input {self.names_in[i]} of {self.name} must have shape {shape}; "
+                    f"got {a.shape}"
+                )
+            return np.ascontiguousarray(a.T).ravel()
+        if a.size != shape[0] * shape[1]:
+            raise ParameterError(
+                f"input {self.names_in[i]} of {self.name} needs {shape[0] * shape[1]} "
+                f"entries; got {a.size}"
+            )
+        return np.ascontiguousarray(a).ravel()
 
 
 _LIBS: dict[tuple, Library] = {}

@@ -1,0 +1,1329 @@
+"""``armsmc bench``: how fast one rollout and one tuning run, against NumPy, solve_ivp, the VM.
+
+Everything is measured in one process and one run, on the paper scenario (NSMC with the
+EGWO gains of Table 1, T = 10 s, dt = 1 ms, RK4, no disturbance):
+
+``numpy``
+    The independent NumPy reference ``benchmarks/numpy_reference.simulate(...,
+    record=False)`` (same equations, same RK4), the loop a user would otherwise write.
+``solve_ivp``
+    ``scipy.integrate.solve_ivp`` on the same right-hand side (the NumPy reference's
+    ``closed_loop_rhs``), with RK45 at ``max_step = dt`` (the RK4 rollout's resolution), and
+    RK45, LSODA and Radau at their default tolerances, for two candidates: the paper's (it
+    never reaches the sliding surface within 10 s, so the right-hand side stays smooth) and
+    the optimum of the tuning below (it reaches ``s = 0``, where the ``sign`` law makes the
+    right-hand side discontinuous). A run that needs more than a budget of right-hand-side
+    evaluations is stopped and reported as unfinished, with how far it got.
+``vm``
+    The same CasADi functions in CasADi's virtual machine (no C compiler).
+``c``
+    The generated C (the libraries :func:`armsmc.simulate.rollout` uses): one rollout,
+    through the Python API and as the bare library call; the general closed loop (without
+    the nominal-plant specialisation) for comparison; a batch of 20 candidates in one call
+    (``armsmc_batch``) on one core and on all cores; the wall time of a full 20 × 100 EGWO
+    tuning (``optimize.minimize(..., batch=True)`` over :func:`~armsmc.simulate.rollout_batch`).
+
+Also: the same library compiled with ``-march=native`` (and with ``-ffp-contract=off``) to
+show what per-machine flags would buy and what FMA contraction does to the results; the
+floor (operations per RK4 step counted in the generated step function, times what this CPU
+needs per operation, measured by a small C program compiled here); and the scaling of the
+cost with the horizon and with the population size (a PNG).
+
+Times are medians over repeats (``time.perf_counter``); ratios are taken between numbers of
+the same run. The machine (CPU model, cores, load average), the Python, NumPy, SciPy and
+CasADi versions, the compiler and its flags are recorded. Outputs: ``bench.json``,
+``README.md`` and ``scaling.png`` in ``--out-dir`` (default ``reports/bench``; ``--quick``,
+for tests, uses a tiny horizon and writes nothing unless ``--out-dir`` is given).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = [
+    "BenchConfig",
+    "floor_estimate",
+    "machine",
+    "op_counts",
+    "register_cli",
+    "run",
+    "render_markdown",
+    "write",
+]
+
+SCHEMA = "armsmc.bench/1"
+
+#: The targets of issue 9 on the reference machine: (key in ``ratios``/results, bound, kind).
+TARGETS = (
+    ("c_rollout_ms", 5.0, "max", "one rollout on one core [ms]"),
+    ("numpy_over_c", 300.0, "min", "NumPy reference time / C rollout time"),
+    ("vm_over_c", 5.0, "min", "CasADi VM time / C rollout time"),
+    ("tuning_wall_s", 10.0, "max", "full 20 × 100 EGWO tuning, wall [s]"),
+    ("all_cores_over_one_core", 1.7, "min", "batch throughput, all cores / one core"),
+)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """What one ``armsmc bench`` run measures.
+
+    Attributes
+    ----------
+    quick : bool
+        Tiny horizon and few repeats (for tests); the targets are then not meaningful.
+    horizon : float
+        T of the main measurements [s].
+    repeats : int
+        Repeats of the fast measurements (C, VM); slow ones (NumPy, solve_ivp) run fewer
+        times within ``budget_s``.
+    budget_s : float
+        Time budget per slow measurement (at least one run is always made).
+    n_batch : int
+        Population of the batch measurements.
+    n_agents, max_iter : int
+        The tuning run.
+    ivp_max_nfev : int
+        Right-hand-side evaluations after which a ``solve_ivp`` run is stopped.
+    horizons : tuple of float
+        Horizons of the scaling figure [s].
+    populations : tuple of int
+        Population sizes of the scaling figure.
+    seed : int
+        Seed of the tuning and of the random batch.
+    """
+
+    quick: bool = False
+    horizon: float = 10.0
+    repeats: int = 15
+    budget_s: float = 6.0
+    n_batch: int = 20
+    n_agents: int = 20
+    max_iter: int = 100
+    ivp_max_nfev: int = 200_000
+    horizons: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0, 20.0)
+    populations: tuple[int, ...] = (1, 2, 5, 10, 20, 40, 80)
+    seed: int = 0
+
+    @classmethod
+    def make(cls, quick: bool = False, repeats: int | None = None) -> BenchConfig:
+        """The full configuration, or the quick one; ``repeats`` overrides the default."""
+        if repeats is not None and (
+            isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1
+        ):
+            raise ParameterError(f"repeats must be an integer >= 1; got {repeats!r}")
+        if quick:
+            cfg = cls(
+                quick=True,
+                horizon=0.2,
+                repeats=3,
+                budget_s=1.0,
+                n_batch=4,
+                n_agents=4,
+                max_iter=3,
+                ivp_max_nfev=5_000,
+                horizons=(0.05, 0.1, 0.2),
+                populations=(1, 2, 4),
+            )
+        else:
+            cfg = cls()
+        return cfg if repeats is None else cls(**{**asdict(cfg), "repeats": repeats})
+
+
+# --------------------------------------------------------------------------- machine
+
+
+def _cpuinfo() -> dict[str, str]:
+    info: dict[str, str] = {}
+    cores = set()
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return info
+    block: dict[str, str] = {}
+    for line in [*text.splitlines(), ""]:
+        if not line.strip():
+            if block:
+                cores.add(
+                    (
+                        block.get("physical id", "0"),
+                        block.get("core id", block.get("processor", "0")),
+                    )
+                )
+                for k in ("model name", "cpu MHz", "cache size", "flags"):
+                    if k in block and k not in info:
+                        info[k] = block[k]
+            block = {}
+            continue
+        if ":" in line:
+            k, v = line.split(":", 1)
+            block[k.strip()] = v.strip()
+    info["physical cores"] = str(len(cores))
+    return info
+
+
+def machine(cc: str | None = None) -> dict[str, Any]:
+    """The machine, the software and the compiler flags (no paths, no host names)."""
+    import casadi as ca
+    import scipy
+
+    from . import __version__, codegen
+
+    info = _cpuinfo()
+    flags = set(info.get("flags", "").split())
+    cc = cc or codegen.compiler()
+    return {
+        "cpu_model": info.get("model name", platform.processor() or "unknown"),
+        "logical_cpus": os.cpu_count(),
+        "physical_cores": int(info["physical cores"]) if "physical cores" in info else None,
+        "cpu_mhz": float(info["cpu MHz"]) if "cpu MHz" in info else None,
+        "cache": info.get("cache size"),
+        "virtualised": "hypervisor" in flags,
+        "simd": [f for f in ("sse4_2", "avx2", "fma", "avx512f") if f in flags],
+        "os": f"{platform.system()} {platform.release()}",
+        "python": f"{platform.python_implementation()} {platform.python_version()}",
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "casadi": ca.__version__,
+        "armsmc": __version__,
+        "compiler": codegen._compiler_id(cc) if cc else None,
+        "cflags": list(codegen.CFLAGS),
+    }
+
+
+# --------------------------------------------------------------------------- timing
+
+
+def _timed(
+    fn: Callable[[], Any], repeats: int, budget_s: float, warmup: bool = True
+) -> tuple[dict, Any]:
+    """Median/min wall time of ``fn()`` over ``repeats`` runs (fewer if over budget), after
+    one untimed call (``warmup``: page faults, lazy binding, first-call set-up)."""
+    times: list[float] = []
+    out = fn() if warmup else None
+    start, cpu0 = time.perf_counter(), time.process_time()
+    while len(times) < repeats:
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+        if time.perf_counter() - start > budget_s:
+            break
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu0
+    return {
+        "median_ms": 1e3 * statistics.median(times),
+        "min_ms": 1e3 * min(times),
+        "runs": len(times),
+        "cpu_parallelism": cpu / wall,
+    }, out
+
+
+def _rel(a: float, b: float) -> float | None:
+    """``|a − b| / |b|`` (0 when equal, None when not both finite)."""
+    if a == b:
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return None
+    return abs(a - b) / abs(b)
+
+
+# --------------------------------------------------------------------------- references
+
+
+def _numpy_reference():
+    """``benchmarks/numpy_reference.py`` of the source tree, or None if not present."""
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "numpy_reference.py"
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location("armsmc_bench_numpy_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(mod)
+    return mod
+
+
+class _Budget(Exception):
+    """A solve_ivp run used up its right-hand-side evaluations."""
+
+
+def _solve_ivp(nr, gains, scn, method: str, options: dict, max_nfev: int) -> dict:
+    """One ``solve_ivp`` run on the NumPy reference's right-hand side (``d = 0``)."""
+    from scipy.integrate import solve_ivp
+
+    ctrl = nr.make_controller(
+        "nsmc", gains.as_dict(), reaching=scn.reaching, switching=scn.switching, phi=scn.phi
+    )
+    f = nr.closed_loop_rhs(ctrl, dict(nr.DEFAULT_ARM))
+    zero = np.zeros(2)
+    state = {"nfev": 0, "t": 0.0}
+
+    def fun(t, x):
+        state["nfev"] += 1
+        state["t"] = max(state["t"], t)
+        if state["nfev"] > max_nfev:
+            raise _Budget
+        return f(t, x, zero)
+
+    x0 = np.array([*scn.q0, *scn.dq0, 0.0, 0.0])
+    t0 = time.perf_counter()
+    try:
+        with np.errstate(all="ignore"):
+            sol = solve_ivp(fun, (0.0, scn.horizon), x0, method=method, **options)
+        finished = bool(sol.status == 0)
+        J = float(np.sqrt(sol.y[4, -1]) + np.sqrt(sol.y[5, -1])) if finished else math.nan
+        message, steps = sol.message, int(sol.t.size - 1)
+    except _Budget:
+        finished, J, steps = False, math.nan, None
+        message = f"stopped after {max_nfev} right-hand-side evaluations"
+    wall = time.perf_counter() - t0
+    return {
+        "method": method,
+        "options": {k: v for k, v in options.items()},
+        "ms": 1e3 * wall,
+        "finished": finished,
+        "t_reached": scn.horizon if finished else state["t"],
+        "nfev": min(state["nfev"], max_nfev),
+        "steps": steps,
+        "J": J,
+        "message": message,
+    }
+
+
+# --------------------------------------------------------------------------- floor
+
+
+#: CasADi operation codes by category, for :func:`op_counts`.
+def _op_groups() -> dict[str, tuple[int, ...]]:
+    import casadi as ca
+
+    def ops(*names):
+        return tuple(getattr(ca, f"OP_{n}") for n in names if hasattr(ca, f"OP_{n}"))
+
+    return {
+        "pow": ops("POW", "CONSTPOW"),
+        "sin": ops("SIN"),
+        "cos": ops("COS"),
+        "other_libm": ops("TANH", "EXP", "LOG", "SQRT", "ATAN2", "TAN", "ASIN", "ACOS", "ATAN"),
+        "div": ops("DIV"),
+        "arith": ops(
+            "ADD",
+            "SUB",
+            "MUL",
+            "NEG",
+            "SQ",
+            "TWICE",
+            "FABS",
+            "SIGN",
+            "FMIN",
+            "FMAX",
+            "LT",
+            "LE",
+            "EQ",
+            "NE",
+            "NOT",
+            "AND",
+            "OR",
+            "IF_ELSE_ZERO",
+            "INV",
+            "COPYSIGN",
+            "FLOOR",
+            "CEIL",
+            "FMOD",
+        ),
+        "data": ops("CONST", "INPUT", "OUTPUT", "PARAMETER"),
+    }
+
+
+def op_counts(step) -> dict[str, int]:
+    """Operations of one evaluation of an SX function (e.g. ``armsmc_step``) by category.
+
+    The SX instruction list is the generated C function statement by statement, so this is
+    the count of ``pow``, ``sin``, ``cos``, other libm calls, divisions, other arithmetic
+    and comparisons, and data moves (constants, inputs, outputs) of the generated code.
+    """
+    groups = _op_groups()
+    where = {op: name for name, codes in groups.items() for op in codes}
+    counts = dict.fromkeys(groups, 0)
+    counts["unknown"] = 0
+    for k in range(step.n_instructions()):
+        counts[where.get(step.instruction_id(k), "unknown")] += 1
+    return counts
+
+
+_MICRO_C = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+static double now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+static volatile double sink;
+static void report(const char *name, double best, long n) {
+  printf("%s %.6g\n", name, best / n * 1e9);
+}
+#define BEST(NAME, INIT, BODY, RESULT)                                      \
+  {                                                                         \
+    double best = 1e9;                                                      \
+    for (int r = 0; r < 5; ++r) {                                           \
+      INIT;                                                                 \
+      double t0 = now();                                                    \
+      for (long i = 0; i < n; ++i) { BODY; }                                \
+      t0 = now() - t0;                                                      \
+      sink = (RESULT);                                                      \
+      if (t0 < best) best = t0;                                             \
+    }                                                                       \
+    report(NAME, best, n);                                                  \
+  }
+int main(int argc, char **argv) {
+  long n = atol(argv[1]);
+  const double x = 0.37, y = 0.0031, c = 0.999999, d = 1e-7;
+  double acc, a0, a1, a2, a3, a4, a5, a6, a7;
+  BEST("pow_ns", acc = 0, acc += pow(x + i * 1e-9, y), acc)
+  BEST("sincos_ns", acc = 0, double a = x + i * 1e-7; acc += sin(a) + cos(a), acc)
+  BEST("sin_ns", acc = 0, acc += sin(x + i * 1e-7), acc)
+  BEST("div_ns", acc = 0, acc += 1.0 / (x + i * 1e-9), acc)
+  BEST("flop_x16_ns", (a0 = 1, a1 = 1.1, a2 = 1.2, a3 = 1.3, a4 = 1.4, a5 = 1.5, a6 = 1.6,
+       a7 = 1.7), (a0 = a0 * c + d, a1 = a1 * c + d, a2 = a2 * c + d, a3 = a3 * c + d,
+       a4 = a4 * c + d, a5 = a5 * c + d, a6 = a6 * c + d, a7 = a7 * c + d),
+       a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7)
+  BEST("flop_chain_x2_ns", a0 = 1, a0 = a0 * c + d, a0)
+  return 0;
+}
+"""
+
+
+def libm_costs(n: int = 2_000_000) -> dict[str, float]:
+    """What this CPU needs per ``pow``, ``sin``+``cos``, ``sin``, division and plain
+    floating-point operation (throughput of independent operations, and the latency of a
+    dependent chain), measured by a small C program built with the same compiler and
+    optimisation flags as the rollouts (best of 5 runs of ``n`` iterations)."""
+    from . import codegen
+
+    cc = codegen.compiler()
+    if cc is None:
+        raise ParameterError("the floor estimate needs a C compiler")
+    flags = [f for f in codegen.CFLAGS if f not in ("-shared", "-fPIC")]
+    with tempfile.TemporaryDirectory(prefix="armsmc-bench-") as tmp:
+        src, exe = Path(tmp) / "micro.c", Path(tmp) / "micro"
+        src.write_text(_MICRO_C)
+        subprocess.run(
+            [cc, *flags, str(src), "-o", str(exe), "-lm"],
+            check=True,
+            capture_output=True,
+            timeout=120,
+        )
+        out = subprocess.run(
+            [str(exe), str(n)], check=True, capture_output=True, text=True, timeout=600
+        ).stdout
+    vals = {k: float(v) for k, v in (ln.split() for ln in out.splitlines() if ln.strip())}
+    return {
+        "pow_ns": vals["pow_ns"],
+        "sincos_ns": vals["sincos_ns"],
+        "sin_ns": vals["sin_ns"],
+        "div_ns": vals["div_ns"],
+        "flop_ns": vals["flop_x16_ns"] / 16.0,
+        "flop_latency_ns": vals["flop_chain_x2_ns"] / 2.0,
+    }
+
+
+_MICRO_SIMD_C = r"""
+#include <immintrin.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+__m256d _ZGVdN4vv_pow(__m256d, __m256d);
+__m256d _ZGVdN4v_sin(__m256d);
+__m256d _ZGVdN4v_cos(__m256d);
+static double now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+#define M 4096
+static double a[M], b[M], r[M];
+static volatile double sink;
+#define BEST(NAME, BODY)                                                     \
+  {                                                                          \
+    double best = 1e9;                                                       \
+    for (int rep = 0; rep < reps; ++rep) {                                   \
+      double t0 = now();                                                     \
+      for (int i = 0; i < M; i += 4) { BODY; }                               \
+      t0 = now() - t0;                                                       \
+      sink = r[rep % M];                                                     \
+      if (t0 < best) best = t0;                                              \
+    }                                                                        \
+    printf("%s %.6g\n", NAME, best / M * 1e9);                               \
+  }
+int main(int argc, char **argv) {
+  int reps = atoi(argv[1]);
+  for (int i = 0; i < M; ++i) { a[i] = 1e-6 + i * 1.3e-3; b[i] = 0.0031 + (i % 7) * 0.5; }
+  BEST("pow_ns", _mm256_storeu_pd(r + i, _ZGVdN4vv_pow(_mm256_loadu_pd(a + i),
+                                                        _mm256_loadu_pd(b + i))))
+  long long worst = 0;
+  for (int i = 0; i < M; ++i) {
+    double s = pow(a[i], b[i]);
+    long long x, y;
+    memcpy(&x, &r[i], 8);
+    memcpy(&y, &s, 8);
+    if (llabs(x - y) > worst) worst = llabs(x - y);
+  }
+  printf("pow_max_ulp %lld\n", worst);
+  BEST("sincos_ns", __m256d x = _mm256_loadu_pd(a + i);
+       _mm256_storeu_pd(r + i, _mm256_add_pd(_ZGVdN4v_sin(x), _ZGVdN4v_cos(x))))
+  BEST("sin_ns", _mm256_storeu_pd(r + i, _ZGVdN4v_sin(_mm256_loadu_pd(a + i))))
+  BEST("div_ns", _mm256_storeu_pd(r + i, _mm256_div_pd(_mm256_set1_pd(1.0),
+                                                       _mm256_loadu_pd(a + i))))
+  {
+    __m256d c = _mm256_set1_pd(0.999999), d = _mm256_set1_pd(1e-7);
+    __m256d x0 = _mm256_set1_pd(1), x1 = x0, x2 = x0, x3 = x0, x4 = x0, x5 = x0, x6 = x0,
+            x7 = x0;
+    double best = 1e9;
+    long n = 200000;
+    for (int rep = 0; rep < 5; ++rep) {
+      double t0 = now();
+      for (long i = 0; i < n; ++i) {
+        x0 = _mm256_add_pd(_mm256_mul_pd(x0, c), d); x1 = _mm256_add_pd(_mm256_mul_pd(x1, c), d);
+        x2 = _mm256_add_pd(_mm256_mul_pd(x2, c), d); x3 = _mm256_add_pd(_mm256_mul_pd(x3, c), d);
+        x4 = _mm256_add_pd(_mm256_mul_pd(x4, c), d); x5 = _mm256_add_pd(_mm256_mul_pd(x5, c), d);
+        x6 = _mm256_add_pd(_mm256_mul_pd(x6, c), d); x7 = _mm256_add_pd(_mm256_mul_pd(x7, c), d);
+      }
+      t0 = now() - t0;
+      double o[4];
+      __m256d lo = _mm256_add_pd(_mm256_add_pd(x0, x1), _mm256_add_pd(x2, x3));
+      __m256d hi = _mm256_add_pd(_mm256_add_pd(x4, x5), _mm256_add_pd(x6, x7));
+      _mm256_storeu_pd(o, _mm256_add_pd(lo, hi));
+      sink = o[0];
+      if (t0 < best) best = t0;
+    }
+    printf("flop_ns %.6g\n", best / (n * 64.0) * 1e9);
+  }
+  return 0;
+}
+"""
+
+
+def simd_costs(reps: int = 200) -> dict[str, float] | None:
+    """Per-element costs of the same operations evaluated four at a time (AVX2 vectors,
+    glibc's ``libmvec`` for ``pow``, ``sin``, ``cos``), as if four rollouts of a batch ran in
+    the lanes of one vector; ``pow_max_ulp`` is the largest difference of libmvec's ``pow``
+    from the scalar ``pow`` on the test arguments. None when the CPU, the compiler or the C
+    library cannot do it. An estimate for the floor section only: the rollouts do not use it.
+    """
+    from . import codegen
+
+    cc = codegen.compiler()
+    if cc is None or "avx2" not in _cpuinfo().get("flags", "").split():
+        return None
+    flags = [f for f in codegen.CFLAGS if f not in ("-shared", "-fPIC")]
+    with tempfile.TemporaryDirectory(prefix="armsmc-bench-") as tmp:
+        src, exe = Path(tmp) / "simd.c", Path(tmp) / "simd"
+        src.write_text(_MICRO_SIMD_C)
+        build = subprocess.run(
+            [
+                cc,
+                *flags,
+                "-mavx2",
+                "-mfma",
+                "-ffp-contract=off",
+                str(src),
+                "-o",
+                str(exe),
+                "-lmvec",
+                "-lm",
+            ],
+            capture_output=True,
+            timeout=120,
+        )
+        if build.returncode != 0:
+            return None
+        run_ = subprocess.run([str(exe), str(reps)], capture_output=True, text=True, timeout=600)
+        if run_.returncode != 0:
+            return None
+    return {k: float(v) for k, v in (ln.split() for ln in run_.stdout.splitlines() if ln.strip())}
+
+
+def floor_estimate(counts: dict[str, int], costs: dict[str, float]) -> dict[str, float]:
+    """Lower bound of the time per step: every libm call at its measured cost, every
+    division and other arithmetic operation at the measured throughput, all overlapped
+    perfectly; and the share of the libm calls in it."""
+    pairs = min(counts["sin"], counts["cos"])  # gcc merges sin and cos of one argument
+    single = counts["sin"] + counts["cos"] - 2 * pairs
+    libm = (
+        counts["pow"] * costs["pow_ns"]
+        + pairs * costs["sincos_ns"]
+        + (single + counts["other_libm"]) * costs["sin_ns"]
+    )
+    arith = counts["div"] * costs["div_ns"] + counts["arith"] * costs["flop_ns"]
+    return {
+        "libm_ns": libm,
+        "arith_ns": arith,
+        "step_ns": libm + arith,
+        "libm_share": libm / (libm + arith),
+    }
+
+
+# --------------------------------------------------------------------------- run
+
+
+def _progress(msg: str) -> None:
+    print(f"bench: {msg}", file=sys.stderr, flush=True)
+
+
+def run(config: BenchConfig | None = None, progress: Callable[[str], None] | None = None) -> dict:
+    """Run every measurement of ``config`` and return the result (JSON-able dict).
+
+    Parameters
+    ----------
+    config : BenchConfig, optional
+        Default: the full benchmark.
+    progress : callable, optional
+        ``progress(message)`` before each measurement.
+
+    Returns
+    -------
+    dict
+        ``schema``, ``config``, ``scenario``, ``machine``, ``results``, ``ratios``,
+        ``targets`` (see ``reports/bench/README.md``).
+    """
+    import casadi as ca
+
+    from . import codegen, laws, optimize, simulate
+    from .codegen import BuildKey, Library
+    from .laws import LawSpec
+    from .params import GAIN_NAMES, PAPER, Gains, preset
+
+    cfg = config or BenchConfig.make()
+    say = progress or (lambda msg: None)
+    load0 = os.getloadavg()
+    scn = PAPER.replace(horizon=cfg.horizon)
+    g = preset("nsmc-egwo")
+    res: dict[str, Any] = {}
+    rep, budget = cfg.repeats, cfg.budget_s
+
+    # --- cold start: derivation, code generation, compilation
+    say("cold start: derive the model, generate and compile the rollout library")
+    t0 = time.perf_counter()
+    laws._model_functions()
+    derive_s = time.perf_counter() - t0
+    key = BuildKey(LawSpec.for_rollout(scn, "nsmc"), scn.n_steps, batch=cfg.n_batch)
+    t0 = time.perf_counter()
+    src = codegen.generate_source(key)
+    generate_s = time.perf_counter() - t0
+    compile_s = _cold_compile(src)
+    res["cold_start"] = {
+        "derive_s": derive_s,
+        "generate_s": generate_s,
+        "compile_s": compile_s,
+        "source_bytes": len(src.encode()),
+    }
+
+    # --- generated C, one rollout
+    lib = simulate.library(scn, "nsmc", backend="c")
+    ins = simulate._inputs(scn, g, None)
+    say("C: one rollout")
+    api, r_api = _timed(lambda: simulate.rollout(scn, g, backend="c"), rep, budget)
+    raw, _ = _timed(lambda: lib.call("armsmc_rollout", *ins), rep, budget)
+    J_c = r_api.J
+    res["c_rollout"] = {
+        **api,
+        "raw_call": raw,
+        "J": J_c,
+        "library_spec": lib.key.spec.tag,
+    }
+    gen_lib = simulate.library(scn, "nsmc", backend="c", specialise=False)
+    gen, r_gen = _timed(
+        lambda: simulate.rollout(scn, g, backend="c", specialise=False), rep, budget
+    )
+    res["c_rollout_general"] = {
+        **gen,
+        "J": r_gen.J,
+        "library_spec": gen_lib.key.spec.tag,
+        "rel_diff_J": _rel(r_gen.J, J_c),
+    }
+
+    # --- CasADi VM
+    say("CasADi VM: one rollout")
+    vm, r_vm = _timed(lambda: simulate.rollout(scn, g, backend="vm"), max(3, rep // 3), budget)
+    res["casadi_vm"] = {**vm, "J": r_vm.J, "rel_diff_J": _rel(r_vm.J, J_c)}
+
+    # --- NumPy reference and solve_ivp
+    nr = _numpy_reference()
+    if nr is None:
+        res["numpy_reference"] = None
+        res["solve_ivp"] = []
+    else:
+        say("NumPy reference: one rollout")
+        npr, r_np = _timed(
+            lambda: nr.simulate("nsmc", g.as_dict(), dt=scn.dt, T=scn.horizon, record=False),
+            3,
+            budget,
+            warmup=False,
+        )
+        res["numpy_reference"] = {**npr, "J": r_np["J"], "rel_diff_J": _rel(r_np["J"], J_c)}
+
+    # --- batches: one core and all cores
+    rng = np.random.default_rng(cfg.seed)
+    bounds = np.array([scn.bounds_dict[n] for n in GAIN_NAMES])
+    X = bounds[:, 0] + (bounds[:, 1] - bounds[:, 0]) * rng.random((cfg.n_batch, len(GAIN_NAMES)))
+    X[0] = g.as_vector()
+    batch = {}
+    for label, threads in (("one_core", 1), ("all_cores", 0)):
+        say(f"C: batch of {cfg.n_batch} on {label.replace('_', ' ')}")
+        tb, Jb = _timed(
+            lambda t=threads: simulate.rollout_batch(scn, "nsmc", X, threads=t, backend="c"),
+            rep,
+            budget,
+        )
+        bkey = BuildKey(LawSpec.for_rollout(scn, "nsmc"), scn.n_steps, cfg.n_batch, threads)
+        batch[label] = {
+            **tb,
+            "n": cfg.n_batch,
+            "threads": bkey.n_threads,
+            "ms_per_rollout": tb["median_ms"] / cfg.n_batch,
+            "rollouts_per_s": 1e3 * cfg.n_batch / tb["median_ms"],
+            "J0": float(Jb[0]),
+        }
+    res["c_batch"] = batch
+
+    # --- tuning
+    say(f"C: EGWO tuning {cfg.n_agents} x {cfg.max_iter}")
+    lo_hi = [tuple(scn.bounds_dict[n]) for n in GAIN_NAMES]
+    simulate.rollout_batch(scn, "nsmc", np.tile(g.as_vector(), (cfg.n_agents, 1)), backend="c")
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    opt = optimize.minimize(
+        lambda P: simulate.rollout_batch(scn, "nsmc", P, backend="c"),
+        lo_hi,
+        method="egwo",
+        n_agents=cfg.n_agents,
+        max_iter=cfg.max_iter,
+        seed=cfg.seed,
+        batch=True,
+    )
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    res["tuning"] = {
+        "method": "egwo",
+        "n_agents": cfg.n_agents,
+        "max_iter": cfg.max_iter,
+        "seed": cfg.seed,
+        "nfev": int(opt.nfev),
+        "wall_s": wall,
+        "cpu_parallelism": cpu / wall,
+        "rollouts_per_s": opt.nfev / wall,
+        "J": float(opt.fun),
+        "x": dict(zip(GAIN_NAMES, map(float, opt.x), strict=True)),
+    }
+    tuned = Gains.from_vector("nsmc", opt.x)
+
+    # --- solve_ivp, for the paper's candidate and for the tuned one
+    if nr is not None:
+        ivp = []
+        methods = (("RK45", {"max_step": scn.dt}), ("RK45", {}), ("LSODA", {}), ("Radau", {}))
+        for name, cand in (("paper (nsmc-egwo)", g), ("tuned optimum", tuned)):
+            sim = simulate.simulate(scn, cand, backend="c")
+            sw = np.diff(np.sign(sim.s), axis=0) != 0
+            entry = {
+                "candidate": name,
+                "gains": cand.as_dict(),
+                "J_rk4": sim.J,
+                "sign_changes_of_s": sw.sum(axis=0).tolist(),
+                "first_sign_change_t": [
+                    float(sim.t[1:][c].min()) if c.any() else None for c in sw.T
+                ],
+                "runs": [],
+            }
+            for method, opts in methods:
+                say(f"solve_ivp {method} {opts or 'default tolerances'} ({name})")
+                r = _solve_ivp(nr, cand, scn, method, opts, cfg.ivp_max_nfev)
+                r["rel_diff_J_vs_rk4"] = _rel(r["J"], sim.J) if r["finished"] else None
+                entry["runs"].append(r)
+            ivp.append(entry)
+        res["solve_ivp"] = ivp
+
+    # --- per-machine flags
+    say("C: -march=native variants")
+    native = {}
+    for label, extra in (
+        ("march_native", ("-march=native",)),
+        ("march_native_no_fma_contraction", ("-march=native", "-ffp-contract=off")),
+    ):
+        path = codegen.compile_library(src, flags=(*codegen.CFLAGS, *extra))
+        fn = ca.external("armsmc_rollout", str(path))
+        nl = Library(lib.key, "c", {"armsmc_rollout": fn}, path)
+        tn, out = _timed(lambda nl=nl: nl.call("armsmc_rollout", *ins), rep, budget)
+        Jn = float(out[0].item())
+        native[label] = {
+            **tn,
+            "flags": [*codegen.CFLAGS, *extra],
+            "J": Jn,
+            "rel_diff_J": _rel(Jn, J_c),
+            "bitwise_equal_J": Jn == J_c,
+        }
+    res["flags"] = native
+
+    # --- floor
+    say("floor: operation counts and libm costs")
+    step = codegen.step_function(lib.key.spec)
+    counts = op_counts(step)
+    costs = libm_costs(200_000 if cfg.quick else 2_000_000)
+    fl = floor_estimate(counts, costs)
+    measured_ns = 1e6 * raw["median_ms"] / scn.n_steps
+    res["floor"] = {
+        "step_function": lib.key.spec.tag,
+        "ops_per_step": counts,
+        "costs": costs,
+        **fl,
+        "rollout_floor_ms": fl["step_ns"] * scn.n_steps / 1e6,
+        "measured_step_ns": measured_ns,
+        "measured_over_floor": measured_ns / fl["step_ns"],
+    }
+    gcounts = op_counts(codegen.step_function(gen_lib.key.spec))
+    res["floor"]["ops_per_step_general"] = gcounts
+    simd = simd_costs(20 if cfg.quick else 200)
+    if simd is not None:
+        fs = floor_estimate(counts, simd)
+        res["floor"]["simd_estimate"] = {
+            "costs": simd,
+            **fs,
+            "rollout_floor_ms": fs["step_ns"] * scn.n_steps / 1e6,
+        }
+
+    # --- scaling
+    say("scaling with the horizon and the population")
+    hz = []
+    for T in cfg.horizons:
+        s2 = PAPER.replace(horizon=T)
+        l2 = simulate.library(s2, "nsmc", backend="c")
+        i2 = simulate._inputs(s2, g, None)
+        t2, _ = _timed(lambda l2=l2, i2=i2: l2.call("armsmc_rollout", *i2), rep, budget)
+        hz.append(
+            {
+                "horizon": T,
+                "n_steps": s2.n_steps,
+                **t2,
+                "ns_per_step": 1e6 * t2["median_ms"] / s2.n_steps,
+            }
+        )
+    pop = []
+    for n in cfg.populations:
+        Xn = bounds[:, 0] + (bounds[:, 1] - bounds[:, 0]) * rng.random((n, len(GAIN_NAMES)))
+        row = {"n": n}
+        for label, threads in (("one_core", 1), ("all_cores", 0)):
+            tp, _ = _timed(
+                lambda Xn=Xn, t=threads: simulate.rollout_batch(
+                    scn, "nsmc", Xn, threads=t, backend="c"
+                ),
+                max(3, rep // 3),
+                budget,
+            )
+            row[label] = {**tp, "ms_per_rollout": tp["median_ms"] / n}
+        pop.append(row)
+    res["scaling"] = {"horizon": hz, "population": pop, **_linearity(hz, pop)}
+
+    # --- ratios and targets
+    c_ms = res["c_rollout"]["median_ms"]
+    ratios = {
+        "c_rollout_ms": c_ms,
+        "c_raw_call_ms": raw["median_ms"],
+        "vm_over_c": res["casadi_vm"]["median_ms"] / c_ms,
+        "general_over_specialised": res["c_rollout_general"]["median_ms"] / c_ms,
+        "one_core_batch_ms_per_rollout": batch["one_core"]["ms_per_rollout"],
+        "all_cores_batch_ms_per_rollout": batch["all_cores"]["ms_per_rollout"],
+        "all_cores_over_one_core": batch["one_core"]["median_ms"] / batch["all_cores"]["median_ms"],
+        "tuning_wall_s": res["tuning"]["wall_s"],
+        "march_native_speedup": raw["median_ms"] / native["march_native"]["median_ms"],
+        "measured_over_floor": res["floor"]["measured_over_floor"],
+    }
+    if res["numpy_reference"] is not None:
+        ratios["numpy_over_c"] = res["numpy_reference"]["median_ms"] / c_ms
+        ratios["numpy_over_c_all_cores_batch"] = (
+            res["numpy_reference"]["median_ms"] / batch["all_cores"]["ms_per_rollout"]
+        )
+        ratios["solve_ivp_over_c"] = {
+            f"{e['candidate']}: {r['method']} {_opts(r['options'])}": (
+                r["ms"] / c_ms if r["finished"] else None
+            )
+            for e in res["solve_ivp"]
+            for r in e["runs"]
+        }
+    targets = []
+    for key, bound, kind, what in TARGETS:
+        v = ratios.get(key)
+        met = None if v is None else (v <= bound if kind == "max" else v >= bound)
+        targets.append(
+            {"name": key, "what": what, "value": v, "target": bound, "kind": kind, "met": met}
+        )
+    return {
+        "schema": SCHEMA,
+        "config": asdict(cfg),
+        "scenario": {
+            "name": scn.name,
+            "controller": "nsmc",
+            "candidate": "nsmc-egwo",
+            "gains": g.as_dict(),
+            "horizon": scn.horizon,
+            "dt": scn.dt,
+            "n_steps": scn.n_steps,
+            "integrator": "RK4 (fixed step)",
+            "reaching": scn.reaching,
+            "switching": scn.switching,
+            "noise_std": scn.noise_std,
+        },
+        "machine": {
+            **machine(),
+            "loadavg_start": list(load0),
+            "loadavg_end": list(os.getloadavg()),
+        },
+        "results": res,
+        "ratios": ratios,
+        "targets": targets,
+    }
+
+
+def _cold_compile(source: str) -> float:
+    """Seconds to compile ``source`` into an empty cache (a temporary ``$ARMSMC_CACHE``)."""
+    from . import codegen
+
+    old = os.environ.get("ARMSMC_CACHE")
+    with tempfile.TemporaryDirectory(prefix="armsmc-bench-cache-") as tmp:
+        os.environ["ARMSMC_CACHE"] = tmp
+        try:
+            t0 = time.perf_counter()
+            codegen.compile_library(source)
+            return time.perf_counter() - t0
+        finally:
+            if old is None:
+                del os.environ["ARMSMC_CACHE"]
+            else:
+                os.environ["ARMSMC_CACHE"] = old
+
+
+def _opts(options: dict) -> str:
+    return ", ".join(f"{k}={v:g}" for k, v in options.items()) or "default tolerances"
+
+
+def _linearity(hz: list[dict], pop: list[dict]) -> dict:
+    """Linear fits of time against steps and against population, and how much a quadratic
+    term would add at the largest size (share of the measured time)."""
+
+    def fit(x, y):
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        lin = np.polyfit(x, y, 1)
+        quad = np.polyfit(x, y, 2) if len(x) >= 3 else np.zeros(3)
+        return {
+            "slope": float(lin[0]),
+            "intercept": float(lin[1]),
+            "quadratic_share_at_max": float(quad[0] * x.max() ** 2 / y[x.argmax()]),
+        }
+
+    out = {"fit_horizon": fit([h["n_steps"] for h in hz], [h["median_ms"] for h in hz])}
+    for label in ("one_core", "all_cores"):
+        out[f"fit_population_{label}"] = fit(
+            [p["n"] for p in pop], [p[label]["median_ms"] for p in pop]
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- output
+
+
+def plot_scaling(result: dict, path: Path) -> Path:
+    """Cost against horizon (one rollout) and against population (one batch call)."""
+    from .report import _plt, save_figure
+
+    plt = _plt()
+    sc = result["results"]["scaling"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    n = np.array([h["n_steps"] for h in sc["horizon"]], float)
+    t = np.array([h["median_ms"] for h in sc["horizon"]])
+    f = sc["fit_horizon"]
+    ax[0].plot(n, t, "o", label="measured (median)")
+    xs = np.linspace(0, n.max(), 50)
+    ax[0].plot(
+        xs,
+        f["intercept"] + f["slope"] * xs,
+        "-",
+        lw=1,
+        label=f"linear fit: {1e6 * f['slope']:.0f} ns/step",
+    )
+    ax[0].set_xlabel("RK4 steps N (dt = 1 ms)")
+    ax[0].set_ylabel("one rollout [ms]")
+    ax[0].set_title("cost against horizon (generated C, one core)")
+    p = np.array([r["n"] for r in sc["population"]], float)
+    xs = np.linspace(0, p.max(), 50)
+    for label, mark in (("one_core", "o"), ("all_cores", "s")):
+        y = np.array([r[label]["median_ms"] for r in sc["population"]])
+        fp = sc[f"fit_population_{label}"]
+        ax[1].plot(p, y, mark, label=f"{label.replace('_', ' ')} (median)")
+        ax[1].plot(
+            xs,
+            fp["intercept"] + fp["slope"] * xs,
+            "-",
+            lw=1,
+            label=f"fit: {fp['slope']:.2f} ms/rollout",
+        )
+    ax[1].set_xlabel("population size n (one armsmc_batch call)")
+    ax[1].set_ylabel("batch wall time [ms]")
+    ax[1].set_title(f"cost against population (T = {result['scenario']['horizon']:g} s)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+        a.set_xlim(left=0)
+        a.set_ylim(bottom=0)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _f(x, fmt: str = ".3g") -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    return format(x, fmt)
+
+
+def render_markdown(result: dict) -> str:
+    """``README.md`` of ``reports/bench`` from a :func:`run` result."""
+    r, m, q, sc = result["results"], result["machine"], result["ratios"], result["scenario"]
+    c = r["c_rollout"]
+    L = []
+    add = L.append
+    add("# Benchmark: the paper's rollout and tuning at the speed of the machine\n")
+    add(
+        "Generated by `armsmc bench` (do not edit; rerun it to refresh). "
+        + (
+            "**Quick run: tiny horizon, the targets do not apply.** "
+            if result["config"]["quick"]
+            else ""
+        )
+        + f"Scenario: the paper's, NSMC with the EGWO gains of Table 1, T = {sc['horizon']:g} s, "
+        f"dt = {sc['dt']:g} s ({sc['n_steps']} RK4 steps), {sc['reaching']} reaching, "
+        f"`{sc['switching']}` switching, no disturbance. Times are medians over repeats in one "
+        "process; every ratio is between numbers of this same run.\n"
+    )
+    add("## Machine\n")
+    add("| | |\n|---|---|")
+    load = ", ".join(f"{v:.2f}" for v in m["loadavg_start"])
+    load_end = ", ".join(f"{v:.2f}" for v in m["loadavg_end"])
+    for k, v in (
+        ("CPU", m["cpu_model"]),
+        ("logical CPUs / physical cores", f"{m['logical_cpus']} / {m['physical_cores']}"),
+        ("clock (reported)", f"{_f(m['cpu_mhz'], '.0f')} MHz"),
+        ("virtual machine", "yes" if m["virtualised"] else "no"),
+        ("SIMD", ", ".join(m["simd"])),
+        ("OS", m["os"]),
+        ("Python", m["python"]),
+        ("NumPy / SciPy / CasADi", f"{m['numpy']} / {m['scipy']} / {m['casadi']}"),
+        ("compiler", m["compiler"]),
+        ("flags", "`" + " ".join(m["cflags"]) + "`"),
+        ("load average (1, 5, 15 min) at start / end", f"{load} / {load_end}"),
+    ):
+        add(f"| {k} | {v} |")
+    add(
+        "\nThe machine is shared: other work running at the same time shows in the load "
+        "average and in the measured CPU parallelism of the all-cores batch below.\n"
+    )
+
+    add("## Targets\n")
+    add("| target | measured | bound | met |\n|---|---|---|---|")
+    for t in result["targets"]:
+        sign = "≤" if t["kind"] == "max" else "≥"
+        met = {True: "yes", False: "**no**", None: "—"}[t["met"]]
+        add(f"| {t['what']} | {_f(t['value'])} | {sign} {t['target']:g} | {met} |")
+
+    add("\n## One rollout\n")
+    add("| implementation | median [ms] | min [ms] | runs | J | rel. diff. of J to C |")
+    add("|---|---|---|---|---|---|")
+    rows = [
+        ("generated C, `simulate.rollout` (specialised: plant = nominal)", c, None),
+        ("generated C, bare `armsmc_rollout` call (buffer)", c["raw_call"], None),
+        (
+            "generated C, general closed loop (no specialisation)",
+            r["c_rollout_general"],
+            r["c_rollout_general"]["rel_diff_J"],
+        ),
+        ("CasADi VM (same functions)", r["casadi_vm"], r["casadi_vm"]["rel_diff_J"]),
+    ]
+    if r["numpy_reference"] is not None:
+        rows.append(
+            (
+                "NumPy reference (`benchmarks/numpy_reference.py`)",
+                r["numpy_reference"],
+                r["numpy_reference"]["rel_diff_J"],
+            )
+        )
+    for name, d, rel in rows:
+        J = d.get("J", c["J"])
+        add(
+            f"| {name} | {_f(d['median_ms'])} | {_f(d['min_ms'])} | {d['runs']} | "
+            f"{_f(J, '.10g')} | {_f(rel, '.1e') if rel is not None else '(C)'} |"
+        )
+    add(
+        f"\nRatios: NumPy / C = **{_f(q.get('numpy_over_c'), '.0f')}×**, VM / C = "
+        f"**{_f(q['vm_over_c'], '.2f')}×**, general / specialised C = "
+        f"{_f(q['general_over_specialised'], '.2f')}×.\n"
+    )
+    cs = r["cold_start"]
+    add(
+        f"A cold start (nothing cached) adds {_f(cs['derive_s'], '.2f')} s for the SymPy "
+        f"derivation of the model, {_f(cs['generate_s'], '.2f')} s to generate the C "
+        f"({cs['source_bytes'] // 1000} kB) and {_f(cs['compile_s'], '.2f')} s to compile it; "
+        "the library is then cached under the hash of its source and flags.\n"
+    )
+
+    b = r["c_batch"]
+    add("## Batches and tuning (generated C)\n")
+    add("| | threads | median per call [ms] | per rollout [ms] | rollouts/s | CPU parallelism |")
+    add("|---|---|---|---|---|---|")
+    for label in ("one_core", "all_cores"):
+        d = b[label]
+        add(
+            f"| batch of {d['n']}, {label.replace('_', ' ')} | {d['threads']} | "
+            f"{_f(d['median_ms'])} | {_f(d['ms_per_rollout'])} | {_f(d['rollouts_per_s'], '.0f')} "
+            f"| {_f(d['cpu_parallelism'], '.2f')} |"
+        )
+    t = r["tuning"]
+    add(
+        f"\nAll cores / one core: **{_f(q['all_cores_over_one_core'], '.2f')}×** (CPU "
+        "parallelism is process CPU time over wall time: below the thread count when other "
+        "work shares the cores).\n"
+    )
+    add(
+        f"EGWO tuning, {t['n_agents']} wolves × {t['max_iter']} iterations "
+        f"({t['nfev']} rollouts, seed {t['seed']}, batch over all cores): "
+        f"**{_f(t['wall_s'], '.2f')} s** wall ({_f(t['rollouts_per_s'], '.0f')} rollouts/s, "
+        f"CPU parallelism {_f(t['cpu_parallelism'], '.2f')}; the library was already "
+        f"compiled). Best J = {_f(t['J'], '.6g')} at "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in t["x"].items())
+        + ".\n"
+    )
+
+    if r["solve_ivp"]:
+        add("## `scipy.integrate.solve_ivp` on the same right-hand side\n")
+        add(
+            "The right-hand side is the NumPy reference's `closed_loop_rhs` (same equations as "
+            "the RK4 rollout; d = 0), z' = e∘e integrated alongside for J. With the `sign` "
+            "switching law the right-hand side is discontinuous on the sliding surface s = 0: "
+            "once a trajectory reaches it, adaptive solvers shrink their step to resolve each "
+            "crossing (and stiffness detection in LSODA/Radau misfires), whereas the "
+            "fixed-step RK4 rollout steps over it. A run that needed more than "
+            f"{result['config']['ivp_max_nfev']} right-hand-side evaluations was stopped.\n"
+        )
+        for e in r["solve_ivp"]:
+            sw = ", ".join(str(v) for v in e["sign_changes_of_s"])
+            first = ", ".join(_f(v, ".3g") for v in e["first_sign_change_t"])
+            add(
+                f"**{e['candidate']}** (RK4 J = {_f(e['J_rk4'], '.8g')}; sign changes of "
+                f"s1, s2 along the RK4 trajectory: {sw}; first at t = {first} s)\n"
+            )
+            add(
+                "| method | options | wall [ms] | / C rollout | finished | t reached [s] | "
+                "RHS evaluations | J | rel. diff. of J to RK4 |"
+            )
+            add("|---|---|---|---|---|---|---|---|---|")
+            for run_ in e["runs"]:
+                rat = run_["ms"] / c["median_ms"]
+                add(
+                    f"| {run_['method']} | {_opts(run_['options'])} | {_f(run_['ms'], '.4g')} "
+                    f"| {_f(rat, '.0f')}× | {'yes' if run_['finished'] else '**no**'} | "
+                    f"{_f(run_['t_reached'], '.4g')} | {run_['nfev']} | "
+                    f"{_f(run_['J'], '.8g')} | {_f(run_['rel_diff_J_vs_rk4'], '.1e')} |"
+                )
+            add("")
+
+    fl = r["floor"]
+    co, ops = fl["costs"], fl["ops_per_step"]
+    add("## The floor\n")
+    add(
+        f"Operations of one RK4 step in the generated step function (`{fl['step_function']}`, "
+        "counted in its SX instruction list, which the generated C follows statement by "
+        f"statement): {ops['pow']} `pow`, {ops['sin']} `sin`, {ops['cos']} `cos` (gcc merges "
+        f"each sin/cos pair into one `sincos`), {ops['other_libm']} other libm calls, "
+        f"{ops['div']} divisions, {ops['arith']} other arithmetic/logic operations, "
+        f"{ops['data']} data moves. The general closed loop has "
+        f"{fl['ops_per_step_general']['pow']} `pow`, {fl['ops_per_step_general']['sin']} "
+        f"`sin`, {fl['ops_per_step_general']['cos']} `cos`, "
+        f"{fl['ops_per_step_general']['div']} divisions and "
+        f"{fl['ops_per_step_general']['arith']} other operations.\n"
+    )
+    add(
+        f"This CPU, measured with the same compiler and flags: `pow` {_f(co['pow_ns'])} ns, "
+        f"`sin`+`cos` {_f(co['sincos_ns'])} ns, `sin` {_f(co['sin_ns'])} ns, a division "
+        f"{_f(co['div_ns'])} ns (throughput), a scalar add/multiply {_f(co['flop_ns'])} ns "
+        f"at full throughput ({_f(1 / co['flop_ns'], '.2g')} G op/s) and "
+        f"{_f(co['flop_latency_ns'])} ns in a dependent chain.\n"
+    )
+    add(
+        f"Floor (every operation at throughput, perfectly overlapped): "
+        f"{_f(fl['libm_ns'], '.0f')} ns of libm calls + {_f(fl['arith_ns'], '.0f')} ns of "
+        f"arithmetic = **{_f(fl['step_ns'], '.0f')} ns per step**, "
+        f"{_f(fl['rollout_floor_ms'])} ms per rollout. Measured: "
+        f"{_f(fl['measured_step_ns'], '.0f')} ns per step (bare call), "
+        f"**{_f(fl['measured_over_floor'], '.2f')}× the floor**. The libm calls are "
+        f"{_f(100 * fl['libm_share'], '.0f')} % of the floor; the VM calls the same libm "
+        "functions, which bounds how far the C can pull ahead of it.\n"
+    )
+    si = fl.get("simd_estimate")
+    if si is not None:
+        sco = si["costs"]
+        add(
+            "Beyond scalar code (an estimate, not what runs): evaluating four rollouts of a "
+            "batch in the lanes of AVX2 vectors, with glibc's libmvec (`pow` "
+            f"{_f(sco['pow_ns'])} ns, `sin`+`cos` {_f(sco['sincos_ns'])} ns per element here; "
+            f"its `pow` differs from the scalar one by up to {sco['pow_max_ulp']:.0f} ulp), "
+            f"would have a floor of {_f(si['step_ns'], '.0f')} ns per step and rollout, "
+            f"{_f(si['rollout_floor_ms'])} ms per rollout — "
+            f"{_f(fl['step_ns'] / si['step_ns'], '.1f')}× below the scalar floor. CasADi "
+            "generates scalar code, and the lanes would no longer give bit-identical results "
+            "to the scalar rollout and the VM, so this is left as the next lever.\n"
+        )
+
+    add("## Compiler flags\n")
+    add("| flags | bare call [ms] | J | rel. diff. of J to default flags | bitwise equal |")
+    add("|---|---|---|---|---|")
+    add(
+        f"| `{' '.join(m['cflags'])}` (default) | {_f(c['raw_call']['median_ms'])} | "
+        f"{_f(c['J'], '.17g')} | 0 | yes |"
+    )
+    for d in r["flags"].values():
+        add(
+            f"| `{' '.join(d['flags'])}` | {_f(d['median_ms'])} | {_f(d['J'], '.17g')} | "
+            f"{_f(d['rel_diff_J'], '.1e')} | {'yes' if d['bitwise_equal_J'] else 'no'} |"
+        )
+    nat = r["flags"]["march_native"]
+    fma = (
+        "here J came out bit for bit the same"
+        if nat["bitwise_equal_J"]
+        else f"here J moved by {_f(nat['rel_diff_J'], '.1e')} (relative)"
+    )
+    add(
+        "\nThe default build uses portable flags (no `-march=native`; never `-ffast-math`, "
+        "which removes the NaN/inf tests of the divergence latch). With `-march=native` gcc "
+        "may contract `a*b + c` into fused multiply-adds (its default `-ffp-contract=fast`), "
+        f"which changes rounding: {fma}; the `-ffp-contract=off` row separates that effect "
+        f"from the instruction set. Speed-up of `-march=native`: "
+        f"{_f(q['march_native_speedup'], '.2f')}× — the time is in libm calls, which glibc "
+        "already dispatches to FMA/AVX2 variants at run time whatever the flags.\n"
+    )
+
+    s = r["scaling"]
+    add("## Scaling\n")
+    add("![cost against horizon and population](scaling.png)\n")
+    add("| horizon [s] | steps | one rollout [ms] | ns per step |\n|---|---|---|---|")
+    for h in s["horizon"]:
+        add(
+            f"| {h['horizon']:g} | {h['n_steps']} | {_f(h['median_ms'])} | "
+            f"{_f(h['ns_per_step'], '.0f')} |"
+        )
+    add("\n| population | one core [ms] | per rollout | all cores [ms] | per rollout |")
+    add("|---|---|---|---|---|")
+    for p in s["population"]:
+        a, b2 = p["one_core"], p["all_cores"]
+        add(
+            f"| {p['n']} | {_f(a['median_ms'])} | {_f(a['ms_per_rollout'])} | "
+            f"{_f(b2['median_ms'])} | {_f(b2['ms_per_rollout'])} |"
+        )
+    fh = s["fit_horizon"]
+    add(
+        f"\nLinear fits: {_f(1e6 * fh['slope'], '.0f')} ns per step (a quadratic term would "
+        f"account for {_f(100 * fh['quadratic_share_at_max'], '.1f')} % of the largest "
+        "horizon's time); per rollout in a batch "
+        f"{_f(s['fit_population_one_core']['slope'])} ms on one core, "
+        f"{_f(s['fit_population_all_cores']['slope'])} ms on all cores (quadratic share "
+        f"{_f(100 * s['fit_population_one_core']['quadratic_share_at_max'], '.1f')} %, "
+        f"{_f(100 * s['fit_population_all_cores']['quadratic_share_at_max'], '.1f')} %).\n"
+    )
+    add(f"All numbers, with the configuration, are in `bench.json` (schema `{result['schema']}`).")
+    return "\n".join(L) + "\n"
+
+
+def write(result: dict, out_dir: Path) -> list[Path]:
+    """Write ``bench.json``, ``README.md`` and ``scaling.png`` to ``out_dir`` (atomically)."""
+    from .cli import _jsonable
+    from .io import atomic_write_json, atomic_write_text
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [
+        atomic_write_json(out_dir / "bench.json", _jsonable(result)),
+        atomic_write_text(out_dir / "README.md", render_markdown(result)),
+        plot_scaling(result, out_dir / "scaling.png"),
+    ]
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    """Add ``armsmc bench`` to the subcommands of the ``armsmc`` parser."""
+    p = sub.add_parser(
+        "bench",
+        help="benchmark rollouts and tuning: generated C vs the VM, NumPy and solve_ivp",
+        description="Measure, in one process, on the paper scenario (NSMC, EGWO gains, "
+        "T = 10 s, dt = 1 ms, RK4): the NumPy reference, scipy's solve_ivp on the same "
+        "right-hand side, CasADi's VM and the generated C (one rollout, batches on one and "
+        "on all cores, a full 20 x 100 EGWO tuning), per-machine compiler flags, the floor "
+        "estimate and the scaling with horizon and population. Writes bench.json, "
+        "README.md and scaling.png to --out-dir.",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny horizon and few repeats (for tests); writes nothing unless --out-dir is given",
+    )
+    p.add_argument(
+        "--out-dir", type=Path, help="output folder (default reports/bench; none with --quick)"
+    )
+    p.add_argument("--repeats", type=int, help="repeats of the fast measurements")
+    p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .cli import EXIT_OK, emit_json
+
+    cfg = BenchConfig.make(quick=args.quick, repeats=args.repeats)
+    out_dir = (
+        args.out_dir
+        if args.out_dir is not None
+        else (None if args.quick else Path("reports/bench"))
+    )
+    result = run(cfg, progress=_progress)
+    written = write(result, out_dir) if out_dir is not None else []
+    if args.json:
+        emit_json({**result, "written": [str(p) for p in written]})
+        return EXIT_OK
+    q = result["ratios"]
+    print(
+        f"one rollout (C): {q['c_rollout_ms']:.3g} ms; NumPy / C = "
+        f"{q.get('numpy_over_c', math.nan):.0f}x; VM / C = {q['vm_over_c']:.2f}x; "
+        f"all cores / one core = {q['all_cores_over_one_core']:.2f}x; tuning "
+        f"{q['tuning_wall_s']:.2f} s"
+    )
+    for t in result["targets"]:
+        print(
+            f"  {'met' if t['met'] else 'NOT met'}: {t['what']} = {t['value']:.4g} "
+            f"({'<=' if t['kind'] == 'max' else '>='} {t['target']:g})"
+        )
+    for path in written:
+        print(f"wrote {path}")
+    return EXIT_OK
