@@ -228,6 +228,21 @@ def test_buffer_calls_equal_casadi_calls_and_check_shapes():
             lib.call("armsmc_traj", *ins[:6])
 
 
+def test_buffer_calls_from_several_threads_give_the_serial_results():
+    """Each thread has its own buffer (and work memory): concurrent calls do not mix."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    scn = PAPER.replace(horizon=0.2)
+    X = np.array([preset(n).as_vector() for n in ("nsmc-egwo", "nsmc-gwo", "pdsmc")])
+    rows = [X[i : i + 1] * [1 + 0.01 * k, 1, 1, 1, 1, 1, 1] for k in range(4) for i in range(3)]
+    serial = [rollout_batch(scn, "nsmc", r, threads=1) for r in rows]
+    with ThreadPoolExecutor(4) as pool:
+        parallel = list(pool.map(lambda r: rollout_batch(scn, "nsmc", r, threads=1), rows))
+    for a, b in zip(serial, parallel, strict=True):
+        assert np.array_equal(a, b)
+    assert len({float(a[0]) for a in serial}) == len(rows)
+
+
 def test_vm_and_c_agree_on_the_specialised_path():
     scn = PAPER.replace(horizon=0.3, switching="tanh", noise_std=1.0)
     g = preset("nsmc-egwo")

@@ -40,6 +40,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
@@ -53,7 +54,12 @@ from .io import atomic_write_text
 from .laws import N_ARM, N_CFG, N_P, LawSpec, closed_loop
 
 BACKENDS = ("auto", "c", "vm")
-CFLAGS = ("-O3", "-fPIC", "-shared", "-pthread")
+#: Compiler flags of every library. ``-fno-semantic-interposition`` lets gcc inline CasADi's
+#: small helpers (``casadi_sq``, ``casadi_fabs``, ``casadi_sign``, ``casadi_copy``), which
+#: are not ``static`` and would otherwise be called through the PLT in a ``-fPIC`` build
+#: (about 15 % of a rollout). No ``-ffast-math`` (it removes the NaN/inf tests of the
+#: divergence latch) and no ``-march=native`` (portable, bit-reproducible builds).
+CFLAGS = ("-O3", "-fPIC", "-shared", "-pthread", "-fno-semantic-interposition")
 N_X = 8
 
 
@@ -330,6 +336,7 @@ class Library:
         self.functions = functions
         self.path = path
         self._layouts: dict[str, _Layout] = {}
+        self._local = threading.local()  # per thread: name -> (buffer, trigger)
 
     def __getitem__(self, name: str) -> ca.Function:
         return self.functions[name]
@@ -337,10 +344,12 @@ class Library:
     def call(self, name: str, *args) -> list[np.ndarray]:
         """Evaluate function ``name`` on NumPy inputs without converting them to ``DM``.
 
-        The inputs are handed to ``Function.buffer()`` as memory views (a 2-D input of
+        The inputs are handed to a ``Function.buffer()`` as memory views (a 2-D input of
         shape ``(rows, cols)`` is copied once into CasADi's column-major order), which
         avoids the per-call conversion cost of ``DM`` (about 1.5 ms for a ``3 x 10000``
-        input). Same values as ``self[name](*args)``.
+        input); the buffer and its work memory are kept per function and thread, so that
+        repeated calls do not fault in fresh pages (about 0.2 ms for a paper rollout).
+        Same values as ``self[name](*args)``; safe to call from several threads.
 
         Parameters
         ----------
@@ -361,7 +370,10 @@ class Library:
             lay = self._layouts[name] = _Layout.of(fn)
         if len(args) != len(lay.shape_in):
             raise ParameterError(f"{name} takes {len(lay.shape_in)} inputs; got {len(args)}")
-        buf, trigger = fn.buffer()  # one buffer per call: safe from several threads
+        buffers = self._local.__dict__.setdefault("buffers", {})
+        if name not in buffers:  # one buffer (and work memory) per function and thread
+            buffers[name] = fn.buffer()
+        buf, trigger = buffers[name]
         keep = [lay.column_major(i, a) for i, a in enumerate(args)]
         for i, a in enumerate(keep):
             buf.set_arg(i, memoryview(a))

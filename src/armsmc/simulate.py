@@ -40,7 +40,8 @@ def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
     d = scn.disturbance() if disturbance is None else np.asarray(disturbance, float)
     if d.shape != (n, 2):
         raise ParameterError(f"disturbance must have shape ({n}, 2); got {d.shape}")
-    U = np.vstack([np.arange(n) * scn.dt, d.T])
+    # (3, n) with column-major memory, the order the compiled functions read: no copy.
+    U = np.column_stack([np.arange(n) * scn.dt, d]).T
     return x0, p, arm, plant, cfg, sc, U
 
 
