@@ -215,22 +215,38 @@ def _timed(
 ) -> tuple[dict, Any]:
     """Median/min wall time of ``fn()`` over ``repeats`` runs (fewer if over budget), after
     one untimed call (``warmup``: page faults, lazy binding, first-call set-up)."""
-    times: list[float] = []
-    out = fn() if warmup else None
-    start, cpu0 = time.perf_counter(), time.process_time()
-    while len(times) < repeats:
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
+    stats, outs = _timed_together({"f": fn}, repeats, budget_s, warmup)
+    return stats["f"], outs["f"]
+
+
+def _timed_together(
+    fns: dict[str, Callable[[], Any]], repeats: int, budget_s: float, warmup: bool = True
+) -> tuple[dict[str, dict], dict[str, Any]]:
+    """:func:`_timed` of several functions, called in turn in every round so that their
+    ratios see the same conditions (other load on the machine comes and goes); also the
+    CPU parallelism of each (process CPU time over wall time while it ran)."""
+    outs = {k: f() for k, f in fns.items()} if warmup else dict.fromkeys(fns)
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    cpu = dict.fromkeys(fns, 0.0)
+    start = time.perf_counter()
+    while min(len(v) for v in times.values()) < repeats:
+        for k, f in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            outs[k] = f()
+            times[k].append(time.perf_counter() - t0)
+            cpu[k] += time.process_time() - c0
         if time.perf_counter() - start > budget_s:
             break
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu0
-    return {
-        "median_ms": 1e3 * statistics.median(times),
-        "min_ms": 1e3 * min(times),
-        "runs": len(times),
-        "cpu_parallelism": cpu / wall,
-    }, out
+    stats = {
+        k: {
+            "median_ms": 1e3 * statistics.median(v),
+            "min_ms": 1e3 * min(v),
+            "runs": len(v),
+            "cpu_parallelism": cpu[k] / sum(v),
+        }
+        for k, v in times.items()
+    }
+    return stats, outs
 
 
 def _rel(a: float, b: float) -> float | None:
@@ -686,14 +702,21 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     bounds = np.array([scn.bounds_dict[n] for n in GAIN_NAMES])
     X = bounds[:, 0] + (bounds[:, 1] - bounds[:, 0]) * rng.random((cfg.n_batch, len(GAIN_NAMES)))
     X[0] = g.as_vector()
+    say(f"C: batch of {cfg.n_batch} on one core and on all cores")
+    cores = {"one_core": 1, "all_cores": 0}
+    tbs, Jbs = _timed_together(
+        {
+            label: (
+                lambda t=threads: simulate.rollout_batch(scn, "nsmc", X, threads=t, backend="c")
+            )
+            for label, threads in cores.items()
+        },
+        rep,
+        2 * budget,
+    )
     batch = {}
-    for label, threads in (("one_core", 1), ("all_cores", 0)):
-        say(f"C: batch of {cfg.n_batch} on {label.replace('_', ' ')}")
-        tb, Jb = _timed(
-            lambda t=threads: simulate.rollout_batch(scn, "nsmc", X, threads=t, backend="c"),
-            rep,
-            budget,
-        )
+    for label, threads in cores.items():
+        tb = tbs[label]
         bkey = BuildKey(LawSpec.for_rollout(scn, "nsmc"), scn.n_steps, cfg.n_batch, threads)
         batch[label] = {
             **tb,
@@ -701,7 +724,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
             "threads": bkey.n_threads,
             "ms_per_rollout": tb["median_ms"] / cfg.n_batch,
             "rollouts_per_s": 1e3 * cfg.n_batch / tb["median_ms"],
-            "J0": float(Jb[0]),
+            "J0": float(Jbs[label][0]),
         }
     res["c_batch"] = batch
 
@@ -740,15 +763,16 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         methods = (("RK45", {"max_step": scn.dt}), ("RK45", {}), ("LSODA", {}), ("Radau", {}))
         for name, cand in (("paper (nsmc-egwo)", g), ("tuned optimum", tuned)):
             sim = simulate.simulate(scn, cand, backend="c")
+            band = cand.Ks * scn.dt  # |s| that one RK4 step of ṡ = −K_s sign(s) can cross
+            on = np.abs(sim.s) <= band
             sw = np.diff(np.sign(sim.s), axis=0) != 0
             entry = {
                 "candidate": name,
                 "gains": cand.as_dict(),
                 "J_rk4": sim.J,
+                "surface_band": band,
+                "reaches_surface_t": [float(sim.t[c].min()) if c.any() else None for c in on.T],
                 "sign_changes_of_s": sw.sum(axis=0).tolist(),
-                "first_sign_change_t": [
-                    float(sim.t[1:][c].min()) if c.any() else None for c in sw.T
-                ],
                 "runs": [],
             }
             for method, opts in methods:
@@ -826,16 +850,21 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     pop = []
     for n in cfg.populations:
         Xn = bounds[:, 0] + (bounds[:, 1] - bounds[:, 0]) * rng.random((n, len(GAIN_NAMES)))
+        tps, _ = _timed_together(
+            {
+                label: (
+                    lambda Xn=Xn, t=threads: simulate.rollout_batch(
+                        scn, "nsmc", Xn, threads=t, backend="c"
+                    )
+                )
+                for label, threads in cores.items()
+            },
+            max(3, rep // 3),
+            budget,
+        )
         row = {"n": n}
-        for label, threads in (("one_core", 1), ("all_cores", 0)):
-            tp, _ = _timed(
-                lambda Xn=Xn, t=threads: simulate.rollout_batch(
-                    scn, "nsmc", Xn, threads=t, backend="c"
-                ),
-                max(3, rep // 3),
-                budget,
-            )
-            row[label] = {**tp, "ms_per_rollout": tp["median_ms"] / n}
+        for label in cores:
+            row[label] = {**tps[label], "ms_per_rollout": tps[label]["median_ms"] / n}
         pop.append(row)
     res["scaling"] = {"horizon": hz, "population": pop, **_linearity(hz, pop)}
 
@@ -852,6 +881,9 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         "tuning_wall_s": res["tuning"]["wall_s"],
         "march_native_speedup": raw["median_ms"] / native["march_native"]["median_ms"],
         "measured_over_floor": res["floor"]["measured_over_floor"],
+        # What the VM/C ratio could be at most with scalar libm calls: C doing nothing else.
+        "vm_over_libm_floor": res["casadi_vm"]["median_ms"]
+        / (res["floor"]["libm_ns"] * scn.n_steps / 1e6),
     }
     if res["numpy_reference"] is not None:
         ratios["numpy_over_c"] = res["numpy_reference"]["median_ms"] / c_ms
@@ -1125,15 +1157,20 @@ def render_markdown(result: dict) -> str:
             "switching law the right-hand side is discontinuous on the sliding surface s = 0: "
             "once a trajectory reaches it, adaptive solvers shrink their step to resolve each "
             "crossing (and stiffness detection in LSODA/Radau misfires), whereas the "
-            "fixed-step RK4 rollout steps over it. A run that needed more than "
-            f"{result['config']['ivp_max_nfev']} right-hand-side evaluations was stopped.\n"
+            "fixed-step RK4 rollout settles within one step's reach of it, |s| ≤ K_s·dt (its "
+            "four stages straddle s = 0 and their weighted sum cancels). A run that needed "
+            f"more than {result['config']['ivp_max_nfev']} right-hand-side evaluations was "
+            "stopped.\n"
         )
         for e in r["solve_ivp"]:
+            reach = ", ".join(
+                "never" if v is None else f"at t = {v:.3g} s" for v in e["reaches_surface_t"]
+            )
             sw = ", ".join(str(v) for v in e["sign_changes_of_s"])
-            first = ", ".join(_f(v, ".3g") for v in e["first_sign_change_t"])
             add(
-                f"**{e['candidate']}** (RK4 J = {_f(e['J_rk4'], '.8g')}; sign changes of "
-                f"s1, s2 along the RK4 trajectory: {sw}; first at t = {first} s)\n"
+                f"**{e['candidate']}** (RK4 J = {_f(e['J_rk4'], '.8g')}; along the RK4 "
+                f"trajectory s1, s2 reach the band |s| ≤ K_s·dt = {e['surface_band']:.3g}: "
+                f"{reach}; sign changes of s1, s2: {sw})\n"
             )
             add(
                 "| method | options | wall [ms] | / C rollout | finished | t reached [s] | "
@@ -1180,7 +1217,10 @@ def render_markdown(result: dict) -> str:
         f"{_f(fl['measured_step_ns'], '.0f')} ns per step (bare call), "
         f"**{_f(fl['measured_over_floor'], '.2f')}× the floor**. The libm calls are "
         f"{_f(100 * fl['libm_share'], '.0f')} % of the floor; the VM calls the same libm "
-        "functions, which bounds how far the C can pull ahead of it.\n"
+        "functions, which bounds how far the C can pull ahead of it: a C rollout that spent "
+        "no time at all outside those calls would be "
+        f"{_f(q['vm_over_libm_floor'], '.2f')}× faster than the VM (measured: "
+        f"{_f(q['vm_over_c'], '.2f')}×).\n"
     )
     si = fl.get("simd_estimate")
     if si is not None:
