@@ -375,3 +375,169 @@ def make_executor(
     """
     check_choice("executor", name, EXECUTORS)
     return EXECUTORS[name](workers, backend=backend, **options)
+
+
+# --------------------------------------------------------------------------- Dask (optional)
+
+
+def _distributed() -> Any:
+    """The ``distributed`` module, or a one-line error saying how to install it."""
+    try:
+        import distributed
+    except ImportError:
+        raise ParameterError(
+            "executor 'dask' needs Dask distributed: pip install 'armsmc[dask]'"
+        ) from None
+    return distributed
+
+
+class DaskExecutor(Executor):
+    """A Dask distributed cluster: each worker evaluates a contiguous slice of the population.
+
+    Needs ``dask[distributed]`` (the ``dask`` extra), imported only when the executor
+    connects, so armsmc works without it.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes of the :class:`distributed.LocalCluster` started when there is no
+        scheduler (default: the cores available; one thread each). Must not be given with
+        ``scheduler``: a running cluster has its own workers.
+    backend : {"auto", "c", "vm"}
+    scheduler : str, optional
+        Address of a running scheduler, e.g. ``"tcp://127.0.0.1:8786"`` (``dask scheduler``
+        plus ``dask worker`` processes). Default: Dask's ``scheduler-address`` setting
+        (``$DASK_SCHEDULER_ADDRESS``) if set, else a ``LocalCluster`` on the loopback
+        interface.
+    timeout : float, default 10
+        Seconds to wait for the scheduler.
+
+    Notes
+    -----
+    The executor connects at its first use (:attr:`client`). Tasks carry the scenario and
+    the gain rows, nothing binary: each worker loads the compiled library from its own
+    content-hash cache, generating and compiling it once if needed, so the values are those
+    of every other executor. A task that raises is retried :attr:`retries` times; one whose
+    worker dies is rescheduled by the scheduler (up to Dask's
+    ``distributed.scheduler.allowed-failures``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from armsmc.params import PAPER, preset
+    >>> with DaskExecutor(2) as ex:  # doctest: +SKIP
+    ...     J = ex.map_population(PAPER.replace(horizon=0.2), "nsmc",
+    ...                           np.array([preset("nsmc-egwo").as_vector()] * 4))
+    """
+
+    name = "dask"
+    #: Retries of a task that raised (passed to ``Client.submit``).
+    retries: ClassVar[int] = 2
+
+    def __init__(
+        self,
+        workers: int | None = None,
+        *,
+        backend: str = "auto",
+        scheduler: str | None = None,
+        timeout: float = 10.0,
+    ) -> None:
+        super().__init__(workers, backend=backend)
+        if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+            raise ParameterError(
+                f"scheduler must be an address such as tcp://HOST:PORT; got {scheduler!r}"
+            )
+        if scheduler is not None and self._workers is not None:
+            raise ParameterError(
+                "workers must not be given with a scheduler (the cluster at "
+                f"{scheduler} has its own workers); got workers={self._workers}"
+            )
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
+            raise ParameterError(f"timeout must be a number of seconds > 0; got {timeout!r}")
+        self.scheduler = scheduler.strip() if scheduler else None
+        self.timeout = float(timeout)
+        self._client: Any = None
+        self._cluster: Any = None
+        self._address: str | None = None
+
+    @property
+    def client(self) -> Any:
+        """The ``distributed.Client`` (connecting, or starting the local cluster, first)."""
+        if self._client is None:
+            self._connect()
+        return self._client
+
+    def _connect(self) -> None:
+        distributed = _distributed()
+        import logging
+
+        import dask
+
+        address = self.scheduler or dask.config.get("scheduler-address", None)
+        if address:
+            try:
+                self._client = distributed.Client(
+                    address, timeout=self.timeout, set_as_default=False
+                )
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ParameterError(
+                    f"cannot connect to the Dask scheduler at {address}: {exc}"
+                ) from None
+            self._address = str(address)
+            return
+        self._cluster = distributed.LocalCluster(
+            n_workers=self._workers or cpu_count(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        self._client = distributed.Client(self._cluster, set_as_default=False)
+        self._address = None
+
+    @property
+    def workers(self) -> int:
+        """Worker threads of the cluster (with a scheduler: those connected right now)."""
+        if self._cluster is not None or (self._client is None and self.scheduler is None):
+            return self._workers or cpu_count()
+        return max(1, sum(self.client.nthreads().values()))
+
+    def map_population(self, scn: Scenario, controller: str, X: np.ndarray) -> np.ndarray:
+        X = _check_population(X)
+        client = self.client
+        futures = [
+            client.submit(
+                evaluate_rows,
+                scn,
+                controller,
+                X[sl],
+                self.backend,
+                1,
+                pure=False,
+                retries=self.retries,
+            )
+            for sl in split_rows(X.shape[0], self.workers)
+        ]
+        try:
+            parts = client.gather(futures)
+        except BaseException:
+            client.cancel(futures)
+            raise
+        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def describe(self) -> dict[str, Any]:
+        where = self._address or self.scheduler or "LocalCluster (loopback)"
+        return {**super().describe(), "scheduler": where}
+
+
+EXECUTORS["dask"] = DaskExecutor
+__all__.append("DaskExecutor")
