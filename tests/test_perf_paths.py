@@ -228,6 +228,22 @@ def test_buffer_calls_equal_casadi_calls_and_check_shapes():
             lib.call("armsmc_traj", *ins[:6])
 
 
+def test_large_work_memory_is_not_kept_between_calls(monkeypatch):
+    scn = PAPER.replace(horizon=0.05)
+    from armsmc.simulate import _inputs
+
+    lib = library(scn, "nsmc")
+    ins = _inputs(scn, preset("nsmc-gwo"), None)
+    kept = lib.call("armsmc_rollout", *ins)
+    assert "armsmc_rollout" in lib._local.buffers
+    monkeypatch.setattr(codegen, "KEEP_WORK_BYTES", 0)
+    lib._local.buffers.clear()
+    fresh = lib.call("armsmc_rollout", *ins)
+    assert "armsmc_rollout" not in lib._local.buffers
+    for a, b in zip(kept, fresh, strict=True):
+        assert np.array_equal(a, b)
+
+
 def test_buffer_calls_from_several_threads_give_the_serial_results():
     """Each thread has its own buffer (and work memory): concurrent calls do not mix."""
     from concurrent.futures import ThreadPoolExecutor

@@ -11,9 +11,10 @@ EGWO gains of Table 1, T = 10 s, dt = 1 ms, RK4, no disturbance):
     ``closed_loop_rhs``), with RK45 at ``max_step = dt`` (the RK4 rollout's resolution), and
     RK45, LSODA and Radau at their default tolerances, for two candidates: the paper's (it
     never reaches the sliding surface within 10 s, so the right-hand side stays smooth) and
-    the optimum of the tuning below (it reaches ``s = 0``, where the ``sign`` law makes the
-    right-hand side discontinuous). A run that needs more than a budget of right-hand-side
-    evaluations is stopped and reported as unfinished, with how far it got.
+    the optimum of the tuning below (good gains reach ``s = 0`` early, where the ``sign``
+    law makes the right-hand side discontinuous; the report says when). A run that needs
+    more than a budget of right-hand-side evaluations is stopped and reported as
+    unfinished, with how far it got.
 ``vm``
     The same CasADi functions in CasADi's virtual machine (no C compiler).
 ``c``
@@ -94,7 +95,7 @@ class BenchConfig:
         Repeats of the fast measurements (C, VM); slow ones (NumPy, solve_ivp) run fewer
         times within ``budget_s``.
     budget_s : float
-        Time budget per slow measurement (at least one run is always made).
+        Time budget of the repeats of one measurement (at least one run is always made).
     n_batch : int
         Population of the batch measurements.
     n_agents, max_iter : int
@@ -1116,8 +1117,8 @@ def render_markdown(result: dict) -> str:
     )
     cs = r["cold_start"]
     add(
-        f"A cold start (nothing cached) adds {_f(cs['derive_s'], '.2f')} s for the SymPy "
-        f"derivation of the model, {_f(cs['generate_s'], '.2f')} s to generate the C "
+        f"A cold start adds {_f(cs['derive_s'], '.2f')} s for the model (the SymPy "
+        f"derivation, or its cached result), {_f(cs['generate_s'], '.2f')} s to generate the C "
         f"({cs['source_bytes'] // 1000} kB) and {_f(cs['compile_s'], '.2f')} s to compile it; "
         "the library is then cached under the hash of its source and flags.\n"
     )

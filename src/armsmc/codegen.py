@@ -347,8 +347,9 @@ class Library:
         The inputs are handed to a ``Function.buffer()`` as memory views (a 2-D input of
         shape ``(rows, cols)`` is copied once into CasADi's column-major order), which
         avoids the per-call conversion cost of ``DM`` (about 1.5 ms for a ``3 x 10000``
-        input); the buffer and its work memory are kept per function and thread, so that
-        repeated calls do not fault in fresh pages (about 0.2 ms for a paper rollout).
+        input); the buffer and its work memory are kept per function and thread (up to
+        :data:`KEEP_WORK_BYTES`), so that repeated calls do not fault in fresh pages (about
+        0.2 ms for a paper rollout).
         Same values as ``self[name](*args)``; safe to call from several threads.
 
         Parameters
@@ -370,10 +371,13 @@ class Library:
             lay = self._layouts[name] = _Layout.of(fn)
         if len(args) != len(lay.shape_in):
             raise ParameterError(f"{name} takes {len(lay.shape_in)} inputs; got {len(args)}")
-        buffers = self._local.__dict__.setdefault("buffers", {})
-        if name not in buffers:  # one buffer (and work memory) per function and thread
-            buffers[name] = fn.buffer()
-        buf, trigger = buffers[name]
+        if lay.work_bytes <= KEEP_WORK_BYTES:  # one buffer per function and thread
+            buffers = self._local.__dict__.setdefault("buffers", {})
+            if name not in buffers:
+                buffers[name] = fn.buffer()
+            buf, trigger = buffers[name]
+        else:  # a large work vector is not kept alive between calls
+            buf, trigger = fn.buffer()
         keep = [lay.column_major(i, a) for i, a in enumerate(args)]
         for i, a in enumerate(keep):
             buf.set_arg(i, memoryview(a))
@@ -394,6 +398,7 @@ class _Layout:
     names_in: tuple[str, ...]
     shape_in: tuple[tuple[int, int], ...]
     shape_out: tuple[tuple[int, int], ...]
+    work_bytes: int
 
     @classmethod
     def of(cls, fn: ca.Function) -> _Layout:
@@ -405,6 +410,7 @@ class _Layout:
             tuple(fn.name_in()),
             tuple((fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())),
             tuple((fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())),
+            8 * fn.sz_w() + 8 * fn.sz_iw(),
         )
 
     def column_major(self, i: int, a) -> np.ndarray:
@@ -425,6 +431,10 @@ class _Layout:
             )
         return np.ascontiguousarray(a).ravel()
 
+
+#: :meth:`Library.call` keeps a function's buffer (with its work memory) between calls of a
+#: thread when the work memory is at most this large (a paper batch of 20 needs ~9 MB).
+KEEP_WORK_BYTES = 64 * 2**20
 
 _LIBS: dict[tuple, Library] = {}
 _WARNED = False
