@@ -63,6 +63,7 @@ import numpy as np
 from . import __version__, laws
 from .errors import ParameterError
 from .io import atomic_write_text
+from .io import jsonable as _jsonable
 from .params import (
     DEFAULT_BOUNDS,
     GAIN_NAMES,
@@ -111,28 +112,6 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
-
-
-def _jsonable(obj: object) -> object:
-    """JSON-safe copy: NaN → None, ±inf → "inf"/"-inf", numpy → Python."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        x = float(obj)
-        if math.isnan(x):
-            return None
-        if math.isinf(x):
-            return "inf" if x > 0 else "-inf"
-        return x
-    return obj
 
 
 def _fmt(x: object, digits: int = 4) -> str:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import ArmsmcError
+from .io import jsonable as _jsonable
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -33,33 +34,6 @@ class _Parser(argparse.ArgumentParser):
 def emit_json(obj: object) -> None:
     """Print one JSON object on stdout (non-finite floats as null-safe strings)."""
     print(json.dumps(_jsonable(obj), indent=2, allow_nan=False))
-
-
-def _jsonable(obj: object) -> object:
-    import math
-
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        x = float(obj)
-        if math.isnan(x):
-            return None
-        if math.isinf(x):
-            return "inf" if x > 0 else "-inf"
-        return x
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 # --------------------------------------------------------------------------- derive

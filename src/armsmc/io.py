@@ -6,6 +6,7 @@ A run killed at any moment leaves either the old file or the new one, never half
 from __future__ import annotations
 
 import json
+import math
 import os
 import secrets
 from pathlib import Path
@@ -49,3 +50,30 @@ def cache_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "armsmc"
+
+
+def jsonable(obj: object, *, nan: object = None) -> object:
+    """JSON-safe copy of ``obj``: numpy scalars and arrays → Python, ``±inf`` → ``"inf"`` /
+    ``"-inf"``, NaN → ``nan`` (default ``None``), tuples → lists, paths → strings."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v, nan=nan) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v, nan=nan) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist(), nan=nan)
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        if math.isnan(x):
+            return nan
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+        return x
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj

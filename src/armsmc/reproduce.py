@@ -23,7 +23,7 @@ import numpy as np
 
 from . import __version__
 from .errors import ParameterError
-from .io import atomic_write_json, atomic_write_text
+from .io import atomic_write_json, atomic_write_text, jsonable
 from .params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
 
 #: Error band for "settled" (|e| stays below it from then on) — our assumption.
@@ -414,22 +414,7 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
 
 def _clean(obj):
     """JSON-safe copy: non-finite floats as the strings 'inf', '-inf', 'nan'."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        x = float(obj)
-        if math.isnan(x):
-            return "nan"
-        if math.isinf(x):
-            return "inf" if x > 0 else "-inf"
-        return x
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
+    return jsonable(obj, nan="nan")
 
 
 def _unclean(obj):
