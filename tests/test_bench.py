@@ -65,7 +65,8 @@ def test_quick_run_reports_machine_ratios_and_targets(quick):
     q = res["ratios"]
     c_ms = res["results"]["c_rollout"]["median_ms"]
     assert q["c_rollout_ms"] == c_ms
-    assert q["numpy_over_c"] == pytest.approx(res["results"]["numpy_reference"]["median_ms"] / c_ms)
+    npr = res["results"]["numpy_reference"]
+    assert q["numpy_over_c"] == pytest.approx(npr["median_ms"] / npr["c_in_turn_ms"])
     assert q["vm_over_c"] == pytest.approx(res["results"]["casadi_vm"]["median_ms"] / c_ms)
     names = [t["name"] for t in res["targets"]]
     assert names == [t[0] for t in bench.TARGETS]

@@ -654,49 +654,49 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         "source_bytes": len(src.encode()),
     }
 
-    # --- generated C, one rollout
+    # --- one rollout: generated C (API and bare call), general closed loop, VM; in turn
     lib = simulate.library(scn, "nsmc", backend="c")
-    ins = simulate._inputs(scn, g, None)
-    say("C: one rollout")
-    api, r_api = _timed(lambda: simulate.rollout(scn, g, backend="c"), rep, budget)
-    raw, _ = _timed(lambda: lib.call("armsmc_rollout", *ins), rep, budget)
-    J_c = r_api.J
-    res["c_rollout"] = {
-        **api,
-        "raw_call": raw,
-        "J": J_c,
-        "library_spec": lib.key.spec.tag,
-    }
     gen_lib = simulate.library(scn, "nsmc", backend="c", specialise=False)
-    gen, r_gen = _timed(
-        lambda: simulate.rollout(scn, g, backend="c", specialise=False), rep, budget
+    ins = simulate._inputs(scn, g, None)
+    say("one rollout: generated C, general closed loop and CasADi VM, in turn")
+    one, outs = _timed_together(
+        {
+            "c": lambda: simulate.rollout(scn, g, backend="c"),
+            "raw": lambda: lib.call("armsmc_rollout", *ins),
+            "general": lambda: simulate.rollout(scn, g, backend="c", specialise=False),
+            "vm": lambda: simulate.rollout(scn, g, backend="vm"),
+        },
+        rep,
+        3 * budget,
     )
-    res["c_rollout_general"] = {
-        **gen,
-        "J": r_gen.J,
-        "library_spec": gen_lib.key.spec.tag,
-        "rel_diff_J": _rel(r_gen.J, J_c),
-    }
+    J_c = outs["c"].J
+    res["c_rollout"] = {**one["c"], "raw_call": one["raw"], "J": J_c,
+                        "library_spec": lib.key.spec.tag}  # fmt: skip
+    res["c_rollout_general"] = {**one["general"], "J": outs["general"].J,
+                                "library_spec": gen_lib.key.spec.tag,
+                                "rel_diff_J": _rel(outs["general"].J, J_c)}  # fmt: skip
+    res["casadi_vm"] = {**one["vm"], "J": outs["vm"].J, "rel_diff_J": _rel(outs["vm"].J, J_c)}
 
-    # --- CasADi VM
-    say("CasADi VM: one rollout")
-    vm, r_vm = _timed(lambda: simulate.rollout(scn, g, backend="vm"), max(3, rep // 3), budget)
-    res["casadi_vm"] = {**vm, "J": r_vm.J, "rel_diff_J": _rel(r_vm.J, J_c)}
-
-    # --- NumPy reference and solve_ivp
+    # --- NumPy reference (in turn with C rollouts, for the ratio) and solve_ivp below
     nr = _numpy_reference()
     if nr is None:
         res["numpy_reference"] = None
         res["solve_ivp"] = []
     else:
-        say("NumPy reference: one rollout")
-        npr, r_np = _timed(
-            lambda: nr.simulate("nsmc", g.as_dict(), dt=scn.dt, T=scn.horizon, record=False),
+        say("NumPy reference: one rollout (in turn with C rollouts)")
+        pair, pouts = _timed_together(
+            {
+                "numpy": lambda: nr.simulate("nsmc", g.as_dict(), dt=scn.dt, T=scn.horizon,
+                                             record=False),
+                "c": lambda: simulate.rollout(scn, g, backend="c"),
+            },
             3,
             budget,
             warmup=False,
-        )
-        res["numpy_reference"] = {**npr, "J": r_np["J"], "rel_diff_J": _rel(r_np["J"], J_c)}
+        )  # fmt: skip
+        J_np = pouts["numpy"]["J"]
+        res["numpy_reference"] = {**pair["numpy"], "J": J_np, "rel_diff_J": _rel(J_np, J_c),
+                                  "c_in_turn_ms": pair["c"]["median_ms"]}  # fmt: skip
 
     # --- batches: one core and all cores
     rng = np.random.default_rng(cfg.seed)
@@ -784,26 +784,27 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
             ivp.append(entry)
         res["solve_ivp"] = ivp
 
-    # --- per-machine flags
+    # --- per-machine flags (the same rollout library, timed in turn with the default build)
     say("C: -march=native variants")
-    native = {}
-    for label, extra in (
-        ("march_native", ("-march=native",)),
-        ("march_native_no_fma_contraction", ("-march=native", "-ffp-contract=off")),
-    ):
-        path = codegen.compile_library(src, flags=(*codegen.CFLAGS, *extra))
+    variants = {
+        "default": (),
+        "march_native": ("-march=native",),
+        "march_native_no_fma_contraction": ("-march=native", "-ffp-contract=off"),
+    }
+    lib_src = codegen.generate_source(lib.key)
+    calls = {}
+    for label, extra in variants.items():
+        path = codegen.compile_library(lib_src, flags=(*codegen.CFLAGS, *extra))
         fn = ca.external("armsmc_rollout", str(path))
         nl = Library(lib.key, "c", {"armsmc_rollout": fn}, path)
-        tn, out = _timed(lambda nl=nl: nl.call("armsmc_rollout", *ins), rep, budget)
-        Jn = float(out[0].item())
-        native[label] = {
-            **tn,
-            "flags": [*codegen.CFLAGS, *extra],
-            "J": Jn,
-            "rel_diff_J": _rel(Jn, J_c),
-            "bitwise_equal_J": Jn == J_c,
-        }
-    res["flags"] = native
+        calls[label] = lambda nl=nl: nl.call("armsmc_rollout", *ins)
+    tflags, fouts = _timed_together(calls, rep, 2 * budget)
+    res["flags"] = {}
+    for label, extra in variants.items():
+        Jn = float(fouts[label][0].item())
+        res["flags"][label] = {**tflags[label], "flags": [*codegen.CFLAGS, *extra], "J": Jn,
+                               "rel_diff_J": _rel(Jn, J_c),
+                               "bitwise_equal_J": Jn == J_c}  # fmt: skip
 
     # --- floor
     say("floor: operation counts and libm costs")
@@ -811,7 +812,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     counts = op_counts(step)
     costs = libm_costs(200_000 if cfg.quick else 2_000_000)
     fl = floor_estimate(counts, costs)
-    measured_ns = 1e6 * raw["median_ms"] / scn.n_steps
+    measured_ns = 1e6 * one["raw"]["median_ms"] / scn.n_steps
     res["floor"] = {
         "step_function": lib.key.spec.tag,
         "ops_per_step": counts,
@@ -873,21 +874,23 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     c_ms = res["c_rollout"]["median_ms"]
     ratios = {
         "c_rollout_ms": c_ms,
-        "c_raw_call_ms": raw["median_ms"],
+        "c_raw_call_ms": one["raw"]["median_ms"],
         "vm_over_c": res["casadi_vm"]["median_ms"] / c_ms,
         "general_over_specialised": res["c_rollout_general"]["median_ms"] / c_ms,
         "one_core_batch_ms_per_rollout": batch["one_core"]["ms_per_rollout"],
         "all_cores_batch_ms_per_rollout": batch["all_cores"]["ms_per_rollout"],
         "all_cores_over_one_core": batch["one_core"]["median_ms"] / batch["all_cores"]["median_ms"],
         "tuning_wall_s": res["tuning"]["wall_s"],
-        "march_native_speedup": raw["median_ms"] / native["march_native"]["median_ms"],
+        "march_native_speedup": res["flags"]["default"]["median_ms"]
+        / res["flags"]["march_native"]["median_ms"],
         "measured_over_floor": res["floor"]["measured_over_floor"],
         # What the VM/C ratio could be at most with scalar libm calls: C doing nothing else.
         "vm_over_libm_floor": res["casadi_vm"]["median_ms"]
         / (res["floor"]["libm_ns"] * scn.n_steps / 1e6),
     }
     if res["numpy_reference"] is not None:
-        ratios["numpy_over_c"] = res["numpy_reference"]["median_ms"] / c_ms
+        npr = res["numpy_reference"]
+        ratios["numpy_over_c"] = npr["median_ms"] / npr["c_in_turn_ms"]
         ratios["numpy_over_c_all_cores_batch"] = (
             res["numpy_reference"]["median_ms"] / batch["all_cores"]["ms_per_rollout"]
         )
@@ -1135,10 +1138,23 @@ def render_markdown(result: dict) -> str:
             f"| {_f(d['cpu_parallelism'], '.2f')} |"
         )
     t = r["tuning"]
+    one_c, all_c = b["one_core"], b["all_cores"]
+    cpu_one = one_c["ms_per_rollout"] * one_c["cpu_parallelism"]
+    cpu_all = all_c["ms_per_rollout"] * all_c["cpu_parallelism"]
+    busy = all_c["cpu_parallelism"] < 0.8 * all_c["threads"]
     add(
-        f"\nAll cores / one core: **{_f(q['all_cores_over_one_core'], '.2f')}×** (CPU "
-        "parallelism is process CPU time over wall time: below the thread count when other "
-        "work shares the cores).\n"
+        f"\nAll cores / one core: **{_f(q['all_cores_over_one_core'], '.2f')}×** in wall "
+        "time. CPU parallelism is the process's CPU time over wall time while the batch ran: "
+        f"{_f(all_c['cpu_parallelism'], '.2f')} with {all_c['threads']} threads"
+        + (
+            ", so the other cores were largely taken by other work during this run and the "
+            "wall-time ratio measures the machine's load rather than the code"
+            if busy
+            else ""
+        )
+        + f". CPU time per rollout: {_f(cpu_one)} ms on one thread, {_f(cpu_all)} ms with "
+        f"{all_c['threads']} (equal CPU time means the threads add no work of their own; "
+        "on idle cores the wall-time ratio then approaches the thread count).\n"
     )
     add(
         f"EGWO tuning, {t['n_agents']} wolves × {t['max_iter']} iterations "
@@ -1239,15 +1255,12 @@ def render_markdown(result: dict) -> str:
         )
 
     add("## Compiler flags\n")
-    add("| flags | bare call [ms] | J | rel. diff. of J to default flags | bitwise equal |")
+    add("| flags | bare call [ms] | J | rel. diff. of J to the rollout's | bitwise equal |")
     add("|---|---|---|---|---|")
-    add(
-        f"| `{' '.join(m['cflags'])}` (default) | {_f(c['raw_call']['median_ms'])} | "
-        f"{_f(c['J'], '.17g')} | 0 | yes |"
-    )
-    for d in r["flags"].values():
+    for label, d in r["flags"].items():
+        name = " ".join(d["flags"]) + ("` (default)" if label == "default" else "`")
         add(
-            f"| `{' '.join(d['flags'])}` | {_f(d['median_ms'])} | {_f(d['J'], '.17g')} | "
+            f"| `{name} | {_f(d['median_ms'])} | {_f(d['J'], '.17g')} | "
             f"{_f(d['rel_diff_J'], '.1e')} | {'yes' if d['bitwise_equal_J'] else 'no'} |"
         )
     nat = r["flags"]["march_native"]
