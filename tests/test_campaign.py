@@ -191,6 +191,7 @@ def test_dask_local_cluster_gives_identical_results(local, tmp_path):
         fut = ex.client.submit(_crash_once, (str(marker), 7), pure=False)
         assert fut.result(timeout=120) == 49 and marker.exists()
     assert summary["session"]["executor"]["executor"] == "dask"
+    assert summary["session"]["executor"]["worker_profiler"] == "off"
     dask_folder = tmp_path / "small"
     for name in ("runs.jsonl", "robustness.jsonl"):
         assert _by_key(_records(dask_folder, name)) == _by_key(_records(folder, name)), name
@@ -207,7 +208,8 @@ _ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.e
 
 
 def test_sigkill_then_restart_completes_without_repeating_runs(tmp_path):
-    args = ["campaign", "--horizon", "1", "--runs", "6", "--wolves", "10", "--iterations", "30",
+    # The libraries of the other tests (T = 0.5 s, 5 wolves); about 0.2 s per run.
+    args = ["campaign", "--horizon", "0.5", "--runs", "6", "--wolves", "5", "--iterations", "80",
             "--mc", "2", "--workers", "2", "--name", "k", "--out-dir", str(tmp_path),
             "--quiet"]  # fmt: skip
     runs = tmp_path / "k" / "runs.jsonl"
@@ -236,6 +238,7 @@ def test_sigkill_then_restart_completes_without_repeating_runs(tmp_path):
     summary = json.loads(r.stdout)
     assert summary["session"]["runs_reused"] == len(before)
     assert summary["session"]["runs_computed"] == 12 - len(before)
+    assert len(summary["sessions"]) == 1  # the killed session wrote no summary
     after = _records(tmp_path / "k")
     assert len(after) == 12 and len(_by_key(after)) == 12  # every run exactly once
     assert runs.read_bytes().startswith(kept)  # finished runs untouched, not redone
@@ -258,6 +261,7 @@ def test_torn_last_line_is_cut_off_and_its_run_done_again(local, tmp_path):
     summary = run_campaign(_spec(), tmp_path, executor="inline")
     assert summary["session"]["runs_computed"] == 1
     assert summary["session"]["robustness_computed"] == 0  # its sweep was in the file
+    assert [s["runs_computed"] for s in summary["sessions"]] == [12, 1]  # the history
     assert _by_key(_records(work)) == _by_key(_records(folder))  # same numbers, in-process
     assert _records(work)[-1]["seed"] == last["seed"]
     assert len(_records(work, "robustness.jsonl")) == 12
@@ -300,10 +304,6 @@ def _crash_once(arg: tuple[str, int]) -> int:
     return x * x
 
 
-def _crash_always(x: int) -> int:
-    os._exit(1)
-
-
 def _square(x: int) -> int:
     return x * x
 
@@ -322,7 +322,7 @@ def test_local_pool_resubmits_the_tasks_of_a_worker_that_died(tmp_path):
     assert runner.restarts >= 1
     runner = _LocalRunner(1, retries=1)
     try:
-        runner.submit(("bad", 0), _crash_always, 0)
+        runner.submit(("bad", 0), os._exit, 1)  # kills every worker that runs it
         with pytest.raises(CampaignError, match="lost its worker process 2 times"):
             dict(runner.completed())
     finally:

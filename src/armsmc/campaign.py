@@ -759,6 +759,13 @@ class _LocalRunner:
         }
 
 
+def _worker_profiler() -> bool:
+    """Whether Dask's statistical profiler is on in this (worker) process."""
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled", True))
+
+
 class _DaskRunner:
     """Tasks on a Dask cluster (an :class:`~armsmc.executors.DaskExecutor`'s client)."""
 
@@ -769,6 +776,13 @@ class _DaskRunner:
         self.client = executor.client
         self._ac = as_completed(loop=self.client.loop)
         self._tags: dict[str, Any] = {}
+        try:
+            flags = set(self.client.run(_worker_profiler).values())
+        except Exception:  # noqa: BLE001 - informational only
+            flags = set()
+        self.profiler = {frozenset([True]): "on", frozenset([False]): "off"}.get(
+            frozenset(flags), "mixed" if flags else "unknown"
+        )
 
     def submit(self, tag: Any, fn: Callable, arg: Any) -> None:
         key = f"armsmc-{fn.__name__}-{uuid.uuid4().hex}"
@@ -804,6 +818,7 @@ class _DaskRunner:
             "executor": "dask",
             "workers": d["workers"],
             "scheduler": d["scheduler"],
+            "worker_profiler": self.profiler,
             "inner": "serial",
         }
 
@@ -1074,7 +1089,7 @@ def code_fingerprints(spec: CampaignSpec) -> dict[str, dict[str, str]]:
 def campaign_inputs(spec: CampaignSpec) -> dict[str, Any]:
     """What ``summary.json["inputs"]`` records and ``--check`` compares with this version.
 
-    NumPy's and SciPy's versions are recorded in ``summary.json["session"]`` instead: a
+    NumPy's and SciPy's versions are recorded in ``summary.json["environment"]`` instead: a
     change of theirs that alters a number shows up as statistics that no longer match the
     results files.
     """
@@ -1187,6 +1202,23 @@ def _duration(s: float) -> str:
     if s < 5400:
         return f"{s / 60:.1f} min"
     return f"{s / 3600:.1f} h"
+
+
+def _previous_sessions(path: Path) -> list[dict[str, Any]]:
+    """The sessions recorded in an existing ``summary.json`` (those that computed runs)."""
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return []
+    if not isinstance(old, dict):
+        return []
+    sessions = old.get("sessions")
+    if sessions is None and isinstance(old.get("session"), dict):  # format of 8cc2986
+        s = old["session"]
+        sessions = [s] if s.get("runs_computed") or s.get("robustness_computed") else []
+    if not isinstance(sessions, list):
+        return []
+    return [dict(s) for s in sessions if isinstance(s, dict)]
 
 
 def _check_manifest(folder: Path, spec: CampaignSpec) -> None:
@@ -1315,6 +1347,12 @@ def run_campaign(
                 f"{spec.mc.cases} cases; executor {runner.describe()['executor']} with "
                 f"{runner.describe()['workers']} workers"
             )
+            if getattr(runner, "profiler", None) in ("on", "mixed"):
+                bar.say(
+                    "note: the Dask workers run Dask's statistical profiler, which made tuning "
+                    "runs about 25 % longer on a 2-core machine; start them with "
+                    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"
+                )
             for t in todo:
                 runner.submit(("run", t.key), run_task, t)
             for rt in rob_todo:
@@ -1339,32 +1377,40 @@ def run_campaign(
             description = {"executor": "none (every run was already done)"}
         results = summarize(spec, runs, rob)
         pooled = _pooled(spec, rob)
+        session = _clean(
+            {
+                "executor": description,
+                "wall_time": time.perf_counter() - t0,
+                "runs_computed": computed["runs"],
+                "runs_reused": len(tasks) - computed["runs"],
+                "robustness_computed": computed["robustness"],
+                "cpu_count": cpu_count(),
+                "load_average_at_start": load_at_start,
+            }
+        )
+        sessions = _previous_sessions(folder / "summary.json")
+        if computed["runs"] or computed["robustness"]:
+            sessions.append(session)  # a session that only rewrote the report is not one
         summary = _clean(
             {
                 "format": SUMMARY_FORMAT,
                 "name": spec.name,
                 "inputs": campaign_inputs(spec),
-                "results": results,
-                "session": {
-                    "executor": description,
-                    "wall_time": time.perf_counter() - t0,
-                    "runs_computed": computed["runs"],
-                    "runs_reused": len(tasks) - computed["runs"],
-                    "robustness_computed": computed["robustness"],
-                    "cpu_count": cpu_count(),
-                    "load_average_at_start": load_at_start,
+                "environment": {
                     "numpy_version": np.__version__,
                     "scipy_version": scipy.__version__,
-                },
+                },  # fmt: skip
+                "results": results,
+                "sessions": sessions,
             }
         )
         files = []
         if plots:
             files += write_figures(folder, summary, pooled)
-        summary["session"]["wall_time"] = time.perf_counter() - t0
+        session["wall_time"] = time.perf_counter() - t0
         files.append(atomic_write_json(folder / "summary.json", summary))
         files.append(atomic_write_text(folder / "README.md", render_readme(summary)))
-        return {**summary, "files": [str(f) for f in files]}
+        return {**summary, "session": session, "files": [str(f) for f in files]}
     finally:
         if runner is not None:
             runner.close()
@@ -1565,7 +1611,7 @@ def command_line(spec_d: Mapping[str, Any]) -> str:
 
 def render_readme(summary: Mapping[str, Any]) -> str:
     """The Markdown report of a campaign from its ``summary.json`` (deterministic)."""
-    inp, res, ses = summary["inputs"], summary["results"], summary["session"]
+    inp, res, env = summary["inputs"], summary["results"], summary["environment"]
     spec = inp["spec"]
     scn = spec["scenario"]
     mc = spec["mc"]
@@ -1580,8 +1626,8 @@ def render_readme(summary: Mapping[str, Any]) -> str:
     add("")
     add(
         f"Generated by `armsmc campaign` (armsmc {inp['armsmc_version']}, CasADi "
-        f"{inp['casadi_version']}, NumPy {ses['numpy_version']}, SciPy "
-        f"{ses['scipy_version']}) from `runs.jsonl` and `robustness.jsonl` beside this "
+        f"{inp['casadi_version']}, NumPy {env['numpy_version']}, SciPy "
+        f"{env['scipy_version']}) from `runs.jsonl` and `robustness.jsonl` beside this "
         "file; do not edit. Rerun (finished runs are kept and skipped):"
     )
     add("")
@@ -1782,26 +1828,32 @@ def render_readme(summary: Mapping[str, Any]) -> str:
     add("")
     add("## Execution")
     add("")
-    ex = ses["executor"]
-    where = ex.get("executor", "?")
-    if where == "dask":
-        where += f" (scheduler {ex.get('scheduler')})"
-    per_run = [g["run_wall_time"]["mean"] for g in groups]
-    add(
-        f"- Executor: {where}, {ex.get('workers', '—')} workers, each run evaluated serially "
-        f"inside its worker; {ses['cpu_count']} cores on the machine that ran the campaign"
-        + (
-            f" (load average {ses['load_average_at_start']:.2f} when it started: other work "
-            "shares the cores and lengthens the wall time)."
-            if ses.get("load_average_at_start") is not None
-            else "."
+    sessions = summary["sessions"]
+    if not sessions:
+        add("- No session information: `summary.json` was rebuilt without one that ran tasks.")
+    for k, ses in enumerate(sessions, start=1):
+        ex = ses["executor"]
+        where = ex.get("executor", "?")
+        if where == "dask":
+            prof = ex.get("worker_profiler")
+            where += f" (scheduler {ex.get('scheduler')}" + (
+                f", Dask's worker profiler {prof})" if prof else ")"
+            )
+        load = ses.get("load_average_at_start")
+        add(
+            (f"- Session {k}: " if len(sessions) > 1 else "- ")
+            + f"{ses['runs_computed']} runs and {ses['robustness_computed']} robustness sweeps "
+            f"computed ({ses['runs_reused']} runs reused from `runs.jsonl`) by executor {where} "
+            f"with {ex.get('workers', '—')} workers, each run serially inside its worker, on a "
+            f"machine with {ses['cpu_count']} cores"
+            + (f" (1-minute load average {load:.2f} at the start)" if load is not None else "")
+            + f": wall time {_duration(ses['wall_time'])} ({ses['wall_time']:.1f} s)."
         )
-    )
-    add(
-        f"- This session: {ses['runs_computed']} runs and {ses['robustness_computed']} "
-        f"robustness sweeps computed, {ses['runs_reused']} runs reused from `runs.jsonl`; "
-        f"wall time {_duration(ses['wall_time'])} ({ses['wall_time']:.1f} s)."
-    )
+    if len(sessions) > 1:
+        total = sum(s["wall_time"] for s in sessions)
+        add(f"- All sessions: {_duration(total)} ({total:.1f} s); a session that was killed "
+            "records nothing, its finished runs count as reused in the next one.")  # fmt: skip
+    per_run = [g["run_wall_time"]["mean"] for g in groups]
     add(
         "- One run took "
         + ", ".join(
@@ -1809,8 +1861,7 @@ def render_readme(summary: Mapping[str, Any]) -> str:
             + (f", {g['variant']})" if len(variants) > 1 else ")")
             for t, g in zip(per_run, groups, strict=True)
         )
-        + " on average (its own wall time, "
-        "compile included)."
+        + " on average (its own wall time, compiling included)."
     )
     add("")
     add("## Files")
