@@ -569,6 +569,14 @@ def _rob_key(line: Mapping[str, Any]) -> tuple:
 # --------------------------------------------------------------------------- results files
 
 
+#: Fields every record of a results file has (besides ``format``).
+_REQUIRED = {
+    RUN_FORMAT: ("variant", "optimizer", "seed", "settings", "J", "initial_J", "gains",
+                 "history", "nfev", "wall_time"),
+    ROBUSTNESS_FORMAT: ("variant", "optimizer", "seed", "settings", "mc", "J", "wall_time"),
+}  # fmt: skip
+
+
 def _parse_lines(path: Path, data: bytes, fmt: str) -> list[dict[str, Any]]:
     out = []
     for i, raw in enumerate(data.splitlines(), start=1):
@@ -579,11 +587,7 @@ def _parse_lines(path: Path, data: bytes, fmt: str) -> list[dict[str, Any]]:
         except (json.JSONDecodeError, UnicodeDecodeError):
             obj = None
         ok = isinstance(obj, dict) and obj.get("format") == fmt
-        if ok:
-            try:
-                _run_key(obj)
-            except KeyError:
-                ok = False
+        ok = ok and all(k in obj for k in _REQUIRED[fmt])
         if not ok:
             raise CampaignError(
                 f"{path} line {i} is not a {fmt} record; repair or delete the file (a torn "
@@ -1282,7 +1286,8 @@ def run_campaign(
     Returns
     -------
     dict
-        The contents of ``summary.json`` plus ``"files"``.
+        The contents of ``summary.json`` plus ``"session"`` (this session: executor, wall
+        time, runs computed and reused) and ``"files"``.
 
     Raises
     ------
@@ -1292,6 +1297,14 @@ def run_campaign(
         worker.
     KeyboardInterrupt
         Propagated; every run finished before it is in ``runs.jsonl``.
+
+    Examples
+    --------
+    >>> from armsmc.params import PAPER
+    >>> spec = CampaignSpec("demo", scenario=PAPER.replace(horizon=0.2), seeds=(0, 1),
+    ...                     wolves=4, iterations=2, mc=MonteCarlo(cases=2))
+    >>> s = run_campaign(spec, "campaigns", executor="inline")  # doctest: +SKIP
+    >>> [(g["optimizer"], g["J"]["median"]) for g in s["results"]["groups"]]  # doctest: +SKIP
     """
     import scipy
 
