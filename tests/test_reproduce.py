@@ -100,6 +100,23 @@ def test_verdicts_flip_with_the_numbers(quick):
     assert _claim(r, "lower objective")["verdict"] == "fails"
     r["tuning"]["gwo"]["history"] = [x * 2.0 for x in r["tuning"]["egwo"]["history"]]
     assert _claim(r, "lower objective")["verdict"] == "holds"
+    # With a campaign recorded, the one-run result needs a significant test to hold.
+    r["campaign"] = {
+        "source": "x",
+        "n_egwo": 30,
+        "n_gwo": 30,
+        "median_egwo": 1.0,
+        "median_gwo": 1.1,
+        "mean_egwo": 1.0,
+        "mean_gwo": 1.1,
+        "pvalue_egwo_less": 0.01,
+        "pvalue_two_sided": 0.02,
+        "alpha": 0.05,
+    }
+    assert _claim(r, "lower objective")["verdict"] == "holds"
+    r["campaign"]["pvalue_egwo_less"] = 0.3
+    assert _claim(r, "lower objective")["verdict"] == "partly"
+    r["campaign"] = None
     # Noise: a noisy J far above the clean one fails the suppression claim.
     r["noise_runs"]["nsmc-egwo"]["J"] = 10 * r["runs"]["nsmc-egwo"]["J"]
     r["noise_runs"]["nsmc-egwo-ours"]["J"] = 10 * r["runs"]["nsmc-egwo-ours"]["J"]

@@ -63,10 +63,11 @@ class Settings:
     noise_std: float = 2.0
     noise_seed: int = 29
     quick: bool = False
+    campaign: str | None = "reports/campaign/paper-30/summary.json"
 
     @classmethod
     def quick_settings(cls) -> Settings:
-        return cls(wolves=6, iterations=6, horizon=1.0, quick=True)
+        return cls(wolves=6, iterations=6, horizon=1.0, quick=True, campaign=None)
 
     def scenario(self) -> Scenario:
         return PAPER.replace(horizon=self.horizon)
@@ -86,7 +87,44 @@ class Settings:
             "seeds": {"gwo": self.seed_gwo, "egwo": self.seed_egwo, "noise": self.noise_seed},
             "noise_std": self.noise_std,
             "quick": self.quick,
+            "campaign": campaign_digest(self.campaign),
         }
+
+
+def load_campaign(path: str | None) -> dict | None:
+    """EGWO-vs-GWO statistics of a campaign ``summary.json`` (``armsmc campaign``), or None
+    when there is none at ``path``."""
+    if not path or not Path(path).is_file():
+        return None
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        test = next(t for t in data["results"]["tests"] if t["variant"] == "base")["J"]
+        groups = {g["optimizer"]: g["J"] for g in data["results"]["groups"]
+                  if g["variant"] == "base"}  # fmt: skip
+    except (OSError, ValueError, KeyError, StopIteration) as exc:
+        raise ParameterError(f"campaign summary {path} is not readable: {exc}") from None
+    return {
+        "source": str(path),
+        "n_egwo": test["n_egwo"],
+        "n_gwo": test["n_gwo"],
+        "median_egwo": test["median_egwo"],
+        "median_gwo": test["median_gwo"],
+        "mean_egwo": groups["egwo"]["mean"],
+        "mean_gwo": groups["gwo"]["mean"],
+        "pvalue_egwo_less": test["pvalue_egwo_less"],
+        "pvalue_two_sided": test["pvalue_two_sided"],
+        "alpha": test["alpha"],
+    }
+
+
+def campaign_digest(path: str | None) -> str | None:
+    """Hash of the campaign statistics a reproduction quotes (None without a campaign)."""
+    import hashlib
+
+    camp = load_campaign(path)
+    if camp is None:
+        return None
+    return hashlib.sha256(json.dumps(camp, sort_keys=True).encode()).hexdigest()[:16]
 
 
 # --------------------------------------------------------------------------- metrics
@@ -247,12 +285,28 @@ def check_claims(results: dict) -> list[dict]:
         + ("reaches" if gwo_reaches else "does not reach") + " it"
         + f" (one seed each: {tun['egwo']['seed']}, {tun['gwo']['seed']})",
     })  # fmt: skip
-    # 6. EGWO lower than GWO
+    # 6. EGWO lower than GWO: one run each here, and the campaign's 30 runs if recorded
+    one_run = he[-1] < hg[-1]
+    evidence = f"final J of one run each: EGWO {fmt(he[-1])}, GWO {fmt(hg[-1])}"
+    camp = results.get("campaign")
+    if camp:
+        sig = camp["pvalue_egwo_less"] < camp["alpha"]
+        verdict6 = ("holds" if sig else "partly") if one_run else ("partly" if sig else "fails")
+        evidence += (
+            f"; over {camp['n_egwo']} + {camp['n_gwo']} seeded runs ({camp['source']}): median "
+            f"J EGWO {fmt(camp['median_egwo'])} vs GWO {fmt(camp['median_gwo'])}, mean "
+            f"{fmt(camp['mean_egwo'])} vs {fmt(camp['mean_gwo'])}, Wilcoxon rank-sum one-sided "
+            f"p = {camp['pvalue_egwo_less']:.3g} (EGWO lower) — "
+            + ("significant" if sig else "not significant")
+            + f" at α = {camp['alpha']:g}"
+        )
+    else:
+        verdict6 = "holds" if one_run else "fails"
+        evidence += " (no campaign recorded: run `armsmc campaign` for 30 runs and a test)"
     claims.append({
         "claim": "EGWO reaches a lower objective value than GWO (Fig. 7)",
-        "verdict": "holds" if he[-1] < hg[-1] else "fails",
-        "evidence": f"final J: EGWO {fmt(he[-1])}, GWO {fmt(hg[-1])} (one run each; see "
-                    "`armsmc campaign` for 30 runs and a significance test)",
+        "verdict": verdict6,
+        "evidence": evidence,
     })  # fmt: skip
     # 7. noise suppression
     noise = results["noise_runs"]
@@ -397,6 +451,7 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
         "noise_runs": noise_runs,
         "lyapunov": lyap,
         "table1": {n: preset(n).as_dict() for n in ("pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")},
+        "campaign": load_campaign(settings.campaign),
     }
     results["claims"] = check_claims(results)
 
@@ -758,6 +813,11 @@ def register_cli(sub) -> None:
         action="store_true",
         help="exit 1 if the inputs recorded in --out differ from this version's",
     )
+    p.add_argument(
+        "--campaign",
+        help="summary.json of an 'armsmc campaign' whose EGWO-vs-GWO test the report quotes "
+        "(default reports/campaign/paper-30/summary.json if present; 'none' for no campaign)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true", help="print the claims as JSON")
 
@@ -769,6 +829,13 @@ def register_cli(sub) -> None:
             import dataclasses
 
             settings = dataclasses.replace(settings, seed_gwo=args.seed, seed_egwo=args.seed)
+        if args.campaign is not None:
+            import dataclasses
+
+            camp = None if args.campaign.lower() == "none" else args.campaign
+            if camp is not None and not Path(camp).is_file():
+                raise ParameterError(f"--campaign: no file {camp}")
+            settings = dataclasses.replace(settings, campaign=camp)
         if args.check:
             stale = check_inputs(args.out, settings)
             if args.json:
