@@ -317,7 +317,9 @@ def check_claims(results: dict) -> list[dict]:
         ratio = noisy / clean if math.isfinite(noisy) and clean > 0 else math.inf
         oks.append(ratio <= NOISE_TOLERANCE)
         parts.append(f"{LABELS[name]}: J {fmt(clean)} clean, {fmt(noisy)} with d = "
-                     f"{results['inputs']['noise_std']:g}·randn (ratio {fmt(ratio)})")  # fmt: skip
+                     f"{results['inputs']['noise_std']:g}·randn (ratio {fmt(ratio)}; audit "
+                     f"of the reaching condition under noise: "
+                     f"{noise[name]['audit']['verdict']})")  # fmt: skip
     claims.append({
         "claim": "The proposed controller suppresses the random noise d(t) = 2*randn (Fig. 8)",
         "verdict": "holds" if all(oks) else ("partly" if any(oks) else "fails"),
