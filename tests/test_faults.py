@@ -18,6 +18,19 @@ def test_nan_from_a_users_expression_is_a_reported_divergence():
     r = simulate(scn, preset("pd"))
     assert r.diverged and r.J == math.inf and not math.isnan(r.J)
     assert r.diagnosis.startswith("diverged at t = ")
+    assert "the reference (q_d of joint 1" in r.diagnosis and "not finite" in r.diagnosis
+
+
+def test_a_reference_that_blows_up_midway_is_named_in_the_diagnosis():
+    scn = SHORT.replace(reference=("sin(t)", "1/(t - 0.1)"))  # infinite at t = 0.1
+    r = simulate(scn, preset("pd"))
+    assert r.diverged and 0.09 <= r.t_diverged <= 0.11
+    assert "d2q_d/dt2 of joint 2" in r.diagnosis and "of joint 1" not in r.diagnosis
+
+
+def test_a_stiff_divergence_is_not_blamed_on_a_finite_reference():
+    r = simulate(SHORT, preset("nsmc"))  # Table 1's NSMC row at dt = 1 ms
+    assert r.diverged and "the reference (" not in r.diagnosis and "stiff" in r.diagnosis
 
 
 def test_near_singular_inertia_from_edge_parameters_never_gives_nan():

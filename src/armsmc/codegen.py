@@ -50,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import BuildError, ParameterError, check_choice
-from .io import atomic_write_text
+from .io import atomic_write_text, cache_dir
 from .laws import N_ARM, N_CFG, N_P, LawSpec, closed_loop
 
 BACKENDS = ("auto", "c", "vm")
@@ -230,15 +230,6 @@ def _version() -> str:
 
 
 # --------------------------------------------------------------------------- cache
-
-
-def cache_dir() -> Path:
-    """``$ARMSMC_CACHE``, or the user cache folder (``$XDG_CACHE_HOME/armsmc``)."""
-    env = os.environ.get("ARMSMC_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "armsmc"
 
 
 def compiler() -> str | None:

@@ -324,9 +324,16 @@ def stiffness(scn: Scenario, gains: Gains, e: np.ndarray | None = None) -> float
 
 def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
     """One line on why a rollout diverged and what to try."""
+    head = f"diverged at t = {t_div:.4g} s"
+    bad = _bad_reference(scn, t_div)
+    if bad:
+        return (
+            f"{head}: the reference ({bad}) is not finite there or exceeds the bound "
+            f"{scn.divergence_bound:g} (a division by zero, a function outside its domain "
+            "or a blow-up in the expression); change the reference"
+        )
     lam = stiffness(scn, gains)
     ratio = lam * scn.dt
-    head = f"diverged at t = {t_div:.4g} s"
     if gains.controller in SLIDING and ratio > RK4_LIMIT:
         dt_ok = 0.9 * RK4_LIMIT / lam
         return (
@@ -339,6 +346,23 @@ def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
         f"(stiffness estimate dt*rate = {ratio:.3g}); try a smaller --dt, smaller gains, or "
         "a torque limit"
     )
+
+
+def _bad_reference(scn: Scenario, t_div: float) -> str:
+    """The reference signals (q_d and its first two derivatives, per joint) that are not
+    finite, or larger than the divergence bound, at the RK4 stage times of the step that
+    ended at ``t_div``, as text; "" if there are none."""
+    if not math.isfinite(t_div):
+        return ""
+    ts = np.array([[t_div - scn.dt, t_div - scn.dt / 2, t_div]])
+    R = _reference_function(tuple(scn.reference)).map(3)(ts)
+    names = []
+    for label, arr in zip(("q_d", "dq_d/dt", "d2q_d/dt2"), R, strict=True):
+        a = np.abs(np.array(arr, float))
+        for j in range(2):
+            if not np.all(a[j] <= scn.divergence_bound):  # NaN fails too
+                names.append(f"{label} of joint {j + 1}")
+    return ", ".join(names)
 
 
 def _nice_dt(dt: float, horizon: float) -> str:
