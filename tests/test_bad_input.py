@@ -183,3 +183,31 @@ def test_example_scenario_file_is_the_paper_scenario(repo_root):
     scn = load_scenario(repo_root / "examples" / "paper.toml")
     assert scn.digest() == PAPER.digest()
     assert scn.gains == PAPER.gains and scn == PAPER
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["simulate", "--preset", "pd", "--out", "{file}/x.csv"], "--out"),
+        (["simulate", "--preset", "pd", "--plot", "{dir}"], "--plot"),
+        (["tune", "--out", "{file}/r.json"], "--out"),
+        (["tune", "--checkpoint", "{dir}"], "--checkpoint"),
+        (["audit", "--preset", "pd", "--out-dir", "{file}"], "--out-dir"),
+        (["reproduce", "--quick", "--out", "{file}"], "--out"),
+        (["campaign", "--runs", "1", "--out-dir", "{file}/sub"], "--out-dir"),
+        (["bench", "--quick", "--out-dir", "{file}"], "--out-dir"),
+        (["derive", "--out", "{file}"], "--out"),
+    ],
+)
+def test_unwritable_outputs_are_refused_before_any_work(tmp_path, capsys, args, needle):
+    """An output path that cannot be written is one line and exit 2 when the command line
+    is read: no run ends in a failed write, and the existing file is left as it was."""
+    f = tmp_path / "a-file"
+    f.write_text("keep me\n")
+    argv = [a.format(file=f, dir=tmp_path) for a in args]
+    t0 = time.perf_counter()
+    assert main(argv) == 2
+    assert time.perf_counter() - t0 < 5.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and str(tmp_path) in err[0], err
+    assert f.read_text() == "keep me\n"

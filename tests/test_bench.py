@@ -108,3 +108,22 @@ def test_bad_repeats_is_one_line_and_exit_2(bad, capsys):
     assert main(["bench", "--quick", "--repeats", bad]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "repeats" in err[0]
+
+
+def test_critical_path_of_a_known_chain():
+    """The latency bound follows the carried state: x+ = pow(x, m)·c + u has one pow, one
+    multiply and one add on the loop-carried path; the sin of the other input is off it."""
+    import casadi as ca
+
+    x, u, m = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("m")
+    step = ca.Function("f", [x, u, m], [x**m * 0.5 + ca.sin(u)])
+    costs = {"pow_latency_ns": 20.0, "sincos_latency_ns": 15.0, "sin_latency_ns": 12.0,
+             "div_latency_ns": 4.0, "flop_latency_ns": 1.0}  # fmt: skip
+    cp = bench.critical_path(step, costs)
+    assert cp["step_ns"] == pytest.approx(20.0 + 1.0 + 1.0)
+    # From scratch the sin (12 + 1 for the add) is shorter than pow + mul + add (22).
+    assert cp["first_step_ns"] == pytest.approx(22.0)
+    slow_sin = {**costs, "sincos_latency_ns": 100.0, "sin_latency_ns": 100.0}
+    cp2 = bench.critical_path(step, slow_sin)
+    assert cp2["first_step_ns"] == pytest.approx(101.0)  # sin + add, off the carried path
+    assert cp2["step_ns"] == pytest.approx(22.0)  # ...which costs nothing per step

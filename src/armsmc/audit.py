@@ -62,7 +62,7 @@ import numpy as np
 
 from . import __version__, laws
 from .errors import ParameterError
-from .io import atomic_write_text
+from .io import atomic_write_text, output_folder
 from .io import jsonable as _jsonable
 from .params import (
     DEFAULT_BOUNDS,
@@ -1629,7 +1629,7 @@ def register_cli(sub) -> None:
                    "(default φ for sat/tanh, 2·dt·max‖K_v B⁻¹ τ_s‖∞ for sign)")  # fmt: skip
     g.add_argument("--name", help="report name (default: preset/controller + reaching + "
                    "switching, plus a hash when the scenario is not the paper's)")  # fmt: skip
-    g.add_argument("--out-dir", type=Path, default=Path("reports/audit"),
+    g.add_argument("--out-dir", type=output_folder, default=Path("reports/audit"),
                    help="output folder (default reports/audit)")  # fmt: skip
     g.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     g.add_argument("--strict", action="store_true", help="exit 1 when a verdict is fail")

@@ -57,9 +57,11 @@ from typing import Any
 import numpy as np
 
 from .errors import ParameterError
+from .io import output_folder
 
 __all__ = [
     "BenchConfig",
+    "critical_path",
     "floor_estimate",
     "machine",
     "op_counts",
@@ -422,6 +424,13 @@ int main(int argc, char **argv) {
        a4 = a4 * c + d, a5 = a5 * c + d, a6 = a6 * c + d, a7 = a7 * c + d),
        a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7)
   BEST("flop_chain_x2_ns", a0 = 1, a0 = a0 * c + d, a0)
+  /* Latencies: each call's argument is the previous call's result (plus one multiply
+     and one add, which the caller subtracts), values held near 0.37 by k = 1e-3. */
+  const double k = 1e-3, m = 1.125;
+  BEST("pow_chain_ns", a0 = x, a0 = pow(a0, m) * k + x, a0)
+  BEST("sincos_chain_ns", a0 = x, a0 = (sin(a0) + cos(a0)) * k + x, a0)
+  BEST("sin_chain_ns", a0 = x, a0 = sin(a0) * k + x, a0)
+  BEST("div_chain_ns", a0 = x, a0 = x / (a0 + 1.5), a0)
   return 0;
 }
 """
@@ -451,13 +460,19 @@ def libm_costs(n: int = 2_000_000) -> dict[str, float]:
             [str(exe), str(n)], check=True, capture_output=True, text=True, timeout=600
         ).stdout
     vals = {k: float(v) for k, v in (ln.split() for ln in out.splitlines() if ln.strip())}
+    flop_lat = vals["flop_chain_x2_ns"] / 2.0
     return {
         "pow_ns": vals["pow_ns"],
         "sincos_ns": vals["sincos_ns"],
         "sin_ns": vals["sin_ns"],
         "div_ns": vals["div_ns"],
         "flop_ns": vals["flop_x16_ns"] / 16.0,
-        "flop_latency_ns": vals["flop_chain_x2_ns"] / 2.0,
+        "flop_latency_ns": flop_lat,
+        # Latencies of dependent calls (the chain's multiply and add taken off).
+        "pow_latency_ns": max(vals["pow_chain_ns"] - 2 * flop_lat, flop_lat),
+        "sincos_latency_ns": max(vals["sincos_chain_ns"] - 3 * flop_lat, flop_lat),
+        "sin_latency_ns": max(vals["sin_chain_ns"] - 2 * flop_lat, flop_lat),
+        "div_latency_ns": max(vals["div_chain_ns"] - flop_lat, flop_lat),
     }
 
 
@@ -596,6 +611,60 @@ def floor_estimate(counts: dict[str, int], costs: dict[str, float]) -> dict[str,
         "arith_ns": arith,
         "step_ns": libm + arith,
         "libm_share": libm / (libm + arith),
+    }
+
+
+def critical_path(step, costs: dict[str, float], steps: int = 40) -> dict[str, float]:
+    """Latency bound of a chain of RK4 steps: the steady-state time per step of the
+    longest dependence path through ``step``'s SX instruction list, from the carried state
+    (input 0) of one step to that of the next, every operation taking its measured latency
+    (``costs`` of :func:`libm_costs`: ``pow``, ``sin``/``cos`` (one ``sincos``), other libm
+    calls as ``sin``, divisions, and every other operation one dependent add/multiply).
+
+    Inputs other than the state (gains, parameters, the time and the disturbance of the
+    step) are ready at once: their work overlaps with earlier steps on an out-of-order CPU.
+    The recurrence is evaluated for ``steps`` steps and the growth per step over the last
+    half returned as ``step_ns``; ``first_step_ns`` is the path of one step from scratch.
+    If the measured time is well above this bound and near the throughput floor of
+    :func:`floor_estimate`, the rollout is limited by how many operations it does, not by
+    how they depend on each other.
+    """
+    import casadi as ca
+
+    groups = _op_groups()
+    lat = {}
+    for name, key in (("pow", "pow_latency_ns"), ("sin", "sincos_latency_ns"),
+                      ("cos", "sincos_latency_ns"), ("other_libm", "sin_latency_ns"),
+                      ("div", "div_latency_ns")):  # fmt: skip
+        for op in groups[name]:
+            lat[op] = costs[key]
+    default = costs["flop_latency_ns"]
+    prog = [
+        (step.instruction_id(k), step.instruction_input(k), step.instruction_output(k))
+        for k in range(step.n_instructions())
+    ]
+    n_w = step.sz_w()
+    t_x = np.zeros(step.nnz_in(0))
+    ends = []
+    for _ in range(steps):
+        w = np.zeros(n_w)
+        out = np.zeros(step.nnz_out(0))
+        for op, ins, outs in prog:
+            if op == ca.OP_CONST or op == ca.OP_PARAMETER:
+                w[outs[0]] = 0.0
+            elif op == ca.OP_INPUT:
+                w[outs[0]] = t_x[ins[1]] if ins[0] == 0 else 0.0
+            elif op == ca.OP_OUTPUT:
+                if outs[0] == 0:
+                    out[outs[1]] = w[ins[0]]
+            else:
+                w[outs[0]] = max(w[j] for j in ins if j >= 0) + lat.get(op, default)
+        t_x = out
+        ends.append(float(out.max()))
+    half = steps // 2
+    return {
+        "step_ns": (ends[-1] - ends[half - 1]) / (steps - half),
+        "first_step_ns": ends[0],
     }
 
 
@@ -822,8 +891,11 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         "measured_step_ns": measured_ns,
         "measured_over_floor": measured_ns / fl["step_ns"],
     }
-    gcounts = op_counts(codegen.step_function(gen_lib.key.spec))
+    res["floor"]["critical_path"] = critical_path(step, costs)
+    gstep = codegen.step_function(gen_lib.key.spec)
+    gcounts = op_counts(gstep)
     res["floor"]["ops_per_step_general"] = gcounts
+    res["floor"]["critical_path_general"] = critical_path(gstep, costs)
     simd = simd_costs(20 if cfg.quick else 200)
     if simd is not None:
         fs = floor_estimate(counts, simd)
@@ -887,6 +959,13 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         # What the VM/C ratio could be at most with scalar libm calls: C doing nothing else.
         "vm_over_libm_floor": res["casadi_vm"]["median_ms"]
         / (res["floor"]["libm_ns"] * scn.n_steps / 1e6),
+        # The VM/C ratio of a C rollout at the throughput floor (plus the measured cost of
+        # the Python call around the bare library call), and what the 5x target asks of C.
+        "vm_over_c_at_floor": res["casadi_vm"]["median_ms"]
+        / (res["floor"]["rollout_floor_ms"] + max(c_ms - one["raw"]["median_ms"], 0.0)),
+        "c_step_ns_for_vm_target": 1e6
+        * (res["casadi_vm"]["median_ms"] / 5.0 - max(c_ms - one["raw"]["median_ms"], 0.0))
+        / scn.n_steps,
     }
     if res["numpy_reference"] is not None:
         npr = res["numpy_reference"]
@@ -1239,6 +1318,35 @@ def render_markdown(result: dict) -> str:
         f"{_f(q['vm_over_libm_floor'], '.2f')}× faster than the VM (measured: "
         f"{_f(q['vm_over_c'], '.2f')}×).\n"
     )
+    cp, cpg = fl.get("critical_path"), fl.get("critical_path_general")
+    if cp is not None:
+        bound = "below" if cp["step_ns"] < fl["step_ns"] else "above"
+        add(
+            "Latency bound: the longest chain of dependent operations from one step's state "
+            "to the next, every operation at its measured latency (`pow` "
+            f"{_f(co['pow_latency_ns'])} ns, `sincos` {_f(co['sincos_latency_ns'])} ns, a "
+            f"division {_f(co['div_latency_ns'])} ns, an add/multiply "
+            f"{_f(co['flop_latency_ns'])} ns), takes **{_f(cp['step_ns'], '.0f')} ns per "
+            f"step** in steady state (the general closed loop: "
+            f"{_f(cpg['step_ns'], '.0f')} ns), {bound} the throughput floor of "
+            f"{_f(fl['step_ns'], '.0f')} ns: the reference trajectory's `sin`/`cos` and most "
+            "of each step's arithmetic do not depend on the previous step and overlap with "
+            "it, so the rollout is bound by how many operations it does rather than by how "
+            "they depend on each other.\n"
+        )
+        need = q["c_step_ns_for_vm_target"]
+        add(
+            f"What the VM / C ≥ 5 target asks: a C rollout of at most "
+            f"{_f(r['casadi_vm']['median_ms'] / 5)} ms through the Python API, i.e. "
+            f"{_f(need, '.0f')} ns per step in the bare call after the measured "
+            f"{_f(max(q['c_rollout_ms'] - q['c_raw_call_ms'], 0.0), '.2g')} ms of call "
+            f"overhead — {_f(need / fl['step_ns'], '.2f')}× the throughput floor, which "
+            "assumes every libm call and every operation perfectly overlapped. At the floor "
+            f"itself the ratio would be {_f(q['vm_over_c_at_floor'], '.2f')}×. The VM "
+            "interprets the same instruction list and calls the same libm functions, so "
+            "the ratio is capped by the libm share of the step; fewer operations per step "
+            "(or the vector lanes below) would move both numbers.\n"
+        )
     si = fl.get("simd_estimate")
     if si is not None:
         sco = si["costs"]
@@ -1346,7 +1454,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         help="tiny horizon and few repeats (for tests); writes nothing unless --out-dir is given",
     )
     p.add_argument(
-        "--out-dir", type=Path, help="output folder (default reports/bench; none with --quick)"
+        "--out-dir",
+        type=output_folder,
+        help="output folder (default reports/bench; none with --quick)",
     )
     p.add_argument("--repeats", type=int, help="repeats of the fast measurements")
     p.set_defaults(func=_cmd_bench)

@@ -71,7 +71,7 @@ import numpy as np
 from . import __version__
 from .errors import ArmsmcError, ParameterError, check_choice
 from .executors import START_METHODS, DaskExecutor, _worker_init, cpu_count
-from .io import atomic_write_json, atomic_write_text
+from .io import atomic_write_json, atomic_write_text, output_folder
 from .optimize import METHODS
 from .params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
 
@@ -1983,7 +1983,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--name", help="campaign folder name (default <scenario>-<runs>, e.g. paper-30)")
     e.add_argument(
         "--out-dir",
-        type=Path,
+        type=output_folder,
         default=DEFAULT_OUT_DIR,
         help=f"parent folder (default {DEFAULT_OUT_DIR})",
     )

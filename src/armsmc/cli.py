@@ -16,6 +16,7 @@ from pathlib import Path
 from . import __version__
 from .errors import ArmsmcError
 from .io import jsonable as _jsonable
+from .io import output_file, output_folder
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -46,7 +47,7 @@ def _add_derive(sub: argparse._SubParsersAction) -> None:
         description="Derive B, C, G from the Lagrangian with SymPy, compare them with the "
         "paper's Appendix A term by term, and write symbolic/arm2dof.{json,md}.",
     )
-    p.add_argument("--out", type=Path, default=Path("symbolic"), help="output folder")
+    p.add_argument("--out", type=output_folder, default=Path("symbolic"), help="output folder")
     p.add_argument(
         "--check",
         action="store_true",
@@ -238,7 +239,7 @@ def _add_codegen(sub: argparse._SubParsersAction) -> None:
         description="Generate C (CasADi) for the model, the laws, one RK4 step and the "
         "N-step rollout of the paper scenario, and write it to generated/.",
     )
-    p.add_argument("--out", type=Path, default=Path("generated"), help="output folder")
+    p.add_argument("--out", type=output_folder, default=Path("generated"), help="output folder")
     p.add_argument("--check", action="store_true", help="exit 1 if --out is stale")
     p.add_argument("--compile", action="store_true", help="also compile into the cache")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -288,8 +289,8 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         "--gains-file) through the compiled rollout and report the objective of eq. 27.",
     )
     add_scenario_args(p)
-    p.add_argument("--out", type=Path, help="write the trajectory as CSV")
-    p.add_argument("--plot", type=Path, help="write tracking/error/torque as PNG")
+    p.add_argument("--out", type=output_file, help="write the trajectory as CSV")
+    p.add_argument("--plot", type=output_file, help="write tracking/error/torque as PNG")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
 

@@ -77,3 +77,45 @@ def jsonable(obj: object, *, nan: object = None) -> object:
     if isinstance(obj, Path):
         return str(obj)
     return obj
+
+
+def output_problem(path: str | os.PathLike, *, folder: bool) -> str | None:
+    """Why ``path`` cannot be written as an output file (``folder=False``) or an output
+    folder (``folder=True``), or None when it can: an existing path of the wrong kind, or a
+    first existing ancestor that is not a folder or not writable. Nothing is created."""
+    path = Path(path)
+    if path.exists():
+        if folder and not path.is_dir():
+            return f"{path} exists and is not a folder"
+        if not folder and path.is_dir():
+            return f"{path} is a folder, not a file"
+        if not folder and not os.access(path, os.W_OK):
+            return f"{path} is not writable"
+        return None
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a folder, so {path} cannot be created"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"{parent} is not writable, so {path} cannot be created"
+    return None
+
+
+def _output_type(folder: bool):
+    import argparse
+
+    def convert(text: str) -> Path:
+        problem = output_problem(text, folder=folder)
+        if problem:
+            raise argparse.ArgumentTypeError(problem)
+        return Path(text)
+
+    convert.__name__ = "output folder" if folder else "output file"
+    return convert
+
+
+#: ``argparse`` types of output paths: checked when the command line is read (before any
+#: work is done), so a run never ends in an unwritable path.
+output_file = _output_type(folder=False)
+output_folder = _output_type(folder=True)

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import __version__
 from .errors import ParameterError
-from .io import atomic_write_json, atomic_write_text, jsonable
+from .io import atomic_write_json, atomic_write_text, jsonable, output_folder
 from .params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
 
 #: Error band for "settled" (|e| stays below it from then on) — our assumption.
@@ -807,7 +807,7 @@ def register_cli(sub) -> None:
         description="Derive, generate code, tune NSMC with GWO and EGWO, simulate and audit "
         "every controller, and write reports/paper/ (README.md, results.json, figures).",
     )
-    p.add_argument("--out", type=Path, default=Path("reports/paper"), help="output folder")
+    p.add_argument("--out", type=output_folder, default=Path("reports/paper"), help="output folder")
     p.add_argument("--quick", action="store_true", help="short horizon, few iterations")
     p.add_argument("--seed", type=int, help="seed of both tuning runs (default 1)")
     p.add_argument(

@@ -43,7 +43,7 @@ import numpy as np
 from . import __version__
 from .errors import ArmsmcError, ParameterError, check_choice
 from .executors import EXECUTORS, Executor, make_executor
-from .io import atomic_write_json
+from .io import atomic_write_json, output_file
 from .optimize import METHODS, GreyWolfSolver
 from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
 
@@ -746,14 +746,14 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     o = p.add_argument_group("output")
     o.add_argument(
         "--out",
-        type=Path,
+        type=output_file,
         default=DEFAULT_OUT,
         help=f"result JSON (default {DEFAULT_OUT} in the current folder); the convergence "
         "plot goes beside it as <stem>.png",
     )
     o.add_argument(
         "--checkpoint",
-        type=Path,
+        type=output_file,
         help="checkpoint file (default <out stem>.checkpoint.json, deleted when the run "
         "completes; a file named here is kept)",
     )
