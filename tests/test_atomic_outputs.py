@@ -43,6 +43,9 @@ def test_simulate_killed_at_random_moments_leaves_old_or_new_csv(tmp_path):
     env = dict(os.environ)
     # One full run: the reference for "new", and it warms the compiled-code cache.
     subprocess.run(cmd, check=True, capture_output=True, env=env, timeout=300)
+    t0 = time.perf_counter()  # a second, warm run: how long one takes on this machine now
+    subprocess.run(cmd, check=True, capture_output=True, env=env, timeout=300)
+    t_run = time.perf_counter() - t0
     new = out.read_text()
     n_lines = new.count("\n")
     assert n_lines == 20001 + 1
@@ -51,7 +54,7 @@ def test_simulate_killed_at_random_moments_leaves_old_or_new_csv(tmp_path):
     for _ in range(4):
         out.write_text("old\n")
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-        time.sleep(rng.uniform(0.3, 2.5))
+        time.sleep(t_run * rng.uniform(0.3, 0.97))  # at random moments of the run
         if proc.poll() is None:
             killed_while_running += 1
         proc.send_signal(signal.SIGKILL)
