@@ -698,7 +698,8 @@ def render_readme(results: dict) -> str:
     )
     n = runs["nsmc"]
     lines.append(
-        f"- **The NSMC row of Table 1 is stiff.** {n['diagnosis'] or 'It did not diverge.'} "
+        f"- **The NSMC row of Table 1 is stiff.** "
+        f"{(n['diagnosis'] or 'it did not diverge').rstrip('.')}. "
         f"At dt = 0.1 ms it runs: J = {_f(runs['nsmc-dt1e-4']['J'])}."
     )
     tg, te = res["tuning"]["gwo"], res["tuning"]["egwo"]
@@ -751,6 +752,9 @@ def render_readme(results: dict) -> str:
     for fname in res.get("figures", []):
         lines.append(f"![{fname}]({fname})")
         lines.append("")
+    noise_claim = next(
+        (i for i, c in enumerate(res["claims"], 1) if "noise" in c["claim"]), "on noise"
+    )
     lines += [
         "## Assumptions (the paper is silent)",
         "",
@@ -772,7 +776,8 @@ def render_readme(results: dict) -> str:
         + ", ".join(f"{k} ∈ [{v[0]:g}, {v[1]:g}]" for k, v in inp["optimizer"]["bounds"].items())
         + " | they contain Table 1 |",  # fmt: skip
         f"| settling band | {SETTLE_BAND} rad, {SETTLE_BAND_V} rad/s | for the tables |",
-        f"| noise suppressed | J with noise ≤ {NOISE_TOLERANCE:g} × J without | for claim 7 |",
+        f"| noise suppressed | J with noise ≤ {NOISE_TOLERANCE:g} × J without | for claim "
+        f"{noise_claim} |",
         "",
         f"Inputs: armsmc {inp['armsmc_version']}, scenario digest `{inp['scenario_digest']}`, "
         f"seeds GWO {inp['seeds']['gwo']}, EGWO {inp['seeds']['egwo']}, noise "
