@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import re
 import struct
 
 import pytest
@@ -161,9 +160,80 @@ def test_settling_metrics():
     assert R.iterations_to_optimum([5, 4, 3, 3, 3]) == 3
 
 
+def _set_run(r, name, *, J=None, settle=None, overshoot=None):
+    run = r["runs"][name]
+    if J is not None:
+        run["J"] = J
+    if settle is not None:
+        run["settling_time"] = list(settle)
+    if overshoot is not None:
+        run["overshoot"] = list(overshoot)
+
+
+def test_tracking_and_overshoot_verdicts_flip_with_the_numbers(quick):
+    _, res = quick
+    r = copy.deepcopy(res)
+    nan = math.nan
+    # Claim 1, our tuning: best J and fastest settling → holds; worse J → fails.
+    for n in ("smc", "pdsmc", "nsmc", "nsmc-gwo-ours"):
+        _set_run(r, n, J=5.0, settle=(8.0, 8.0))
+    _set_run(r, "nsmc-egwo-ours", J=1.0, settle=(2.0, 3.0))
+    assert _claim(r, "less error than SMC, PDSMC, NSMC and NSMC-GWO (Figs. 4-5) — our")[
+        "verdict"] == "holds"  # fmt: skip
+    _set_run(r, "nsmc-egwo-ours", J=1.0, settle=(9.0, 9.0))  # best J, slower
+    assert _claim(r, "less error than SMC, PDSMC, NSMC and NSMC-GWO (Figs. 4-5) — our")[
+        "verdict"] == "partly"  # fmt: skip
+    _set_run(r, "nsmc-egwo-ours", J=6.0)
+    assert _claim(r, "less error than SMC, PDSMC, NSMC and NSMC-GWO (Figs. 4-5) — our")[
+        "verdict"] == "fails"  # fmt: skip
+    # Claim 3, overshoot: compared only with rivals whose overshoot is defined.
+    oc = "reduces the maximum overshoot and settles in finite time (Figs. 4-5) — our"
+    _set_run(r, "nsmc-egwo-ours", settle=(2.0, 3.0), overshoot=(0.1, 0.2))
+    for n in ("smc", "pdsmc", "nsmc"):
+        _set_run(r, n, overshoot=(nan, nan))
+    assert _claim(r, oc)["verdict"] == "partly"  # nothing to compare with: not "holds"
+    assert "no rival" in _claim(r, oc)["evidence"]
+    _set_run(r, "smc", overshoot=(0.5, 0.3))
+    assert _claim(r, oc)["verdict"] == "holds"
+    _set_run(r, "pdsmc", overshoot=(0.15, nan))  # defined on one joint only: not compared
+    assert _claim(r, oc)["verdict"] == "holds"
+    _set_run(r, "pdsmc", overshoot=(nan, 0.15))  # the order of the joints does not matter
+    assert _claim(r, oc)["verdict"] == "holds"
+    _set_run(r, "pdsmc", overshoot=(0.15, 0.15))  # now defined and lower than ours
+    assert _claim(r, oc)["verdict"] == "partly"
+    _set_run(r, "nsmc-egwo-ours", settle=(math.inf, 3.0))
+    assert _claim(r, oc)["verdict"] == "fails"
+
+
 def test_readme_names_the_findings(quick):
     out, res = quick
     md = (out / "README.md").read_text()
     assert "Appendix A, term Cqdot2, is wrong" in md
-    assert "Eq. 22's sign" in md
-    assert re.search(r"NSMC row of Table 1 is stiff", md)
+    assert ("Eq. 22's sign.**" in md) == (
+        res["lyapunov"]["paper"] == "fail" and res["lyapunov"]["decoupled"] == "pass"
+    )
+    assert ("NSMC row of Table 1 is stiff" in md) == res["runs"]["nsmc"]["diverged"]
+
+
+def test_readme_findings_follow_the_numbers(quick):
+    _, res = quick
+    r = copy.deepcopy(res)
+    r["lyapunov"].update(paper="fail", decoupled="pass")
+    r["runs"]["nsmc"].update(diverged=True, diagnosis="diverged at t = 0.002 s: stiff")
+    md = R.render_readme(r)
+    assert "**Eq. 22's sign.** " in md and "drives `s` away from zero" in md
+    assert "NSMC row of Table 1 is stiff.** diverged at t = 0.002 s: stiff. At" in md
+    r["lyapunov"]["paper"] = "pass"
+    r["runs"]["nsmc"].update(diverged=False, diagnosis="", J=4.0)
+    md = R.render_readme(r)
+    assert "not confirmed by this run" in md and "drives `s` away" not in md
+    assert "is stiff" not in md and "runs at dt =" in md
+    # The box-edge sentence names exactly the gains on an edge.
+    b = {"kp1": [1.0, 500.0], "Ks": [0.1, 50.0], "mu": [1.0, 5.0]}
+    text = R._at_bounds({"kp1": 10.0, "Ks": 50.0, "mu": 1.0}, b)
+    assert "Ks = 50 at its upper bound" in text and "mu = 1 at its lower bound" in text
+    assert "kp1" not in text and "reaching phase" in text
+    assert "inside the search box" in R._at_bounds({"kp1": 10.0, "Ks": 5.0, "mu": 2.0}, b)
+    # PD's noise sentence follows its J ratio.
+    r["noise_runs"]["pd"]["J"] = 3.0 * r["runs"]["pd"]["J"]
+    assert "PD is hurt by the noise" in R.render_readme(r)

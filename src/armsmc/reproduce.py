@@ -191,6 +191,11 @@ def _worst(v: list[float]) -> float:
     return max(v) if all(math.isfinite(x) for x in v) else math.inf
 
 
+def _worst_defined(v: list[float]) -> float:
+    """The largest entry, NaN if any entry is NaN (not defined), whatever their order."""
+    return math.nan if any(math.isnan(x) for x in v) else max(v)
+
+
 def check_claims(results: dict) -> list[dict]:
     """Each claim of the paper (``paper-data.json``) with a verdict and its evidence.
 
@@ -204,6 +209,8 @@ def check_claims(results: dict) -> list[dict]:
         return runs[name]["J"]
 
     def fmt(x):
+        if isinstance(x, float) and math.isnan(x):
+            return "not defined"
         return "inf" if x == math.inf else f"{x:.4g}"
 
     rivals = ["smc", "pdsmc", "nsmc", "nsmc-gwo"]
@@ -223,7 +230,7 @@ def check_claims(results: dict) -> list[dict]:
             "evidence": f"J: NSMC-EGWO {fmt(J(egwo))} vs "
             + ", ".join(f"{LABELS[o]} {fmt(J(o))}" for o in others)
             + f"; settling time (|e| <= {SETTLE_BAND} rad, worst joint): NSMC-EGWO {fmt(ts)} s"
-            + (f" of T = {results['inputs']['scenario']['horizon']:g} s" if True else ""),
+            + f" of T = {results['inputs']['scenario']['horizon']:g} s",
         })  # fmt: skip
     # 2. NSMC-GWO second best among the paper's sliding controllers (Table 1 gains)
     pool = ["smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo"]
@@ -234,26 +241,35 @@ def check_claims(results: dict) -> list[dict]:
         "verdict": "holds" if rank == 2 else "fails",
         "evidence": "ranking by J: " + " < ".join(f"{LABELS[n]} {fmt(J(n))}" for n in order),
     })  # fmt: skip
-    # 3. NSMC-EGWO reduces the overshoot and settles in finite time
+    # 3. NSMC-EGWO reduces the overshoot and settles in finite time. A run's overshoot is
+    # defined only when every joint's error enters the band; rivals without one are left
+    # out of the comparison (and said to be), never counted as beaten.
     for variant, egwo in (("Table 1 gains", "nsmc-egwo"), ("our tuning", "nsmc-egwo-ours")):
         r = runs[egwo]
         ts = _worst(r["settling_time"])
         ov = r["overshoot"]
+        mine = _worst_defined(ov)
         others = [o for o in rivals if o != "nsmc-gwo"]
-        ov_others = [max(runs[o]["overshoot"]) for o in others]
-        lower = all(not math.isfinite(x) or (math.isfinite(max(ov)) and max(ov) < x)
-                    for x in ov_others)  # fmt: skip
-        if not any(math.isfinite(x) for x in ov_others):
-            ov_note = " (no rival enters the band, so its overshoot is not defined)"
+        ov_others = [_worst_defined(runs[o]["overshoot"]) for o in others]
+        defined = [x for x in ov_others if not math.isnan(x)]
+        lower = bool(defined) and not math.isnan(mine) and all(mine < x for x in defined)
+        if not defined:
+            ov_note = (
+                " (no rival's error enters the band on both joints, so no overshoot "
+                "can be compared)"
+            )
+        elif len(defined) < len(ov_others):
+            ov_note = " (rivals whose error never enters the band are not compared)"
         else:
             ov_note = ""
         settled = math.isfinite(ts)
         claims.append({
             "claim": "NSMC-EGWO reduces the maximum overshoot and settles in finite time "
                      f"(Figs. 4-5) — {variant}",
-            "verdict": "holds" if settled and lower else ("partly" if settled else "fails"),
+            "verdict": "holds" if settled and lower else ("partly" if settled or lower
+                                                          else "fails"),
             "evidence": f"settling time {fmt(ts)} s; overshoot after first entering the band "
-            f"{', '.join(fmt(x) for x in ov)} rad vs "
+            f"(per joint) {', '.join(fmt(x) for x in ov)} rad; rivals (worst joint): "
             + ", ".join(f"{LABELS[o]} {fmt(x)}" for o, x in zip(others, ov_others, strict=True))
             + ov_note,
         })  # fmt: skip
@@ -625,6 +641,27 @@ def _f(x, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
+def _at_bounds(gains: dict, bounds: dict, rtol: float = 1e-6) -> str:
+    """A sentence naming the tuned gains that sit on an edge of the search box, or ""."""
+    edges = []
+    for k, (lo, hi) in bounds.items():
+        v = gains.get(k)
+        if v is None:
+            continue
+        tol = rtol * max(abs(lo), abs(hi), 1.0)
+        if abs(v - hi) <= tol:
+            edges.append(f"{k} = {_f(v)} at its upper bound")
+        elif abs(v - lo) <= tol:
+            edges.append(f"{k} = {_f(v)} at its lower bound")
+    if not edges:
+        return " Every tuned gain lies inside the search box."
+    text = " The tuned gains sit on the edge of the search box (" + ", ".join(edges) + ")"
+    if any(e.startswith("Ks ") and "upper" in e for e in edges):
+        text += ": the decoupled reaching phase, about |s(0)|/K_s long, is what limits the "
+        text += "sliding controllers on this objective"
+    return text + "."
+
+
 def render_readme(results: dict) -> str:
     """The Markdown report (from the JSON-clean results)."""
     res = _unclean(results)
@@ -663,9 +700,13 @@ def render_readme(results: dict) -> str:
             " armsmc uses the derived model (see `symbolic/arm2dof.md`)."
         )
     ly = res["lyapunov"]
+    if ly["paper"] == "fail" and ly["decoupled"] == "pass":
+        head, what = "Eq. 22's sign.", "drives `s` away from zero"
+    else:
+        head, what = "Eq. 22's sign (not confirmed by this run).", "was audited"
     lines.append(
-        f"- **Eq. 22's sign.** With `e = q − q_d`, the printed reaching law `u_s = +K_s sign(s)` "
-        f"drives `s` away from zero: the audit of NSMC-EGWO (Table 1) says **{ly['paper']}**. "
+        f"- **{head}** With `e = q − q_d`, the printed reaching law `u_s = +K_s sign(s)` "
+        f"{what}: the audit of NSMC-EGWO (Table 1) says **{ly['paper']}**. "
         f"With the sign corrected and the term decoupled (`−B K_v⁻¹ K_s sign s`, what the "
         f"Lyapunov argument of eqs. 17–22 needs) it says **{ly['decoupled']}**; as a plain "
         f"torque (`−K_s sign s`) **{ly['torque']}**."
@@ -685,23 +726,33 @@ def render_readme(results: dict) -> str:
             f"- **Beyond the paper's comparison set.** Even tuned, NSMC-EGWO (J = "
             f"{_f(ours['J'])}) is beaten by "
             + " and ".join(f"{LABELS[k]} (J = {_f(runs[k]['J'])})" for k in beaten)
-            + ". The tuned reaching gain sits at its upper bound (K_s = "
-            f"{_f(ours['gains']['Ks'])}): the decoupled reaching phase, about |s(0)|/K_s long, "
-            "is what limits the sliding controllers on this objective."
+            + "."
+            + _at_bounds(ours["gains"], inp["optimizer"]["bounds"])
         )
     pdn = res["noise_runs"]["pd"]
+    pd_ratio = pdn["J"] / runs["pd"]["J"] if runs["pd"]["J"] > 0 else math.inf
+    robust = pd_ratio <= NOISE_TOLERANCE
     lines.append(
         f"- **PD under the eq. 29 noise.** The abstract says PD is not robust against "
         f"disturbances; here PD's J goes from {_f(runs['pd']['J'])} to {_f(pdn['J'])} with "
-        f"d = {inp['noise_std']:g}·randn (ratio {_f(pdn['J'] / runs['pd']['J'])}): a white "
-        "disturbance held over 1 ms steps averages out in the error."
-    )
-    n = runs["nsmc"]
-    lines.append(
-        f"- **The NSMC row of Table 1 is stiff.** "
-        f"{(n['diagnosis'] or 'it did not diverge').rstrip('.')}. "
-        f"At dt = 0.1 ms it runs: J = {_f(runs['nsmc-dt1e-4']['J'])}."
-    )
+        f"d = {inp['noise_std']:g}·randn (ratio {_f(pd_ratio)}): "
+        + (f"within {NOISE_TOLERANCE:g}× — a white disturbance held over each step largely "
+           "averages out in the error." if robust else
+           f"more than {NOISE_TOLERANCE:g}×, so here too PD is hurt by the noise.")
+    )  # fmt: skip
+    n, n_small = runs["nsmc"], runs["nsmc-dt1e-4"]
+    if n["diverged"]:
+        lines.append(
+            f"- **The NSMC row of Table 1 is stiff.** {n['diagnosis'].rstrip('.')}. At "
+            f"dt = 0.1 ms it "
+            + ("runs" if not n_small["diverged"] else "diverges too")
+            + f": J = {_f(n_small['J'])}."
+        )
+    else:
+        lines.append(
+            f"- **The NSMC row of Table 1** runs at dt = {scn['dt']:g} s here (J = "
+            f"{_f(n['J'])}); at dt = 0.1 ms J = {_f(n_small['J'])}."
+        )
     tg, te = res["tuning"]["gwo"], res["tuning"]["egwo"]
     lines.append(
         f"- **Our tuning** (same objective, bounds below, {inp['optimizer']['wolves']} wolves × "
