@@ -39,15 +39,18 @@ def test_quick_run_writes_json_readme_and_figure(quick):
 
 
 def test_every_implementation_computes_the_same_objective(quick):
-    """The timings are only comparable if every implementation computes the same J: C,
-    VM and the general closed loop to 1e-12, the independent NumPy reference to 1e-9, and
-    RK45 at max_step = dt (a different integrator) to 1e-6."""
+    """The timings are only comparable if every implementation computes the same J: C and
+    VM to 1e-12, the general closed loop (other operations, other rounding) and the
+    independent NumPy reference to 1e-9, and RK45 at max_step = dt (a different
+    integrator) to 1e-6. The J values are compared here, not the bench's own differences."""
     r = quick[0]["results"]
     J = r["c_rollout"]["J"]
     assert math.isfinite(J) and J > 0
-    assert r["casadi_vm"]["rel_diff_J"] <= 1e-12
-    assert r["c_rollout_general"]["rel_diff_J"] <= 1e-9
-    assert r["numpy_reference"]["rel_diff_J"] <= 1e-9
+    assert r["casadi_vm"]["J"] == pytest.approx(J, rel=1e-12)
+    assert r["c_rollout_general"]["J"] == pytest.approx(J, rel=1e-9)
+    assert r["numpy_reference"]["J"] == pytest.approx(J, rel=1e-9)
+    for k in ("casadi_vm", "c_rollout_general", "numpy_reference"):  # the reported column
+        assert r[k]["rel_diff_J"] == pytest.approx(abs(r[k]["J"] - J) / abs(J), abs=1e-15)
     assert r["c_batch"]["one_core"]["J0"] == r["c_batch"]["all_cores"]["J0"] == J
     paper = r["solve_ivp"][0]
     assert paper["J_rk4"] == pytest.approx(J, rel=1e-12)

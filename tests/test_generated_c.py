@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -61,9 +61,16 @@ def _sanitizers_work(cc: str, tmp: Path) -> bool:
     return r.returncode == 0 and subprocess.run([str(exe)], capture_output=True).returncode == 0
 
 
+def _sanitizers_required() -> bool:
+    """``ARMSMC_REQUIRE_SANITIZERS=1`` (set by ``.ci/run``) turns the skip into a failure."""
+    return os.environ.get("ARMSMC_REQUIRE_SANITIZERS", "") not in ("", "0")
+
+
 def test_rollout_runs_clean_under_asan_and_ubsan(small_source, tmp_path):
     cc = _cc()
     if not _sanitizers_work(cc, tmp_path):
+        if _sanitizers_required():
+            pytest.fail("ARMSMC_REQUIRE_SANITIZERS is set but the ASan/UBSan runtime is missing")
         pytest.skip("AddressSanitizer/UBSan runtime not installed")
     src = tmp_path / "lib.c"
     src.write_text(small_source)
@@ -151,11 +158,3 @@ def test_no_compiler_falls_back_to_vm_with_one_warning(monkeypatch):
         rollout(scn.replace(horizon=0.06), preset("pd"))  # no second warning
     with pytest.raises(codegen.BuildError):
         codegen.load(BuildKey(LawSpec.for_scenario(scn, "pd"), 60), "c")
-
-
-def test_sanitizer_tools_present_or_skipped():
-    """Documents which compiler the sanitizer test uses (skips silently without one)."""
-    cc = codegen.compiler()
-    if cc is None:
-        pytest.skip("no C compiler")
-    assert shutil.which(cc)

@@ -208,41 +208,41 @@ def test_benchmark_single_run(name):
     assert np.all(np.diff(res.history) <= 0.0)  # alpha's score never gets worse
 
 
+#: Bands from the published tables (Mirjalili et al. 2014, Tables 5-6: mean, std of 30 runs),
+#: not from our own output. Where the published std is usable the band is the mean ± 2
+#: standard errors of a 30-run mean (std/√30), clipped at 0: F9 0.3105 ± 2·47.36/√30,
+#: F11 0.004485 ± 2·0.006659/√30. F1's and F10's published stds are misprints (6.34e-5 and
+#: 0.0778 for means 6.59e-28 and 1.06e-13), so those get an order-of-magnitude band; F5's
+#: (69.9) would allow 1–52, so the band is the tighter ±2 around its mean 26.81.
+PUBLISHED_BANDS = {
+    "F1-sphere": (0.0, 6.59e-26),  # no worse than 100 × the published mean
+    "F5-rosenbrock": (24.81, 28.81),
+    "F9-rastrigin": (0.0, 0.3105 + 2 * 47.36 / RUNS**0.5),
+    "F10-ackley": (0.0, 1.06e-12),  # no worse than 10 × the published mean
+    "F11-griewank": (
+        max(0.0, 0.004485 - 2 * 0.006659 / RUNS**0.5),
+        0.004485 + 2 * 0.006659 / RUNS**0.5,
+    ),
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("name", "lower", "upper"),
-    [
-        # Measured with seeds 0..29 (armsmc leader rule): 3.4e-31, 26.82, 8.0, 3.5e-14, 0.0060.
-        pytest.param("F1-sphere", 0.0, 1e-25, id="F1-sphere"),
-        pytest.param("F5-rosenbrock", 24.8, 28.8, id="F5-rosenbrock"),  # published 26.81
-        # Published 0.31. The demotion of alpha to beta makes the leaders cluster, which
-        # helps unimodal problems (F1, F10 better than published) and hurts Rastrigin; the
-        # GWO.m rule (test below) gives 1.8.
-        pytest.param("F9-rastrigin", 0.0, 15.0, id="F9-rastrigin"),
-        pytest.param("F10-ackley", 0.0, 1e-12, id="F10-ackley"),
-        pytest.param("F11-griewank", 0.0, 0.015, id="F11-griewank"),
-    ],
-)
-def test_benchmark_mean_of_30_runs(name, lower, upper):
+@pytest.mark.parametrize("name", sorted(PUBLISHED_BANDS))
+def test_benchmark_mean_of_30_runs(name):
+    """armsmc's leader rule (DESIGN §4: demotion of α to β). Means measured with seeds 0..29:
+    F1 3.4e-31, F5 26.82, F9 8.0, F10 3.5e-14, F11 0.0060."""
+    lower, upper = PUBLISHED_BANDS[name]
     mean = np.mean([run_benchmark(name, seed).fun for seed in range(RUNS)])
     assert lower <= mean <= upper
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("name", "lower", "upper"),
-    [
-        # Measured with seeds 0..29: 1.4e-27, 27.27, 1.8, 9.9e-14, 0.0041 (published: 6.59e-28,
-        # 26.81, 0.31, 1.06e-13, 0.0045). This checks the movement equations and random
-        # draws against the paper's table independently of our choice of leader rule.
-        pytest.param("F1-sphere", 6.59e-30, 6.59e-26, id="F1-sphere"),
-        pytest.param("F5-rosenbrock", 24.8, 28.8, id="F5-rosenbrock"),
-        pytest.param("F9-rastrigin", 0.0, 5.0, id="F9-rastrigin"),
-        pytest.param("F10-ackley", 1.06e-13 / 3, 1.06e-13 * 3, id="F10-ackley"),
-        pytest.param("F11-griewank", 0.0, 0.01, id="F11-griewank"),
-    ],
-)
-def test_benchmark_mean_of_30_runs_with_gwo_m_leader_rule_matches_published(name, lower, upper):
+@pytest.mark.parametrize("name", sorted(PUBLISHED_BANDS))
+def test_benchmark_mean_of_30_runs_with_gwo_m_leader_rule_matches_published(name):
+    """The leader rule of the author's GWO.m. Means measured with seeds 0..29: F1 1.4e-27,
+    F5 27.27, F9 1.8, F10 9.9e-14, F11 0.0041 — checks the movement equations and random
+    draws against the published table independently of our choice of leader rule."""
+    lower, upper = PUBLISHED_BANDS[name]
     mean = np.mean([run_benchmark(name, s, ReferenceLeaderSolver).fun for s in range(RUNS)])
     assert lower <= mean <= upper
 
