@@ -259,7 +259,7 @@ def check_claims(results: dict) -> list[dict]:
                 "can be compared)"
             )
         elif len(defined) < len(ov_others):
-            ov_note = " (rivals whose error never enters the band are not compared)"
+            ov_note = " (rivals whose error misses the band on a joint are not compared)"
         else:
             ov_note = ""
         settled = math.isfinite(ts)
