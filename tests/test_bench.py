@@ -90,7 +90,7 @@ def test_op_counts_match_the_generated_c():
 
     spec = LawSpec("sliding", nominal_plant=True)
     counts = bench.op_counts(codegen.step_function(spec))
-    src = codegen.generate_source(codegen.BuildKey(spec, 3, batch=1, threads=1))
+    src = codegen.generate_source(codegen.BuildKey(spec))
     body = re.search(r"/\* armsmc_step:.*?\n(static int .*?\n})", src, re.S).group(1)
     assert counts["pow"] == len(re.findall(r"\bpow\(", body)) == 8
     assert counts["sin"] == len(re.findall(r"\bsin\(", body))

@@ -33,7 +33,7 @@ def _cc():
 
 @pytest.fixture(scope="module")
 def small_source():
-    key = BuildKey(LawSpec.for_scenario(PAPER, "nsmc"), N_SMALL, batch=4, threads=2)
+    key = BuildKey(LawSpec.for_scenario(PAPER, "nsmc"))
     return generate_source(key)
 
 
@@ -157,4 +157,4 @@ def test_no_compiler_falls_back_to_vm_with_one_warning(monkeypatch):
         warnings.simplefilter("error")
         rollout(scn.replace(horizon=0.06), preset("pd"))  # no second warning
     with pytest.raises(codegen.BuildError):
-        codegen.load(BuildKey(LawSpec.for_scenario(scn, "pd"), 60), "c")
+        codegen.load(BuildKey(LawSpec.for_scenario(scn, "pd")), "c")

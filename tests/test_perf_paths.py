@@ -184,9 +184,9 @@ def test_specialised_library_refuses_a_plant_it_was_not_built_for():
 
 
 @pytest.mark.parametrize("horizon", [0.007, 0.123])
-def test_fold_and_trajectory_compute_the_same_bits(horizon):
-    """``armsmc_rollout`` (a fold) and ``armsmc_traj`` (a mapaccum) run the same step: the
-    final states are bit for bit equal, and J matches the NumPy reference."""
+def test_rollout_and_trajectory_compute_the_same_bits(horizon):
+    """The driver's rollout and its trajectory run the same step: the final states are bit
+    for bit equal, and J matches the NumPy reference."""
     scn = PAPER.replace(horizon=horizon, noise_std=1.0, seed=2)
     g = preset("nsmc-egwo")
     lib = library(scn, "nsmc")
@@ -203,23 +203,36 @@ def test_step_shares_one_pow_per_joint_and_stage():
     """The RK4 step evaluates |e|^(μ−1) once per joint and stage (8 ``pow`` calls), for
     ``s`` and for φ'(e) together; the specialised step has no model trigonometry left."""
     for spec, n_trig in ((LawSpec("sliding"), None), (LawSpec("sliding", nominal_plant=True), 12)):
-        src = generate_source(BuildKey(spec, 3, batch=1, threads=1))
+        src = generate_source(BuildKey(spec))
         body = re.search(r"/\* armsmc_step:.*?\n(static int .*?\n})", src, re.S).group(1)
         assert len(re.findall(r"\bpow\(", body)) == 8
         if n_trig is not None:  # reference only: sin and cos at t_k, t_k + dt/2, t_k + dt
             assert len(re.findall(r"\b(?:sin|cos)\(", body)) == n_trig
 
 
-def test_buffer_calls_equal_casadi_calls_and_check_shapes():
+def test_compiled_loops_equal_casadi_loops_and_check_shapes():
+    """The driver's loops (rollout, trajectory, batch, signals) give the bits of CasADi's own
+    ``fold``, ``mapaccum`` and ``map`` over the same step, on the compiled and the VM
+    library; inputs of the wrong size are refused."""
     scn = PAPER.replace(horizon=0.05, noise_std=1.0)
     from armsmc.simulate import _inputs
 
     for backend in ("c", "vm"):
         lib = library(scn, "nsmc", backend=backend)
         ins = _inputs(scn, preset("nsmc-gwo"), None)
+        n = scn.n_steps
         fast = lib.call("armsmc_traj", *ins)[0]
-        plain = np.array(lib["armsmc_traj"](*ins), float)
+        plain = np.array(lib.vm_functions(n, "traj")(*ins), float)
         assert np.array_equal(fast, plain)
+        roll = lib.call("armsmc_rollout", *ins)
+        plain_roll = lib.vm_functions(n, "rollout").call(list(ins))
+        for a, b in zip(roll, plain_roll, strict=True):
+            assert np.array_equal(a, np.array(b, float))
+        P = np.array([preset(k).as_vector() for k in ("nsmc-gwo", "nsmc-egwo", "pdsmc")]).T
+        bat = lib.call("armsmc_batch", ins[0], P, *ins[2:], threads=2)
+        plain_bat = lib.vm_functions(n, "batch", 3).call([ins[0], P, *ins[2:]])
+        for a, b in zip(bat, plain_bat, strict=True):
+            assert np.array_equal(a, np.array(b, float))
         with pytest.raises(ParameterError, match="shape"):
             lib.call("armsmc_traj", *ins[:6], ins[6].T)
         with pytest.raises(ParameterError, match="entries"):
@@ -228,20 +241,13 @@ def test_buffer_calls_equal_casadi_calls_and_check_shapes():
             lib.call("armsmc_traj", *ins[:6])
 
 
-def test_large_work_memory_is_not_kept_between_calls(monkeypatch):
-    scn = PAPER.replace(horizon=0.05)
-    from armsmc.simulate import _inputs
-
-    lib = library(scn, "nsmc")
-    ins = _inputs(scn, preset("nsmc-gwo"), None)
-    kept = lib.call("armsmc_rollout", *ins)
-    assert "armsmc_rollout" in lib._local.buffers
-    monkeypatch.setattr(codegen, "KEEP_WORK_BYTES", 0)
-    lib._local.buffers.clear()
-    fresh = lib.call("armsmc_rollout", *ins)
-    assert "armsmc_rollout" not in lib._local.buffers
-    for a, b in zip(kept, fresh, strict=True):
-        assert np.array_equal(a, b)
+def test_one_library_serves_every_horizon():
+    """The step count is an input of the compiled loop: two horizons load one library, and
+    the generated source does not mention the horizon."""
+    a = library(PAPER.replace(horizon=0.05), "nsmc")
+    b = library(PAPER.replace(horizon=2.0), "nsmc")
+    assert a is b
+    assert "n_steps" not in generate_source(a.key)
 
 
 def test_buffer_calls_from_several_threads_give_the_serial_results():
@@ -267,12 +273,11 @@ def test_vm_and_c_agree_on_the_specialised_path():
 
 
 def test_build_functions_of_both_paths_have_the_same_interface():
-    n = 25
-    a = build_functions(BuildKey(LawSpec("sliding"), n, batch=3, threads=1))
-    b = build_functions(BuildKey(LawSpec("sliding", nominal_plant=True), n, batch=3, threads=1))
+    a = build_functions(BuildKey(LawSpec("sliding")))
+    b = build_functions(BuildKey(LawSpec("sliding", nominal_plant=True)))
     for name in a:
         assert a[name].name_in() == b[name].name_in()
         assert [a[name].size_in(i) for i in range(a[name].n_in())] == [
             b[name].size_in(i) for i in range(b[name].n_in())
         ]
-    assert isinstance(load(BuildKey(LawSpec("ct", nominal_plant=True), n), "c"), codegen.Library)
+    assert isinstance(load(BuildKey(LawSpec("ct", nominal_plant=True)), "c"), codegen.Library)

@@ -711,7 +711,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     t0 = time.perf_counter()
     laws._model_functions()
     derive_s = time.perf_counter() - t0
-    key = BuildKey(LawSpec.for_rollout(scn, "nsmc"), scn.n_steps, batch=cfg.n_batch)
+    key = BuildKey(LawSpec.for_rollout(scn, "nsmc"))
     t0 = time.perf_counter()
     src = codegen.generate_source(key)
     generate_s = time.perf_counter() - t0
@@ -787,11 +787,10 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     batch = {}
     for label, threads in cores.items():
         tb = tbs[label]
-        bkey = BuildKey(LawSpec.for_rollout(scn, "nsmc"), scn.n_steps, cfg.n_batch, threads)
         batch[label] = {
             **tb,
             "n": cfg.n_batch,
-            "threads": bkey.n_threads,
+            "threads": max(1, min(threads or (os.cpu_count() or 1), cfg.n_batch)),
             "ms_per_rollout": tb["median_ms"] / cfg.n_batch,
             "rollouts_per_s": 1e3 * cfg.n_batch / tb["median_ms"],
             "J0": float(Jbs[label][0]),
@@ -864,8 +863,8 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     calls = {}
     for label, extra in variants.items():
         path = codegen.compile_library(lib_src, flags=(*codegen.CFLAGS, *extra))
-        fn = ca.external("armsmc_rollout", str(path))
-        nl = Library(lib.key, "c", {"armsmc_rollout": fn}, path)
+        fns = {n: ca.external(n, str(path)) for n in ("armsmc_step", "armsmc_signals1")}
+        nl = Library(lib.key, "c", fns, path)
         calls[label] = lambda nl=nl: nl.call("armsmc_rollout", *ins)
     tflags, fouts = _timed_together(calls, rep, 2 * budget)
     res["flags"] = {}

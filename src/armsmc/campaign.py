@@ -1070,21 +1070,20 @@ def _clean(obj: Any) -> Any:
 
 def code_fingerprints(spec: CampaignSpec) -> dict[str, dict[str, str]]:
     """SHA-256 (16 hex digits) of the generated C of each variant's closed loop: the one the
-    tuning runs use and the general one of the robustness sweep (a one-rollout, one-thread
-    build key, so the hash does not depend on the machine). It changes with the laws, the
-    model, code generation or the CasADi version."""
+    tuning runs use and the general one of the robustness sweep (the source does not depend
+    on the machine, the horizon or the thread count). It changes with the laws, the model,
+    code generation or the CasADi version."""
     from .codegen import BuildKey, generate_source
     from .laws import LawSpec
 
     out = {}
     for v in spec.variants:
         scn = spec.variant_scenario(v.label)
-        n = scn.n_steps
-        tune_key = BuildKey(LawSpec.for_rollout(scn, "nsmc"), n, batch=1, threads=1)
+        tune_key = BuildKey(LawSpec.for_rollout(scn, "nsmc"))
         d = {"tuning": hashlib.sha256(generate_source(tune_key).encode()).hexdigest()[:16]}
         if spec.mc.cases > 0:
             mscn = spec.mc.scenario(scn, spec.mc.draw()[0])
-            rob_key = BuildKey(LawSpec.for_rollout(mscn, "nsmc"), n, batch=1, threads=1)
+            rob_key = BuildKey(LawSpec.for_rollout(mscn, "nsmc"))
             d["robustness"] = hashlib.sha256(generate_source(rob_key).encode()).hexdigest()[:16]
         out[v.label] = d
     return out

@@ -1,37 +1,41 @@
-"""CasADi code generation: one RK4 step, the N-step rollout, compile, cache, load.
+"""CasADi code generation: one RK4 step, a compiled loop over it, compile, cache, load.
 
-Stage 3 of the pipeline (``armsmc codegen``). For a :class:`~armsmc.laws.LawSpec`, a horizon
-of ``N`` steps and a batch size, :func:`build_functions` makes these CasADi functions:
+Stage 3 of the pipeline (``armsmc codegen``). For a :class:`~armsmc.laws.LawSpec`,
+:func:`build_functions` makes two CasADi SX functions, and :func:`generate_source` writes
+them as C together with a small driver (:data:`DRIVER_C`) that loops over them:
 
-``armsmc_step(X[8], p[7], arm[5], plant[5], cfg[3], sc[2], u[3]) -> X+[8]``
-    One RK4 step of the state ``X = (q1, q2, dq1, dq2, z1, z2, diverged, t_div)`` where
-    ``ż = e∘e`` are the quadrature states of the objective (eq. 27); ``sc = [dt, bound]``;
-    ``u = [t_k, d1_k, d2_k]`` (time and the disturbance held over the step). After the
-    step, if any of ``q, q̇`` is non-finite or above ``bound`` in magnitude (``fabs(x) <
-    bound`` is false for NaN), the state is frozen, ``diverged`` latches to 1 and
-    ``t_div`` records ``t_k + dt``.
-``armsmc_rollout(x0[4], p, arm, plant, cfg, sc, U[3xN]) -> (J, ise[2], diverged, t_div, xN[4])``
-    ``fold`` of the step over N steps (MX; the step itself is SX, expanded); ``J =
-    sqrt(z1) + sqrt(z2)``, or ``inf`` if the rollout diverged — never NaN for valid
-    inputs. A library of a ``nominal_plant`` spec (the closed loop with
-    ``B⁻¹ B`` cancelled, :func:`armsmc.laws.nominal_accel`) returns NaN everywhere when
-    called with ``plant != arm`` or a finite torque limit, for which it is not valid.
-``armsmc_traj(...) -> X[8 x N]``
-    The same with every intermediate state (``mapaccum``).
-``armsmc_batch(x0, P[7 x n], ...) -> (J[1 x n], ise[2 x n], diverged[1 x n], t_div[1 x n])``
-    The rollout mapped over a population, with ``thread`` parallelism inside the C code.
-``armsmc_signals(Xs[4 x M], ts[1 x M], p, arm, cfg) -> (tau[2 x M], s[2 x M])``
-    Torque and surface at trajectory samples (for CSV files and plots).
+``armsmc_step(X, p, arm, plant, cfg, sc, u) -> X+``
+    One RK4 step of the state ``X = (q, q̇, z, diverged, t_div)`` (:class:`StateLayout`;
+    ``2n + n + 2`` entries for ``n`` joints) where ``ż = e∘e`` are the quadrature states of
+    the objective (eq. 27); ``sc = [dt, bound]``; ``u = [t_k, d_k]`` (time and the
+    disturbance held over the step). After the step, if any of ``q, q̇`` is above ``bound``
+    in magnitude, or any value the step computed is not finite (the new state, the
+    quadrature, the torque before the limit), the state is frozen, ``diverged`` latches to 1
+    and ``t_div`` records ``t_k + dt``.
+``armsmc_signals1(x, t, p, arm, cfg) -> (tau, s)``
+    Applied torque and surface at one sample (for CSV files and plots).
+``armsmc_run``, ``armsmc_run_batch``, ``armsmc_signals_n`` (the driver, plain C)
+    ``N`` steps from ``x0`` (optionally writing every state), the same for each column of a
+    population on POSIX threads, and the signals at ``M`` samples. ``N``, the population and
+    the thread count are arguments, so neither the source nor the memory of a run grows with
+    the horizon (beyond the trajectory a caller asks for). ``J = Σ sqrt(z_i)``, or ``inf`` if
+    the rollout diverged — never NaN for valid inputs. A library of a ``nominal_plant`` spec
+    (the closed loop with ``B⁻¹ B`` cancelled, :func:`armsmc.laws.nominal_accel`) returns NaN
+    everywhere when called with ``plant != arm`` or a finite torque limit, for which it is
+    not valid. Python calls the driver through ``ctypes`` (:meth:`Library.call`) and the two
+    CasADi functions through ``casadi.external``.
 
 The C source is compiled with the system compiler into a cache folder under a name that is
 the SHA-256 of the source and the flags, written to a temporary name and renamed; a sidecar
 file holds the library's own hash so that a truncated or corrupted library is detected and
 rebuilt. Without a compiler (or when a build fails) the CasADi virtual machine runs the
-same functions, with one warning.
+same loops (``fold``, ``mapaccum``, ``map`` of the step, built per horizon), with one
+warning.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import math
@@ -40,7 +44,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import threading
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
@@ -51,7 +54,7 @@ import numpy as np
 
 from .errors import BuildError, ParameterError, check_choice
 from .io import atomic_write_text, cache_dir
-from .laws import N_ARM, N_CFG, N_P, LawSpec, closed_loop
+from .laws import LawSpec, closed_loop
 
 BACKENDS = ("auto", "c", "vm")
 #: Compiler flags of every library. ``-fno-semantic-interposition`` lets gcc inline CasADi's
@@ -60,61 +63,102 @@ BACKENDS = ("auto", "c", "vm")
 #: (about 15 % of a rollout). No ``-ffast-math`` (it removes the NaN/inf tests of the
 #: divergence latch) and no ``-march=native`` (portable, bit-reproducible builds).
 CFLAGS = ("-O3", "-fPIC", "-shared", "-pthread", "-fno-semantic-interposition")
-N_X = 8
 
 
 @dataclass(frozen=True)
 class BuildKey:
-    """What determines one generated library."""
+    """What determines one generated library: the closed loop's structure, nothing else.
+
+    The number of steps, the population size and the thread count are inputs of the
+    compiled loop (:data:`DRIVER_C`), so one library serves every horizon and batch.
+    """
 
     spec: LawSpec
-    n_steps: int
-    batch: int = 20
-    threads: int = 0  # 0: as many as the machine has (at most the batch size)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_steps, int) or self.n_steps < 1:
-            raise ParameterError(f"n_steps must be an integer >= 1; got {self.n_steps!r}")
-        if not isinstance(self.batch, int) or self.batch < 1:
-            raise ParameterError(f"batch must be an integer >= 1; got {self.batch!r}")
-
-    @property
-    def n_threads(self) -> int:
-        n = self.threads or (os.cpu_count() or 1)
-        return max(1, min(n, self.batch))
+        if not isinstance(self.spec, LawSpec):
+            raise ParameterError(f"BuildKey.spec must be a LawSpec; got {self.spec!r:.80}")
 
     @property
     def name(self) -> str:
-        return f"armsmc_{self.spec.tag}_n{self.n_steps}_b{self.batch}_t{self.n_threads}"
+        return f"armsmc_{self.spec.tag}"
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Positions in the integrator state ``X = (q, q̇, z, diverged, t_div)``.
+
+    ``z`` are the quadrature states of the objective (one per joint, ``ż = e∘e``); the
+    sizes come from the closed loop, never from literal positions.
+    """
+
+    n_joints: int
+
+    @property
+    def n_x(self) -> int:  # physical state (q, q̇)
+        return 2 * self.n_joints
+
+    @property
+    def z(self) -> slice:
+        return slice(self.n_x, self.n_x + self.n_joints)
+
+    @property
+    def flag(self) -> int:
+        return self.n_x + self.n_joints
+
+    @property
+    def t_div(self) -> int:
+        return self.flag + 1
+
+    @property
+    def size(self) -> int:
+        return self.t_div + 1
+
+
+def _finite(v: ca.SX) -> ca.SX:
+    """1 where every entry of ``v`` is finite (``|v| < inf`` is false for NaN and ±inf)."""
+    ok = 1
+    for i in range(v.numel()):
+        ok = ca.logic_and(ok, ca.fabs(v[i]) < ca.inf)
+    return ok
 
 
 def step_function(spec: LawSpec) -> ca.Function:
-    """The SX function of one RK4 step with quadrature and the divergence latch."""
+    """The SX function of one RK4 step with quadrature and the divergence latch.
+
+    The step latches divergence (and freezes the state) when any of ``q, q̇`` leaves the
+    bound, or when any value the step computed is not finite: the new state and quadrature,
+    and — where the plant is simulated from the torque — the torque before the limit at each
+    of the four stages (a NaN torque would otherwise be clipped to a finite one).
+    """
     cl = closed_loop(spec)
-    X = ca.SX.sym("X", N_X)
+    n = cl.e.numel()
+    lay = StateLayout(n)
+    X = ca.SX.sym("X", lay.size)
     sc = ca.SX.sym("sc", 2)
-    u = ca.SX.sym("u", 3)
+    u = ca.SX.sym("u", 1 + n)
     dt, bound = sc[0], sc[1]
-    tk, d = u[0], u[1:3]
-    f = ca.Function(
-        "f",
-        [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
-        [ca.vertcat(cl.xdot, cl.e * cl.e)],
-    )
-    args = (cl.p, cl.arm, cl.plant, cl.cfg, d)
-    y = X[0:6]
-    k1 = f(y[0:4], tk, *args)
-    y2 = y + dt / 2 * k1
-    k2 = f(y2[0:4], tk + dt / 2, *args)
-    y3 = y + dt / 2 * k2
-    k3 = f(y3[0:4], tk + dt / 2, *args)
-    y4 = y + dt * k3
-    k4 = f(y4[0:4], tk + dt, *args)
-    ynew = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    flag, tdiv = X[6], X[7]
+    tk, d = u[0], u[1 : 1 + n]
+    outs = [ca.vertcat(cl.xdot, cl.e * cl.e)]
+    if not spec.nominal_plant:
+        outs.append(cl.tau_raw)
+    f = ca.Function("f", [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d], outs)
+    args = [cl.p, cl.arm, cl.plant, cl.cfg, d]
+    nx = lay.n_x
+    y = X[0 : lay.flag]
+    k1 = f.call([y[0:nx], tk, *args])  # a list of outputs, whatever their number
+    k2 = f.call([(y + dt / 2 * k1[0])[0:nx], tk + dt / 2, *args])
+    k3 = f.call([(y + dt / 2 * k2[0])[0:nx], tk + dt / 2, *args])
+    k4 = f.call([(y + dt * k3[0])[0:nx], tk + dt, *args])
+    ynew = y + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+    flag, tdiv = X[lay.flag], X[lay.t_div]
     inside = 1
-    for i in range(4):
+    for i in range(nx):
         inside = ca.logic_and(inside, ca.fabs(ynew[i]) < bound)
+    inside = ca.logic_and(inside, _finite(ynew[nx:]))
+    if not spec.nominal_plant:
+        for k in (k1, k2, k3, k4):
+            inside = ca.logic_and(inside, _finite(k[1]))
     ok = ca.logic_and(inside, flag == 0)
     newly = ca.logic_and(flag == 0, ca.logic_not(inside))
     Xn = ca.vertcat(
@@ -133,75 +177,234 @@ def step_function(spec: LawSpec) -> ca.Function:
 
 
 def signals_function(spec: LawSpec) -> ca.Function:
-    """SX function ``(x[4], t, p, arm, cfg) -> (τ applied, s)`` at one sample."""
+    """SX function ``armsmc_signals1(x, t, p, arm, cfg) -> (τ applied, s, q_d, q̇_d)`` at
+    one sample."""
     cl = closed_loop(spec)
     return ca.Function(
-        "signals1", [cl.x, cl.t, cl.p, cl.arm, cl.cfg], [cl.tau, cl.s], {"cse": True}
+        "armsmc_signals1",
+        [cl.x, cl.t, cl.p, cl.arm, cl.cfg],
+        [cl.tau, cl.s, cl.ref.qd, cl.ref.dqd],
+        ["x", "t", "p", "arm", "cfg"],
+        ["tau", "s", "qd", "dqd"],
+        {"cse": True},
     )
 
 
+@lru_cache(maxsize=32)
 def build_functions(key: BuildKey) -> dict[str, ca.Function]:
-    """All CasADi functions of one library (see the module docstring)."""
-    step = step_function(key.spec)
-    N = key.n_steps
-    x0 = ca.MX.sym("x0", 4)
-    p = ca.MX.sym("p", N_P)
-    arm = ca.MX.sym("arm", N_ARM)
-    plant = ca.MX.sym("plant", N_ARM)
-    cfg = ca.MX.sym("cfg", N_CFG)
-    sc = ca.MX.sym("sc", 2)
-    U = ca.MX.sym("U", 3, N)
-    X0 = ca.vertcat(x0, ca.MX.zeros(4, 1))
-    XN = step.fold(N)(X0, p, arm, plant, cfg, sc, U)
-    if key.spec.nominal_plant:
-        # The specialised loop is only valid for plant == arm and no torque limit: any
-        # other input makes every output NaN (checked once per call, not per step).
-        ok = ca.sum1(ca.vertcat(plant != arm, cfg[1:3] != ca.inf)) == 0
-        XN = ca.if_else(ok, XN, math.nan)
-    J = ca.if_else(XN[6] > 0, ca.inf, ca.sqrt(XN[4]) + ca.sqrt(XN[5]))
-    ise = ca.if_else(XN[6] > 0, ca.DM([ca.inf, ca.inf]), XN[4:6])
-    ins = [x0, p, arm, plant, cfg, sc, U]
-    names = ["x0", "p", "arm", "plant", "cfg", "sc", "U"]
-    rollout = ca.Function(
-        "armsmc_rollout", ins, [J, ise, XN[6], XN[7], XN[0:4]], names,
-        ["J", "ise", "diverged", "t_div", "xN"],
-    )  # fmt: skip
-    Xall = step.mapaccum(N)(X0, p, arm, plant, cfg, sc, U)
-    if key.spec.nominal_plant:
-        Xall = ca.if_else(ok, Xall, math.nan)
-    traj = ca.Function("armsmc_traj", ins, [Xall], names, ["X"])
+    """The CasADi functions of one library: ``armsmc_step`` and ``armsmc_signals1``.
 
-    P = ca.MX.sym("P", N_P, key.batch)
-    if key.n_threads > 1:
-        mapped = rollout.map(key.batch, "thread", key.n_threads)
-    else:
-        mapped = rollout.map(key.batch, "serial")
-    Jb, iseb, divb, tdb, _ = mapped(x0, P, arm, plant, cfg, sc, U)
-    batch = ca.Function(
-        "armsmc_batch", [x0, P, arm, plant, cfg, sc, U], [Jb, iseb, divb, tdb],
-        ["x0", "P", "arm", "plant", "cfg", "sc", "U"], ["J", "ise", "diverged", "t_div"],
-    )  # fmt: skip
+    Neither depends on the horizon: the loops over steps, wolves and samples are the
+    compiled driver's (:data:`DRIVER_C`), or :meth:`Library.vm_functions` in the VM.
+    """
+    return {"armsmc_step": step_function(key.spec), "armsmc_signals1": signals_function(key.spec)}
 
-    sig1 = signals_function(key.spec)
-    M = N + 1
-    Xs = ca.MX.sym("Xs", 4, M)
-    ts = ca.MX.sym("ts", 1, M)
-    tau_m, s_m = sig1.map(M, "serial")(Xs, ts, p, arm, cfg)
-    signals = ca.Function(
-        "armsmc_signals", [Xs, ts, p, arm, cfg], [tau_m, s_m],
-        ["Xs", "ts", "p", "arm", "cfg"], ["tau", "s"],
-    )  # fmt: skip
+
+def sizes(fns: dict[str, ca.Function]) -> dict[str, int]:
+    """Input sizes of the step (the ``#define``s of the driver)."""
+    step = fns["armsmc_step"]
+    nu = step.numel_in(6)
     return {
-        "armsmc_step": step,
-        "armsmc_rollout": rollout,
-        "armsmc_traj": traj,
-        "armsmc_batch": batch,
-        "armsmc_signals": signals,
+        "NX": step.numel_in(0),
+        "NJ": nu - 1,
+        "NP": step.numel_in(1),
+        "NARM": step.numel_in(2),
+        "NCFG": step.numel_in(4),
+        "NU": nu,
     }
 
 
+#: The compiled loop, appended to CasADi's generated source. It calls ``armsmc_step`` and
+#: ``armsmc_signals1`` through CasADi's C API; the number of steps, the population and the
+#: thread count are arguments, so the source (and its memory) does not grow with the
+#: horizon. ``armsmc_run`` steps from ``x0`` (writing every state into ``traj`` when it is
+#: not NULL) and returns ``J, ise[NJ], diverged, t_div, xN[2 NJ]``; ``armsmc_run_batch``
+#: does that for each column of ``P`` on ``nthreads`` POSIX threads; ``armsmc_signals_n``
+#: evaluates the torque and the surface at ``m`` samples. A ``nominal`` library returns NaN
+#: for a plant other than the nominal model or a finite torque limit.
+DRIVER_C = r"""
+/* ---- armsmc driver: the N-step loop, populations and signals (N an input) ---- */
+#include <stdlib.h>
+#include <pthread.h>
+
+#define AS_NX @NX@
+#define AS_NJ @NJ@
+#define AS_NQ (2 * AS_NJ)
+#define AS_FLAG (AS_NQ + AS_NJ)
+#define AS_TDIV (AS_FLAG + 1)
+#define AS_NP @NP@
+#define AS_NARM @NARM@
+#define AS_NCFG @NCFG@
+#define AS_NU @NU@
+#define AS_NOMINAL @NOMINAL@
+#define AS_NOUT (1 + AS_NJ + 2 + AS_NQ)
+
+typedef struct {
+  const casadi_real **arg;
+  casadi_real **res;
+  casadi_int *iw;
+  casadi_real *w;
+} as_work;
+
+static int as_work_open(as_work *ws) {
+  casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
+  armsmc_step_work(&a1, &r1, &i1, &w1);
+  armsmc_signals1_work(&a2, &r2, &i2, &w2);
+  size_t na = (size_t)(a1 > a2 ? a1 : a2) + 1, nr = (size_t)(r1 > r2 ? r1 : r2) + 1;
+  size_t ni = (size_t)(i1 > i2 ? i1 : i2) + 1, nw = (size_t)(w1 > w2 ? w1 : w2) + 1;
+  ws->arg = calloc(na, sizeof(*ws->arg));
+  ws->res = calloc(nr, sizeof(*ws->res));
+  ws->iw = calloc(ni, sizeof(*ws->iw));
+  ws->w = calloc(nw, sizeof(*ws->w));
+  return !(ws->arg && ws->res && ws->iw && ws->w);
+}
+
+static void as_work_close(as_work *ws) {
+  free((void *)ws->arg); free(ws->res); free(ws->iw); free(ws->w);
+}
+
+/* Whether a nominal-plant library may run these inputs. */
+static int as_inputs_ok(const casadi_real *arm, const casadi_real *plant,
+                        const casadi_real *cfg) {
+  if (!AS_NOMINAL) return 1;
+  for (int i = 0; i < AS_NARM; ++i)
+    if (!(plant[i] == arm[i])) return 0;
+  for (int i = 1; i <= AS_NJ; ++i)
+    if (!(cfg[i] == INFINITY)) return 0;
+  return 1;
+}
+
+static int as_run(as_work *ws, casadi_int n, const casadi_real *x0, const casadi_real *p,
+                  const casadi_real *arm, const casadi_real *plant, const casadi_real *cfg,
+                  const casadi_real *sc, const casadi_real *U, casadi_real *traj,
+                  casadi_real *out) {
+  casadi_real buf[2][AS_NX];
+  const casadi_real *x = buf[0];
+  casadi_int k;
+  int i;
+  if (!as_inputs_ok(arm, plant, cfg)) {
+    for (i = 0; i < AS_NOUT; ++i) out[i] = NAN;
+    if (traj) for (k = 0; k < n * AS_NX; ++k) traj[k] = NAN;
+    return 0;
+  }
+  for (i = 0; i < AS_NX; ++i) buf[0][i] = i < AS_NQ ? x0[i] : 0.0;
+  ws->arg[1] = p; ws->arg[2] = arm; ws->arg[3] = plant; ws->arg[4] = cfg; ws->arg[5] = sc;
+  for (k = 0; k < n; ++k) {
+    casadi_real *y = traj ? traj + AS_NX * k : buf[(k + 1) & 1];
+    ws->arg[0] = x;
+    ws->arg[6] = U + AS_NU * k;
+    ws->res[0] = y;
+    if (armsmc_step(ws->arg, ws->res, ws->iw, ws->w, 0)) return 1;
+    x = y;
+  }
+  int div = x[AS_FLAG] > 0;
+  casadi_real J = 0.0;
+  for (i = 0; i < AS_NJ; ++i) J = i == 0 ? sqrt(x[AS_NQ]) : J + sqrt(x[AS_NQ + i]);
+  out[0] = div ? INFINITY : J;
+  for (i = 0; i < AS_NJ; ++i) out[1 + i] = div ? INFINITY : x[AS_NQ + i];
+  out[1 + AS_NJ] = x[AS_FLAG];
+  out[2 + AS_NJ] = x[AS_TDIV];
+  for (i = 0; i < AS_NQ; ++i) out[3 + AS_NJ + i] = x[i];
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int armsmc_run(casadi_int n, const casadi_real *x0,
+                                    const casadi_real *p, const casadi_real *arm,
+                                    const casadi_real *plant, const casadi_real *cfg,
+                                    const casadi_real *sc, const casadi_real *U,
+                                    casadi_real *traj, casadi_real *out) {
+  as_work ws;
+  int flag = as_work_open(&ws) ? 2 : as_run(&ws, n, x0, p, arm, plant, cfg, sc, U, traj, out);
+  as_work_close(&ws);
+  return flag;
+}
+
+typedef struct {
+  casadi_int n, npop, first, stride;
+  const casadi_real *x0, *P, *arm, *plant, *cfg, *sc, *U;
+  casadi_real *out;
+  int flag;
+} as_job;
+
+static void *as_batch_worker(void *arg) {
+  as_job *job = arg;
+  as_work ws;
+  job->flag = 0;
+  if (as_work_open(&ws)) { job->flag = 2; as_work_close(&ws); return NULL; }
+  for (casadi_int j = job->first; j < job->npop; j += job->stride)
+    if (as_run(&ws, job->n, job->x0, job->P + AS_NP * j, job->arm, job->plant, job->cfg,
+               job->sc, job->U, NULL, job->out + AS_NOUT * j)) { job->flag = 1; break; }
+  as_work_close(&ws);
+  return NULL;
+}
+
+CASADI_SYMBOL_EXPORT int armsmc_run_batch(casadi_int n, casadi_int npop, casadi_int nthreads,
+                                          const casadi_real *x0, const casadi_real *P,
+                                          const casadi_real *arm, const casadi_real *plant,
+                                          const casadi_real *cfg, const casadi_real *sc,
+                                          const casadi_real *U, casadi_real *out) {
+  if (nthreads < 1) nthreads = 1;
+  if (nthreads > npop) nthreads = npop > 0 ? npop : 1;
+  as_job *jobs = calloc((size_t)nthreads, sizeof(*jobs));
+  pthread_t *th = calloc((size_t)nthreads, sizeof(*th));
+  int flag = 0;
+  if (!jobs || !th) { free(jobs); free(th); return 2; }
+  for (casadi_int t = 0; t < nthreads; ++t) {
+    as_job j = {n, npop, t, nthreads, x0, P, arm, plant, cfg, sc, U, out, 0};
+    jobs[t] = j;
+  }
+  casadi_int started = 0;
+  for (casadi_int t = 1; t < nthreads; ++t, ++started)
+    if (pthread_create(&th[t], NULL, as_batch_worker, &jobs[t])) break;
+  as_batch_worker(&jobs[0]);
+  for (casadi_int t = 1; t <= started; ++t) pthread_join(th[t], NULL);
+  for (casadi_int t = started + 1; t < nthreads; ++t) as_batch_worker(&jobs[t]);
+  for (casadi_int t = 0; t < nthreads; ++t) flag |= jobs[t].flag;
+  free(jobs); free(th);
+  return flag;
+}
+
+CASADI_SYMBOL_EXPORT int armsmc_signals_n(casadi_int m, const casadi_real *Xs,
+                                          const casadi_real *ts, const casadi_real *p,
+                                          const casadi_real *arm, const casadi_real *cfg,
+                                          casadi_real *tau, casadi_real *s, casadi_real *qd,
+                                          casadi_real *dqd) {
+  as_work ws;
+  int flag = 0;
+  if (as_work_open(&ws)) { as_work_close(&ws); return 2; }
+  ws.arg[2] = p; ws.arg[3] = arm; ws.arg[4] = cfg;
+  for (casadi_int k = 0; k < m && !flag; ++k) {
+    ws.arg[0] = Xs + AS_NQ * k;
+    ws.arg[1] = ts + k;
+    ws.res[0] = tau + AS_NJ * k;
+    ws.res[1] = s + AS_NJ * k;
+    ws.res[2] = qd + AS_NJ * k;
+    ws.res[3] = dqd + AS_NJ * k;
+    flag = armsmc_signals1(ws.arg, ws.res, ws.iw, ws.w, 0);
+  }
+  as_work_close(&ws);
+  return flag;
+}
+
+CASADI_SYMBOL_EXPORT int armsmc_sizes(casadi_int *out) {
+  out[0] = AS_NX; out[1] = AS_NJ; out[2] = AS_NP; out[3] = AS_NARM; out[4] = AS_NCFG;
+  out[5] = AS_NU; out[6] = AS_NOMINAL;
+  return 0;
+}
+"""
+
+
+def driver_source(key: BuildKey, fns: dict[str, ca.Function] | None = None) -> str:
+    """The driver of :data:`DRIVER_C` with the sizes of ``key``'s step filled in."""
+    sz = sizes(fns or build_functions(key))
+    text = DRIVER_C
+    for k, v in {**sz, "NOMINAL": int(key.spec.nominal_plant)}.items():
+        text = text.replace(f"@{k}@", str(v))
+    return text
+
+
 def generate_source(key: BuildKey) -> str:
-    """The C source of one library, as text."""
+    """The C source of one library, as text: CasADi's generated functions and the driver."""
     fns = build_functions(key)
     with tempfile.TemporaryDirectory(prefix="armsmc-gen-") as tmp:
         cwd = os.getcwd()
@@ -216,11 +419,12 @@ def generate_source(key: BuildKey) -> str:
             os.chdir(cwd)
     header = (
         f"/* Generated by armsmc {_version()} with CasADi {ca.__version__}; do not edit.\n"
-        f" * law={key.spec.law} reaching={key.spec.reaching} switching={key.spec.switching}\n"
-        f" * reference=({key.spec.reference[0]}, {key.spec.reference[1]})\n"
-        f" * n_steps={key.n_steps} batch={key.batch} threads={key.n_threads}\n */\n"
+        f" * law={key.spec.law} reaching={key.spec.reaching} switching={key.spec.switching}"
+        f" nominal_plant={int(key.spec.nominal_plant)}\n"
+        f" * reference=({', '.join(key.spec.reference)})\n"
+        " * The number of steps, the population and the threads are run-time inputs.\n */\n"
     )
-    return header + text
+    return header + text + driver_source(key, fns)
 
 
 def _version() -> str:
@@ -306,9 +510,18 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
 
 # --------------------------------------------------------------------------- library
 
+#: Names :meth:`Library.call` takes, with the inputs of each (``U`` is ``(1 + n_joints) x N``,
+#: its columns ``(t_k, d_k)``; ``P`` is ``n_gains x population``; ``Xs`` ``2 n_joints x M``).
+CALLS = {
+    "armsmc_rollout": ("x0", "p", "arm", "plant", "cfg", "sc", "U"),
+    "armsmc_traj": ("x0", "p", "arm", "plant", "cfg", "sc", "U"),
+    "armsmc_batch": ("x0", "P", "arm", "plant", "cfg", "sc", "U"),
+    "armsmc_signals": ("Xs", "ts", "p", "arm", "cfg"),
+}
+
 
 class Library:
-    """The functions of one :class:`BuildKey`, compiled (``backend='c'``) or in the VM.
+    """The closed loop of one :class:`BuildKey`, compiled (``backend='c'``) or in the VM.
 
     Attributes
     ----------
@@ -318,7 +531,8 @@ class Library:
     path : Path or None
         The compiled library, if any.
     functions : dict
-        Name → callable ``casadi.Function``.
+        ``armsmc_step`` and ``armsmc_signals1`` as callable ``casadi.Function`` (loaded with
+        ``casadi.external`` from the compiled library, or the SX functions in the VM).
     """
 
     def __init__(self, key: BuildKey, backend: str, functions: dict, path: Path | None):
@@ -326,106 +540,184 @@ class Library:
         self.backend = backend
         self.functions = functions
         self.path = path
-        self._layouts: dict[str, _Layout] = {}
-        self._local = threading.local()  # per thread: name -> (buffer, trigger)
+        step = functions["armsmc_step"]
+        self.n_joints = step.numel_in(6) - 1
+        self.layout = StateLayout(self.n_joints)
+        self._sizes = {name: step.numel_in(i) for i, name in enumerate(step.name_in())}
+        self._vm: dict[tuple, ca.Function] = {}
+        self._c = _bind(path) if backend == "c" else None
 
     def __getitem__(self, name: str) -> ca.Function:
         return self.functions[name]
 
-    def call(self, name: str, *args) -> list[np.ndarray]:
-        """Evaluate function ``name`` on NumPy inputs without converting them to ``DM``.
+    # ----------------------------------------------------------------- inputs
+    def _vec(self, what: str, a, size: int) -> np.ndarray:
+        a = np.ascontiguousarray(np.asarray(a, dtype=float)).ravel()
+        if a.size != size:
+            raise ParameterError(f"input {what} needs {size} entries; got {a.size}")
+        return a
 
-        The inputs are handed to a ``Function.buffer()`` as memory views (a 2-D input of
-        shape ``(rows, cols)`` is copied once into CasADi's column-major order), which
-        avoids the per-call conversion cost of ``DM`` (about 1.5 ms for a ``3 x 10000``
-        input); the buffer and its work memory are kept per function and thread (up to
-        :data:`KEEP_WORK_BYTES`), so that repeated calls do not fault in fresh pages (about
-        0.2 ms for a paper rollout).
-        Same values as ``self[name](*args)``; safe to call from several threads.
-
-        Parameters
-        ----------
-        name : str
-            One of the library's function names.
-        *args : array_like
-            One array per input, with the input's number of entries; 2-D arrays must have
-            the input's shape.
-
-        Returns
-        -------
-        list of ndarray
-            One array per output, shaped ``(rows, cols)`` like ``numpy.array(DM)``.
-        """
-        fn = self.functions[name]
-        lay = self._layouts.get(name)
-        if lay is None:
-            lay = self._layouts[name] = _Layout.of(fn)
-        if len(args) != len(lay.shape_in):
-            raise ParameterError(f"{name} takes {len(lay.shape_in)} inputs; got {len(args)}")
-        if lay.work_bytes <= KEEP_WORK_BYTES:  # one buffer per function and thread
-            buffers = self._local.__dict__.setdefault("buffers", {})
-            if name not in buffers:
-                buffers[name] = fn.buffer()
-            buf, trigger = buffers[name]
-        else:  # a large work vector is not kept alive between calls
-            buf, trigger = fn.buffer()
-        keep = [lay.column_major(i, a) for i, a in enumerate(args)]
-        for i, a in enumerate(keep):
-            buf.set_arg(i, memoryview(a))
-        outs = [np.empty(r * c) for r, c in lay.shape_out]
-        for i, o in enumerate(outs):
-            buf.set_res(i, memoryview(o))
-        trigger()
-        if buf.ret():
-            raise BuildError(f"evaluating {name} failed (return flag {buf.ret()})")
-        return [o.reshape(c, r).T for o, (r, c) in zip(outs, lay.shape_out, strict=True)]
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """Names and dense shapes of a function's inputs and outputs (queried once)."""
-
-    name: str
-    names_in: tuple[str, ...]
-    shape_in: tuple[tuple[int, int], ...]
-    shape_out: tuple[tuple[int, int], ...]
-    work_bytes: int
-
-    @classmethod
-    def of(cls, fn: ca.Function) -> _Layout:
-        for i in range(fn.n_in()):
-            if not fn.sparsity_in(i).is_dense():
-                raise ParameterError(f"input {fn.name_in(i)} of {fn.name()} is not dense")
-        return cls(
-            fn.name(),
-            tuple(fn.name_in()),
-            tuple((fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())),
-            tuple((fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())),
-            8 * fn.sz_w() + 8 * fn.sz_iw(),
-        )
-
-    def column_major(self, i: int, a) -> np.ndarray:
-        """Input ``i`` as a contiguous float array in CasADi's (column-major) order."""
+    def _cols(self, what: str, a, rows: int) -> np.ndarray:
+        """A ``rows x N`` input as a Fortran-ordered array (no copy when it already is)."""
         a = np.asarray(a, dtype=float)
-        shape = self.shape_in[i]
-        if a.ndim == 2 and min(shape) > 1:
-            if a.shape != shape:
-                raise ParameterError(
-                    f"input {self.names_in[i]} of {self.name} must have shape {shape}; "
-                    f"got {a.shape}"
-                )
-            return np.ascontiguousarray(a.T).ravel()
-        if a.size != shape[0] * shape[1]:
-            raise ParameterError(
-                f"input {self.names_in[i]} of {self.name} needs {shape[0] * shape[1]} "
-                f"entries; got {a.size}"
-            )
-        return np.ascontiguousarray(a).ravel()
+        if a.ndim == 1 and rows == 1:
+            a = a[None, :]
+        if a.ndim != 2 or a.shape[0] != rows:
+            raise ParameterError(f"input {what} must have shape ({rows}, N); got {a.shape}")
+        return np.asfortranarray(a)
+
+    def call(self, name: str, *args, threads: int = 1) -> list[np.ndarray]:
+        """Evaluate ``name`` (one of :data:`CALLS`) on NumPy inputs.
+
+        ``armsmc_rollout`` and ``armsmc_traj`` run ``N`` steps from ``x0`` (``N`` the columns
+        of ``U``) and return ``[J, ise, diverged, t_div, xN]`` or ``[X]`` (every state,
+        ``n_x x N``); ``armsmc_batch`` runs each column of ``P`` (on ``threads`` threads in
+        C) and returns ``[J, ise, diverged, t_div]`` (one column per candidate);
+        ``armsmc_signals`` returns ``[tau, s, qd, dqd]`` at the samples ``Xs, ts``. Safe to
+        call from several threads. Arrays come back shaped ``(rows, cols)``.
+        """
+        if name not in CALLS:
+            raise ParameterError(f"unknown function {name!r}; allowed: {', '.join(CALLS)}")
+        names = CALLS[name]
+        if len(args) != len(names):
+            raise ParameterError(f"{name} takes {len(names)} inputs; got {len(args)}")
+        nj, sz = self.n_joints, self._sizes
+        if name == "armsmc_signals":
+            Xs = self._cols("Xs", args[0], 2 * nj)
+            m = Xs.shape[1]
+            ts = self._vec("ts", args[1], m)
+            names3 = ("p", "arm", "cfg")
+            p, arm, cfg = (self._vec(w, a, sz[w]) for w, a in zip(names3, args[2:], strict=True))
+            return self._signals(Xs, ts, p, arm, cfg)
+        x0 = self._vec("x0", args[0], 2 * nj)
+        names4 = ("arm", "plant", "cfg", "sc")
+        arm, plant, cfg, sc = (
+            self._vec(w, a, sz[w]) for w, a in zip(names4, args[2:6], strict=True)
+        )
+        U = self._cols("U", args[6], 1 + nj)
+        n = U.shape[1]
+        if name == "armsmc_batch":
+            P = self._cols("P", args[1], sz["p"])
+            return self._batch(n, x0, P, arm, plant, cfg, sc, U, max(1, int(threads)))
+        p = self._vec("p", args[1], sz["p"])
+        return self._run(n, x0, p, arm, plant, cfg, sc, U, traj=name == "armsmc_traj")
+
+    # ----------------------------------------------------------------- C
+    def _run(self, n, x0, p, arm, plant, cfg, sc, U, *, traj):
+        lay, nj = self.layout, self.n_joints
+        if self._c is None:
+            fn = self.vm_functions(n, "traj" if traj else "rollout")
+            outs = [np.array(o, float) for o in fn.call([x0, p, arm, plant, cfg, sc, U])]
+            return [outs[0]] if traj else outs
+        out = np.empty(3 + 3 * nj)
+        X = np.empty((n, lay.size)) if traj else None
+        flag = self._c.run(n, _ptr(x0), _ptr(p), _ptr(arm), _ptr(plant), _ptr(cfg), _ptr(sc),
+                           _ptr(U), _ptr(X), _ptr(out))  # fmt: skip
+        if flag:
+            raise BuildError(f"armsmc_run failed (return flag {flag})")
+        if traj:
+            return [X.T]
+        return [out[0:1, None], out[1 : 1 + nj, None], out[1 + nj : 2 + nj, None],
+                out[2 + nj : 3 + nj, None], out[3 + nj :, None]]  # fmt: skip
+
+    def _batch(self, n, x0, P, arm, plant, cfg, sc, U, threads):
+        nj, npop = self.n_joints, P.shape[1]
+        if self._c is None:
+            fn = self.vm_functions(n, "batch", npop)
+            return [np.array(o, float) for o in fn.call([x0, P, arm, plant, cfg, sc, U])]
+        out = np.empty((npop, 3 + 3 * nj))
+        flag = self._c.run_batch(n, npop, threads, _ptr(x0), _ptr(P), _ptr(arm), _ptr(plant),
+                                 _ptr(cfg), _ptr(sc), _ptr(U), _ptr(out))  # fmt: skip
+        if flag:
+            raise BuildError(f"armsmc_run_batch failed (return flag {flag})")
+        o = out.T
+        return [o[0:1], o[1 : 1 + nj], o[1 + nj : 2 + nj], o[2 + nj : 3 + nj]]
+
+    def _signals(self, Xs, ts, p, arm, cfg):
+        nj, m = self.n_joints, Xs.shape[1]
+        if self._c is None:
+            fn = self.vm_functions(m, "signals")
+            return [np.array(o, float) for o in fn.call([Xs, ts[None, :], p, arm, cfg])]
+        outs = [np.empty((m, nj)) for _ in range(4)]
+        flag = self._c.signals_n(m, _ptr(Xs), _ptr(ts), _ptr(p), _ptr(arm), _ptr(cfg),
+                                 *(_ptr(o) for o in outs))  # fmt: skip
+        if flag:
+            raise BuildError(f"armsmc_signals_n failed (return flag {flag})")
+        return [o.T for o in outs]
+
+    # ----------------------------------------------------------------- VM
+    def vm_functions(self, n: int, what: str, npop: int = 1) -> ca.Function:
+        """The loops of the driver as CasADi functions for ``n`` steps (``fold``,
+        ``mapaccum``, ``map``), built on first use — for the VM back-end and for tests that
+        compare the compiled loop with CasADi's."""
+        memo = (n, what, npop)
+        if memo not in self._vm:
+            self._vm[memo] = _vm_function(self.key, self.functions, n, what, npop)
+        return self._vm[memo]
 
 
-#: :meth:`Library.call` keeps a function's buffer (with its work memory) between calls of a
-#: thread when the work memory is at most this large (a paper batch of 20 needs ~9 MB).
-KEEP_WORK_BYTES = 64 * 2**20
+def _vm_function(key: BuildKey, fns: dict, n: int, what: str, npop: int) -> ca.Function:
+    step, sig1 = fns["armsmc_step"], fns["armsmc_signals1"]
+    if what == "signals":
+        nq = sig1.numel_in(0)
+        Xs, ts = ca.MX.sym("Xs", nq, n), ca.MX.sym("ts", 1, n)
+        p, arm, cfg = (ca.MX.sym(step.name_in(i), step.numel_in(i)) for i in (1, 2, 4))
+        outs = sig1.map(n, "serial").call([Xs, ts, p, arm, cfg])
+        return ca.Function("armsmc_signals", [Xs, ts, p, arm, cfg], outs)
+    lay = StateLayout(step.numel_in(6) - 1)
+    x0 = ca.MX.sym("x0", lay.n_x)
+    p, arm, plant, cfg, sc = (ca.MX.sym(step.name_in(i), step.numel_in(i)) for i in range(1, 6))
+    U = ca.MX.sym("U", step.numel_in(6), n)
+    X0 = ca.vertcat(x0, ca.MX.zeros(lay.size - lay.n_x, 1))
+    ins = [x0, p, arm, plant, cfg, sc, U]
+    ok = 1
+    if key.spec.nominal_plant:
+        lim = cfg[1 : 1 + lay.n_joints]
+        ok = ca.sum1(ca.vertcat(plant != arm, lim != ca.inf)) == 0
+    if what == "traj":
+        Xall = step.mapaccum(n)(X0, p, arm, plant, cfg, sc, U)
+        return ca.Function("armsmc_traj", ins, [ca.if_else(ok, Xall, math.nan)])
+    XN = ca.if_else(ok, step.fold(n)(X0, p, arm, plant, cfg, sc, U), math.nan)
+    z = XN[lay.z]
+    div = XN[lay.flag] > 0
+    J = ca.if_else(div, ca.inf, sum(ca.sqrt(z[i]) for i in range(lay.n_joints)))
+    ise = ca.if_else(div, ca.DM.ones(lay.n_joints) * ca.inf, z)
+    rollout = ca.Function(
+        "armsmc_rollout", ins, [J, ise, XN[lay.flag], XN[lay.t_div], XN[0 : lay.n_x]]
+    )
+    if what == "rollout":
+        return rollout
+    P = ca.MX.sym("P", step.numel_in(1), npop)
+    Jb, iseb, divb, tdb, _ = rollout.map(npop, "serial")(x0, P, arm, plant, cfg, sc, U)
+    return ca.Function("armsmc_batch", [x0, P, arm, plant, cfg, sc, U], [Jb, iseb, divb, tdb])
+
+
+def _ptr(a: np.ndarray | None):
+    return None if a is None else a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+class _Driver:
+    """ctypes entry points of a compiled library's driver."""
+
+    def __init__(self, path: Path):
+        self.dll = ctypes.CDLL(str(path))
+        dp, i64 = ctypes.POINTER(ctypes.c_double), ctypes.c_longlong
+        self.run = self.dll.armsmc_run
+        self.run.argtypes = [i64] + [dp] * 9
+        self.run_batch = self.dll.armsmc_run_batch
+        self.run_batch.argtypes = [i64, i64, i64] + [dp] * 8
+        self.signals_n = self.dll.armsmc_signals_n
+        self.signals_n.argtypes = [i64] + [dp] * 9
+        for f in (self.run, self.run_batch, self.signals_n):
+            f.restype = ctypes.c_int
+
+
+def _bind(path: Path) -> _Driver:
+    try:
+        return _Driver(path)
+    except (OSError, AttributeError) as exc:
+        raise BuildError(f"cannot load the compiled driver from {path}: {exc}") from None
+
 
 _LIBS: dict[tuple, Library] = {}
 _WARNED = False
@@ -445,7 +737,7 @@ def load(key: BuildKey, backend: str = "auto") -> Library:
     memo = (key, backend)
     if memo in _LIBS:
         return _LIBS[memo]
-    fns = None
+    lib = None
     if backend in ("auto", "c"):
         try:
             source = generate_source(key)
@@ -462,15 +754,16 @@ def load(key: BuildKey, backend: str = "auto") -> Library:
                     stacklevel=2,
                 )
                 _WARNED = True
-            fns = None
-    if fns is None:
+    if lib is None:
         lib = Library(key, "vm", build_functions(key), None)
     _LIBS[memo] = lib
     return lib
 
 
-_FUNCTION_NAMES = ("armsmc_step", "armsmc_rollout", "armsmc_traj", "armsmc_batch",
-                   "armsmc_signals")  # fmt: skip
+#: The CasADi functions of a library (beside the driver's C entry points).
+_FUNCTION_NAMES = ("armsmc_step", "armsmc_signals1")
+#: The driver's C entry points.
+DRIVER_FUNCTIONS = ("armsmc_run", "armsmc_run_batch", "armsmc_signals_n", "armsmc_sizes")
 
 
 # --------------------------------------------------------------------------- generated/
@@ -483,12 +776,11 @@ def paper_keys() -> list[BuildKey]:
     :meth:`LawSpec.for_rollout`)."""
     from .params import PAPER
 
-    n = PAPER.n_steps
     keys = []
     for c in ("nsmc", "pd", "ctlqr"):
         general = LawSpec.for_scenario(PAPER, c)
         fast = LawSpec.for_rollout(PAPER, c)
-        keys += [BuildKey(s, n, batch=20, threads=2) for s in dict.fromkeys([general, fast])]
+        keys += [BuildKey(s) for s in dict.fromkeys([general, fast])]
     return keys
 
 
@@ -507,11 +799,9 @@ def render_generated() -> dict[str, str]:
                 "law": key.spec.law,
                 "reaching": key.spec.reaching,
                 "switching": key.spec.switching,
+                "nominal_plant": key.spec.nominal_plant,
                 "reference": list(key.spec.reference),
-                "n_steps": key.n_steps,
-                "batch": key.batch,
-                "threads": key.n_threads,
-                "functions": list(_FUNCTION_NAMES),
+                "functions": list(_FUNCTION_NAMES) + list(DRIVER_FUNCTIONS),
                 "sha256": _sha256(src.encode()),
             }
         )

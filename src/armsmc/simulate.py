@@ -9,6 +9,7 @@ named signals, ``to_csv`` and ``plot``).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -46,8 +47,8 @@ def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
 
 
 def library(
-    scn: Scenario, controller: str | None = None, *, backend: str = "auto", batch: int = 20,
-    threads: int = 0, specialise: bool = True,
+    scn: Scenario, controller: str | None = None, *, backend: str = "auto",
+    specialise: bool = True,
 ) -> Library:  # fmt: skip
     """The loaded library for ``controller`` (default the scenario's) under ``scn``.
 
@@ -61,7 +62,7 @@ def library(
         spec = LawSpec.for_rollout(scn, controller)
     else:
         spec = LawSpec.for_scenario(scn, controller)
-    return load(BuildKey(spec, scn.n_steps, batch=batch, threads=threads), backend)
+    return load(BuildKey(spec), backend)
 
 
 @dataclass(frozen=True)
@@ -129,13 +130,15 @@ def rollout_batch(
     if X.ndim != 2 or X.shape[1] != 7:
         raise ParameterError(f"X must have shape (n, 7); got {X.shape}")
     n = X.shape[0]
-    lib = library(scn, controller, backend=backend, batch=n, threads=threads,
-                  specialise=specialise)  # fmt: skip
+    lib = library(scn, controller, backend=backend, specialise=specialise)
+    if threads <= 0:
+        threads = os.cpu_count() or 1
+    threads = max(1, min(int(threads), n))
     base = Gains.from_vector(controller, X[0]) if _valid_row(controller, X[0]) else None
     x0, _, arm, plant, cfg, sc, U = _inputs(scn, base or scn.gains, disturbance)
     valid = np.array([_valid_row(controller, r) for r in X])
     P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
-    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U)[0].ravel()
+    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads)[0].ravel()
     J[~valid] = np.inf
     J[~np.isfinite(J)] = np.inf
     return J
@@ -262,24 +265,23 @@ def simulate(
     gains = gains or scn.gains
     lib = library(scn, gains.controller, backend=backend, specialise=specialise)
     ins = _inputs(scn, gains, disturbance)
-    X = lib.call("armsmc_traj", *ins)[0]  # (8, n)
+    X = lib.call("armsmc_traj", *ins)[0]  # (n_x, n), a view of an (n, n_x) array
+    lay = lib.layout
+    nq = lay.n_x
     n = scn.n_steps
     t = np.arange(n + 1) * scn.dt
     x0 = ins[0]
-    states = np.hstack([x0[:, None], X[0:4, :]]).T  # (n+1, 4)
-    flag = X[6, -1] > 0
-    t_div = float(X[7, -1]) if flag else math.nan
-    z = X[4:6, -1]
+    states = np.empty((n + 1, nq))
+    states[0] = x0
+    states[1:] = X[0:nq, :].T
+    flag = X[lay.flag, -1] > 0
+    t_div = float(X[lay.t_div, -1]) if flag else math.nan
+    z = np.array(X[lay.z, -1])
+    del X
     if flag:
         k = int(round(t_div / scn.dt))  # first sample that is not a valid state
         states[k:, :] = np.nan
-    fref = _reference_function(tuple(scn.reference))
-    R = fref.map(n + 1)(t[None, :])
-    qd = np.array(R[0], float).T
-    dqd = np.array(R[1], float).T
-    tau, s = lib.call("armsmc_signals", states[:, 0:4].T, t[None, :], *ins[1:3], ins[4])
-    tau = tau.T
-    s = s.T
+    tau, s, qd, dqd = (a.T for a in lib.call("armsmc_signals", states.T, t, *ins[1:3], ins[4]))
     if gains.controller not in SLIDING:
         s = np.full_like(s, np.nan)
     J = math.inf if flag else float(np.sqrt(z[0]) + np.sqrt(z[1]))

@@ -1,0 +1,74 @@
+"""The step count is an input of the compiled loop (memory does not grow with the horizon),
+and any non-finite value in a step latches divergence."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from armsmc.cli import main
+from armsmc.params import PAPER, preset
+from armsmc.simulate import rollout, simulate
+
+from .conftest import ROOT
+
+
+@pytest.mark.parametrize("expr", ["sqrt(0.5-t)", "1/(t-0.5)"])
+@pytest.mark.parametrize("limit", [None, (50.0, 50.0)])
+def test_non_finite_reference_latches_divergence(expr, limit):
+    """A reference that turns NaN or infinite at t = 0.5 s: with a torque limit the clip used
+    to turn the NaN torque into a finite one (J = nan or inf, 'not diverged'); now the step
+    latches, J is inf and the diagnosis names the reference."""
+    scn = PAPER.replace(horizon=1.0, reference=(expr, "0"), torque_limit=limit)
+    r = rollout(scn, preset("nsmc-egwo"))
+    assert r.diverged and r.J == math.inf
+    assert 0.49 <= r.t_diverged <= 0.5 + 1e-12
+    sim = simulate(scn, preset("nsmc-egwo"))
+    assert sim.diverged and sim.J == math.inf and sim.t_diverged == r.t_diverged
+    assert "reference" in sim.diagnosis
+    assert np.isnan(sim.q[-1]).all()
+
+
+def test_nan_torque_alone_latches(tmp_path, capsys):
+    """The command of the report: J = nan and diverged = false before; now inf and true."""
+    cfg = tmp_path / "r.toml"
+    cfg.write_text('[reference]\nqd1 = "sqrt(0.5-t)"\n')
+    rc = main(["simulate", "--config", str(cfg), "--horizon", "1", "--preset", "nsmc-egwo",
+               "--torque-limit", "50", "--json"])  # fmt: skip
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["J"] == "inf" and out["diverged"] is True
+
+
+def test_finite_runs_are_not_latched():
+    """The latch does not fire on ordinary runs (torque limit active, noise)."""
+    scn = PAPER.replace(horizon=1.0, torque_limit=(50.0, 50.0), noise_std=2.0)
+    r = rollout(scn, preset("nsmc-egwo"))
+    assert not r.diverged and math.isfinite(r.J)
+
+
+def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
+    """2·10⁶ steps (the most a scenario allows) with no trajectory kept: peak RSS of the
+    Python process below 300 MB (it was 7 GB when the horizon was written into the source).
+    Measured in a fresh process, by ``getrusage`` (the compiler is a child, not counted)."""
+    code = textwrap.dedent(
+        """
+        import resource
+        from armsmc.params import PAPER, preset
+        from armsmc.simulate import rollout
+        r = rollout(PAPER.replace(horizon=2000.0), preset("pd"))
+        assert r.J > 0
+        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        """
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    peak_mb = int(out.stdout.split()[-1]) / 1024
+    assert peak_mb < 300, f"peak RSS {peak_mb:.0f} MB"
