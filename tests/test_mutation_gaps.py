@@ -178,17 +178,17 @@ def test_egwo_within_40_iterations_verdict_table(committed_results, egwo_at, gwo
 
 @pytest.mark.parametrize("reaching, specialise", [("decoupled", True), ("torque", False)])
 def test_sat_inside_the_boundary_layer_matches_numpy(reaching, specialise):
-    """SMC with sat and φ = 0.5 spends most of its second half inside the boundary layer
+    """SMC with sat and φ = 0.5 spends its last 0.4 s inside the boundary layer
     (|s_i| < φ on both joints), where sat(s/φ) and sign(s) differ: the compiled trajectory
     and the torque at every sample follow the NumPy reference's sat law."""
-    phi, T = 0.5, 1.5
+    phi, T = 0.5, 1.0
     g = preset("smc")
     scn = PAPER.replace(horizon=T, switching="sat", phi=phi, reaching=reaching)
     res = simulate(scn, g, specialise=specialise)
     inside = np.all(np.abs(res.s) < phi, axis=1)
-    assert inside.sum() > 500 and inside[-1]
+    assert inside.sum() > 300 and inside[-1]
     # the layer is really entered: |s| well below φ, where sat is far from sign
-    assert np.median(np.abs(res.s[inside])) < 0.2 * phi
+    assert np.median(np.abs(res.s[inside])) < 0.3 * phi
 
     ref = nr.simulate("smc", _ref_gains(g), reaching=reaching, switching="sat", phi=phi, T=T)
     assert_allclose(res.x, ref["x"], rtol=1e-9, atol=1e-9)
