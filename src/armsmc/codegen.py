@@ -71,17 +71,23 @@ class BuildKey:
 
     The number of steps, the population size and the thread count are inputs of the
     compiled loop (:data:`DRIVER_C`), so one library serves every horizon and batch.
+    ``sensitivities`` adds the forward sensitivities of the step with respect to the gains
+    and the loop that carries them (:func:`sensitivity_step_function`); it is a library of
+    its own, so the plain rollout does not pay for it.
     """
 
     spec: LawSpec
+    sensitivities: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.spec, LawSpec):
             raise ParameterError(f"BuildKey.spec must be a LawSpec; got {self.spec!r:.80}")
+        if not isinstance(self.sensitivities, bool):
+            raise ParameterError("BuildKey.sensitivities must be True or False")
 
     @property
     def name(self) -> str:
-        return f"armsmc_{self.spec.tag}"
+        return f"armsmc_{self.spec.tag}" + ("_sens" if self.sensitivities else "")
 
 
 @dataclass(frozen=True)
@@ -197,7 +203,38 @@ def build_functions(key: BuildKey) -> dict[str, ca.Function]:
     Neither depends on the horizon: the loops over steps, wolves and samples are the
     compiled driver's (:data:`DRIVER_C`), or :meth:`Library.vm_functions` in the VM.
     """
-    return {"armsmc_step": step_function(key.spec), "armsmc_signals1": signals_function(key.spec)}
+    fns = {"armsmc_step": step_function(key.spec), "armsmc_signals1": signals_function(key.spec)}
+    if key.sensitivities:
+        fns["armsmc_step_sens"] = sensitivity_step_function(fns["armsmc_step"])
+    return fns
+
+
+def sensitivity_step_function(step: ca.Function) -> ca.Function:
+    """``armsmc_step_sens(X, S, p, arm, plant, cfg, sc, u) -> (X+, S+)``: the step and its
+    forward sensitivities ``S = ∂X/∂p`` (``n_X x n_p``), ``S+ = ∂F/∂X S + ∂F/∂p``, by
+    CasADi's forward-mode AD of the SX step (``jtimes`` with ``n_p`` directions).
+
+    It is the exact derivative of the discrete map where the map is differentiable: the
+    branch of each ``if_else`` (divergence latch) and the side of each ``sign``/``fabs``
+    taken at the current point are held, so with ``sign`` switching a step whose ``s``
+    changes sign between stages contributes the derivative of one side only; ``|e|^(μ−1)``
+    has no derivative in μ at ``e = 0`` exactly (log 0).
+    """
+    names = step.name_in()
+    syms = [ca.SX.sym(n, step.sparsity_in(i)) for i, n in enumerate(names)]
+    X, p = syms[0], syms[1]
+    (Xn,) = step.call(syms)
+    S = ca.SX.sym("S", X.numel(), p.numel())
+    seed = ca.vertcat(S, ca.SX.eye(p.numel()))
+    Sn = ca.jtimes(Xn, ca.vertcat(X, p), seed)
+    return ca.Function(
+        "armsmc_step_sens",
+        [X, S, *syms[1:]],
+        [Xn, Sn],
+        ["X", "S", *names[1:]],
+        ["Xnext", "Snext"],
+        {"cse": True},
+    )
 
 
 def sizes(fns: dict[str, ca.Function]) -> dict[str, int]:
@@ -397,10 +434,67 @@ CASADI_SYMBOL_EXPORT int armsmc_sizes(casadi_int *out) {
 def driver_source(key: BuildKey, fns: dict[str, ca.Function] | None = None) -> str:
     """The driver of :data:`DRIVER_C` with the sizes of ``key``'s step filled in."""
     sz = sizes(fns or build_functions(key))
-    text = DRIVER_C
+    text = DRIVER_C + (SENS_DRIVER_C if key.sensitivities else "")
     for k, v in {**sz, "NOMINAL": int(key.spec.nominal_plant)}.items():
         text = text.replace(f"@{k}@", str(v))
     return text
+
+
+#: The loop of a sensitivities library: ``armsmc_run_sens`` returns what ``armsmc_run``
+#: does and ``dJ/dp`` (``NP`` entries; ``inf``/NaN where J is): ``J = Σ sqrt(z_i)`` gives
+#: ``dJ/dp = Σ S[z_i, :] / (2 sqrt(z_i))``.
+SENS_DRIVER_C = r"""
+CASADI_SYMBOL_EXPORT int armsmc_run_sens(casadi_int n, const casadi_real *x0,
+                                         const casadi_real *p, const casadi_real *arm,
+                                         const casadi_real *plant, const casadi_real *cfg,
+                                         const casadi_real *sc, const casadi_real *U,
+                                         casadi_real *out, casadi_real *grad) {
+  casadi_int a1, r1, i1, w1;
+  armsmc_step_sens_work(&a1, &r1, &i1, &w1);
+  const casadi_real **arg = calloc((size_t)a1 + 1, sizeof(*arg));
+  casadi_real **res = calloc((size_t)r1 + 1, sizeof(*res));
+  casadi_int *iw = calloc((size_t)i1 + 1, sizeof(*iw));
+  casadi_real *w = calloc((size_t)w1 + 1, sizeof(*w));
+  casadi_real xb[2][AS_NX], sb[2][AS_NX * AS_NP];
+  int flag = 0, i, j;
+  if (!(arg && res && iw && w)) flag = 2;
+  if (!flag && !as_inputs_ok(arm, plant, cfg)) {
+    for (i = 0; i < AS_NOUT; ++i) out[i] = NAN;
+    for (j = 0; j < AS_NP; ++j) grad[j] = NAN;
+    flag = -1;
+  }
+  if (!flag) {
+    for (i = 0; i < AS_NX; ++i) xb[0][i] = i < AS_NQ ? x0[i] : 0.0;
+    for (i = 0; i < AS_NX * AS_NP; ++i) sb[0][i] = 0.0;
+    arg[2] = p; arg[3] = arm; arg[4] = plant; arg[5] = cfg; arg[6] = sc;
+    for (casadi_int k = 0; k < n && !flag; ++k) {
+      int a = k & 1, b = 1 - a;
+      arg[0] = xb[a]; arg[1] = sb[a]; arg[7] = U + AS_NU * k;
+      res[0] = xb[b]; res[1] = sb[b];
+      flag = armsmc_step_sens(arg, res, iw, w, 0);
+    }
+  }
+  if (!flag) {
+    const casadi_real *x = xb[n & 1], *S = sb[n & 1];
+    int div = x[AS_FLAG] > 0;
+    casadi_real J = 0.0;
+    for (i = 0; i < AS_NJ; ++i) J = i == 0 ? sqrt(x[AS_NQ]) : J + sqrt(x[AS_NQ + i]);
+    out[0] = div ? INFINITY : J;
+    for (i = 0; i < AS_NJ; ++i) out[1 + i] = div ? INFINITY : x[AS_NQ + i];
+    out[1 + AS_NJ] = x[AS_FLAG];
+    out[2 + AS_NJ] = x[AS_TDIV];
+    for (i = 0; i < AS_NQ; ++i) out[3 + AS_NJ + i] = x[i];
+    for (j = 0; j < AS_NP; ++j) {
+      casadi_real g = 0.0;
+      for (i = 0; i < AS_NJ; ++i) /* S is column-major: entry (row, col) at row + NX col */
+        g += S[AS_NQ + i + AS_NX * j] / (2.0 * sqrt(x[AS_NQ + i]));
+      grad[j] = div ? NAN : g;
+    }
+  }
+  free((void *)arg); free(res); free(iw); free(w);
+  return flag < 0 ? 0 : flag;
+}
+"""
 
 
 def generate_source(key: BuildKey) -> str:
@@ -517,6 +611,7 @@ CALLS = {
     "armsmc_traj": ("x0", "p", "arm", "plant", "cfg", "sc", "U"),
     "armsmc_batch": ("x0", "P", "arm", "plant", "cfg", "sc", "U"),
     "armsmc_signals": ("Xs", "ts", "p", "arm", "cfg"),
+    "armsmc_rollout_grad": ("x0", "p", "arm", "plant", "cfg", "sc", "U"),
 }
 
 
@@ -600,6 +695,8 @@ class Library:
             P = self._cols("P", args[1], sz["p"])
             return self._batch(n, x0, P, arm, plant, cfg, sc, U, max(1, int(threads)))
         p = self._vec("p", args[1], sz["p"])
+        if name == "armsmc_rollout_grad":
+            return self._run_sens(n, x0, p, arm, plant, cfg, sc, U)
         return self._run(n, x0, p, arm, plant, cfg, sc, U, traj=name == "armsmc_traj")
 
     # ----------------------------------------------------------------- C
@@ -619,6 +716,24 @@ class Library:
             return [X.T]
         return [out[0:1, None], out[1 : 1 + nj, None], out[1 + nj : 2 + nj, None],
                 out[2 + nj : 3 + nj, None], out[3 + nj :, None]]  # fmt: skip
+
+    def _run_sens(self, n, x0, p, arm, plant, cfg, sc, U):
+        if not self.key.sensitivities:
+            raise ParameterError(
+                "armsmc_rollout_grad needs a library built with sensitivities=True"
+            )
+        nj = self.n_joints
+        if self._c is None:
+            fn = self.vm_functions(n, "rollout_grad")
+            return [np.array(o, float) for o in fn.call([x0, p, arm, plant, cfg, sc, U])]
+        out = np.empty(3 + 3 * nj)
+        grad = np.empty(p.size)
+        flag = self._c.run_sens(n, _ptr(x0), _ptr(p), _ptr(arm), _ptr(plant), _ptr(cfg),
+                                _ptr(sc), _ptr(U), _ptr(out), _ptr(grad))  # fmt: skip
+        if flag:
+            raise BuildError(f"armsmc_run_sens failed (return flag {flag})")
+        return [out[0:1, None], out[1 : 1 + nj, None], out[1 + nj : 2 + nj, None],
+                out[2 + nj : 3 + nj, None], out[3 + nj :, None], grad[:, None]]  # fmt: skip
 
     def _batch(self, n, x0, P, arm, plant, cfg, sc, U, threads):
         nj, npop = self.n_joints, P.shape[1]
@@ -677,6 +792,23 @@ def _vm_function(key: BuildKey, fns: dict, n: int, what: str, npop: int) -> ca.F
     if what == "traj":
         Xall = step.mapaccum(n)(X0, p, arm, plant, cfg, sc, U)
         return ca.Function("armsmc_traj", ins, [ca.if_else(ok, Xall, math.nan)])
+    if what == "rollout_grad":
+        sens = fns["armsmc_step_sens"]
+        S0 = ca.MX.zeros(lay.size, step.numel_in(1))
+        Xs, Ss = sens.mapaccum("sens", n, 2).call([X0, S0, p, arm, plant, cfg, sc, U])
+        XN = ca.if_else(ok, Xs[:, -1], math.nan)
+        SN = ca.if_else(ok, Ss[:, -S0.size2() :], math.nan)
+        z = XN[lay.z]
+        div = XN[lay.flag] > 0
+        J = ca.if_else(div, ca.inf, sum(ca.sqrt(z[i]) for i in range(lay.n_joints)))
+        ise = ca.if_else(div, ca.DM.ones(lay.n_joints) * ca.inf, z)
+        grad = sum(SN[lay.z.start + i, :].T / (2 * ca.sqrt(z[i])) for i in range(lay.n_joints))
+        grad = ca.if_else(div, math.nan, grad)
+        return ca.Function(
+            "armsmc_rollout_grad",
+            ins,
+            [J, ise, XN[lay.flag], XN[lay.t_div], XN[0 : lay.n_x], grad],
+        )
     XN = ca.if_else(ok, step.fold(n)(X0, p, arm, plant, cfg, sc, U), math.nan)
     z = XN[lay.z]
     div = XN[lay.flag] > 0
@@ -710,6 +842,10 @@ class _Driver:
         self.signals_n.argtypes = [i64] + [dp] * 9
         for f in (self.run, self.run_batch, self.signals_n):
             f.restype = ctypes.c_int
+        self.run_sens = getattr(self.dll, "armsmc_run_sens", None)
+        if self.run_sens is not None:
+            self.run_sens.argtypes = [i64] + [dp] * 9
+            self.run_sens.restype = ctypes.c_int
 
 
 def _bind(path: Path) -> _Driver:
@@ -742,7 +878,8 @@ def load(key: BuildKey, backend: str = "auto") -> Library:
         try:
             source = generate_source(key)
             path = compile_library(source)
-            fns = {n: ca.external(n, str(path)) for n in _FUNCTION_NAMES}
+            names = _FUNCTION_NAMES + (("armsmc_step_sens",) if key.sensitivities else ())
+            fns = {n: ca.external(n, str(path)) for n in names}
             lib = Library(key, "c", fns, path)
         except BuildError as exc:
             if backend == "c":

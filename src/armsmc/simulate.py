@@ -110,6 +110,52 @@ def rollout(
     )
 
 
+def load_sensitivities(
+    scn: Scenario, controller: str | None = None, *, backend: str = "auto",
+    specialise: bool = True,
+) -> Library:  # fmt: skip
+    """The library with forward sensitivities for ``controller`` under ``scn`` (see
+    :func:`library`; a library of its own, compiled and cached like the rollout's)."""
+    make = LawSpec.for_rollout if specialise else LawSpec.for_scenario
+    return load(BuildKey(make(scn, controller), sensitivities=True), backend)
+
+
+def rollout_grad(
+    scn: Scenario,
+    gains: Gains,
+    *,
+    backend: str = "auto",
+    disturbance: np.ndarray | None = None,
+    specialise: bool = True,
+) -> tuple[RolloutResult, np.ndarray]:
+    """``J`` of one rollout and its exact gradient with respect to the gain vector.
+
+    The gradient is carried through the same RK4 steps as forward sensitivities generated
+    by CasADi's AD (:func:`armsmc.codegen.sensitivity_step_function`) and compiled into a
+    library of its own (cached like the rollout's). It is the derivative of the discrete
+    map: exact for smooth switching (``tanh``, and ``sat`` away from its corners); with
+    ``sign`` switching it holds the side of ``sign(s)`` taken at each stage, so it is the
+    derivative wherever no step crosses ``s = 0`` and only a one-sided one where steps do
+    (chattering on the surface). NaN when the rollout diverged.
+
+    Returns
+    -------
+    RolloutResult, ndarray
+        The rollout (same ``J`` as :func:`rollout`, bit for bit) and ``dJ/dp`` in the order
+        of :meth:`Gains.as_vector`.
+    """
+    lib = load_sensitivities(scn, gains.controller, backend=backend, specialise=specialise)
+    J, ise, div, tdiv, _, grad = lib.call("armsmc_rollout_grad", *_inputs(scn, gains, disturbance))
+    diverged = bool(div.item() > 0)
+    res = RolloutResult(
+        J=J.item(),
+        ise=ise.ravel(),
+        diverged=diverged,
+        t_diverged=tdiv.item() if diverged else math.nan,
+    )
+    return res, grad.ravel()
+
+
 def rollout_batch(
     scn: Scenario,
     controller: str,
