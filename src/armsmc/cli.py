@@ -286,25 +286,81 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         "simulate",
         help="simulate one controller on a scenario",
         description="Simulate a controller (a preset, --controller with --gains, or a "
-        "--gains-file) through the compiled rollout and report the objective of eq. 27.",
+        "--gains-file) through the compiled rollout and report the objective of eq. 27, "
+        "peak torque, control effort, chattering, settling time and overshoot. "
+        "--save-run keeps a run; --compare overlays saved runs with this one.",
     )
     add_scenario_args(p)
     p.add_argument("--out", type=output_file, help="write the trajectory as CSV")
-    p.add_argument("--plot", type=output_file, help="write tracking/error/torque as PNG")
+    p.add_argument(
+        "--plot",
+        type=output_file,
+        help="write tracking/error/torque (sliding controllers: also s(t) and the phase "
+        "portrait) as PNG; with --compare, the overlaid tracking errors",
+    )
+    p.add_argument(
+        "--save-run",
+        type=output_file,
+        metavar="RUN.json",
+        help="write this run (summary and trajectory) as JSON, for --compare; it also "
+        "replays with --gains-file",
+    )
+    p.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        metavar="RUN.json",
+        help="runs written by --save-run: --plot draws their tracking error over this run's",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
 
 
+def _fmt_pair(v, unit: str, *, inf: str = "inf", nan: str = "n/a") -> str:
+    """Two per-joint numbers with their unit (``inf``/``nan`` spelled out)."""
+
+    def one(x: float) -> str:
+        if x != x:
+            return nan
+        if x == float("inf"):
+            return inf
+        return f"{x:.4g} {unit}"
+
+    return ", ".join(one(float(x)) for x in v)
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .report import plot_comparison, read_run, write_run
     from .simulate import simulate
 
+    if args.compare and not args.plot:
+        raise UsageError("--compare needs --plot FILE.png (the overlay is a figure)")
+    compared = []
+    for f in args.compare or ():
+        try:
+            compared.append((f, read_run(f)))
+        except ArmsmcError as exc:
+            raise UsageError(f"--compare: {exc}") from None
     scn, gains = scenario_from_args(args)
     res = simulate(scn, gains, backend=args.backend)
     if args.out:
         res.to_csv(args.out)
-    if args.plot:
+    if args.save_run:
+        write_run(res, args.save_run)
+    if compared:
+        runs = [(f"this run: {gains.controller}, J = {res.J:.4g}", res.t, res.e)]
+        for f, run in compared:
+            tr = run["trajectory"]
+            runs.append((f"{f.name}: {run.get('controller', '?')}, J = {run['J']:.4g}",
+                         tr["t"], tr["e"].T))  # fmt: skip
+        plot_comparison(runs, args.plot)
+    elif args.plot:
         res.plot(args.plot)
     summary = res.summary()
+    if compared:
+        summary["compared"] = [
+            {"file": str(f), "controller": r.get("controller"), "J": r["J"]} for f, r in compared
+        ]
     if args.json:
         emit_json(summary)
         return EXIT_OK
@@ -315,7 +371,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"  J = inf — {res.diagnosis}")
     else:
         print(f"  J = {res.J:.10g}   ISE = {res.ise[0]:.6g}, {res.ise[1]:.6g}")
-    for f in (args.out, args.plot):
+    m = summary
+    print(f"  peak |tau|: {_fmt_pair(m['peak_torque'], 'N m')}")
+    print(f"  effort int tau^2 dt: {_fmt_pair(m['effort'], 'N^2 m^2 s')} "
+          f"(total {m['effort_total']:.4g})")  # fmt: skip
+    print(f"  chattering (total variation of tau per second): "
+          f"{_fmt_pair(m['chattering'], 'N m/s')}")  # fmt: skip
+    band = f"|e| <= {m['settle_band']:g} rad"
+    print(f"  settling time ({band} from then on): "
+          f"{_fmt_pair(m['settling_time'], 's', inf='never')}")  # fmt: skip
+    print(f"  overshoot (largest |e| once inside {band}): "
+          f"{_fmt_pair(m['overshoot'], 'rad', nan='never inside')}")  # fmt: skip
+    if m["arm_independent"]:
+        print(f"  note: {m['arm_note']}")
+    for f in (args.out, args.plot, args.save_run):
         if f:
             print(f"  wrote {f}")
     return EXIT_OK

@@ -24,12 +24,11 @@ import numpy as np
 from . import __version__
 from .errors import ParameterError
 from .io import atomic_write_json, atomic_write_text, jsonable, output_folder
+from .metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
+from .metrics import overshoot as overshoot  # re-exported
+from .metrics import settling_time as settling_time  # re-exported
 from .params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
 
-#: Error band for "settled" (|e| stays below it from then on) — our assumption.
-SETTLE_BAND = 0.05  # rad
-#: Velocity band for "velocity settled" (|ė| stays below it) — our assumption.
-SETTLE_BAND_V = 0.25  # rad/s
 #: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
 NOISE_TOLERANCE = 1.10
 #: "Reaches its optimum" = first iteration whose best J is within this relative distance
@@ -128,52 +127,7 @@ def campaign_digest(path: str | None) -> str | None:
 
 
 # --------------------------------------------------------------------------- metrics
-
-
-def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
-    """Smallest ``t_s`` with ``|err(t)| <= band`` for all ``t >= t_s`` (``inf`` if never,
-    including when the run diverged: NaN samples count as outside the band)."""
-    inside = np.abs(err) <= band  # NaN → False
-    if not inside[-1]:
-        return math.inf
-    outside = np.flatnonzero(~inside)
-    return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
-
-
-def overshoot(t: np.ndarray, err: np.ndarray, band: float) -> float:
-    """Largest ``|err|`` after the error first enters the band (NaN if it never does)."""
-    inside = np.flatnonzero(np.abs(err) <= band)
-    if inside.size == 0:
-        return math.nan
-    return float(np.nanmax(np.abs(err[inside[0] :])))
-
-
-def run_metrics(sim) -> dict:
-    """The numbers of one simulated run that the report's tables use."""
-    e, de, t = sim.e, sim.de, sim.t
-    return {
-        "controller": sim.gains.controller,
-        "gains": sim.gains.as_dict(),
-        "J": sim.J,
-        "ise": [float(x) for x in sim.ise],
-        "diverged": sim.diverged,
-        "t_diverged": sim.t_diverged,
-        "diagnosis": sim.diagnosis,
-        "dt": sim.scenario.dt,
-        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(2)],
-        "velocity_settling_time": [settling_time(t, de[:, j], SETTLE_BAND_V) for j in range(2)],
-        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(2)],
-        "peak_torque": [
-            float(np.nanmax(np.abs(sim.tau[:, j])))
-            if np.isfinite(sim.tau[:, j]).any()
-            else math.nan
-            for j in range(2)
-        ],  # fmt: skip
-        "max_abs_error_last_second": [
-            float(np.nanmax(np.abs(e[t >= t[-1] - 1.0, j]))) if not sim.diverged else math.inf
-            for j in range(2)
-        ],
-    }
+# settling_time, overshoot and run_metrics live in armsmc.metrics (shared with simulate).
 
 
 def iterations_to_optimum(history: list[float], rtol: float = OPTIMUM_RTOL) -> int:

@@ -209,7 +209,9 @@ class SimResult:
         return np.hstack([self.q, self.dq])
 
     def summary(self) -> dict:
-        """The headline numbers (for ``--json``)."""
+        """The headline numbers (for ``--json``), with :func:`armsmc.metrics.simulation_metrics`."""
+        from .metrics import simulation_metrics
+
         return {
             "controller": self.gains.controller,
             "gains": self.gains.as_dict(),
@@ -226,7 +228,7 @@ class SimResult:
             "backend": self.backend,
             "scenario": self.scenario.name,
             "scenario_digest": self.scenario.digest(),
-        }
+        } | simulation_metrics(self)
 
     def to_csv(self, path) -> None:
         """Write the trajectory with the columns of DESIGN §5 (atomically)."""
