@@ -1084,9 +1084,17 @@ def _shade(ax, t, mask, color, label, alpha=0.25):
 
 
 def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
-    """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
-    violations shaded red and band exits orange."""
+    """Write :func:`lyapunov_figure` of ``rep`` as PNG; returns the path."""
     from .report import save_figure
+
+    return save_figure(lyapunov_figure(rep), path)
+
+
+def lyapunov_figure(rep: AuditReport):
+    """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
+    violations shaded red and band exits orange; units on every axis (``k_d`` taken as
+    dimensionless, see :data:`armsmc.report.UNIT_NOTE`). Returns the figure."""
+    from .report import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
 
     plt = _plt()
     sg = rep.signals
@@ -1097,25 +1105,23 @@ def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
         a = ax[j]
         a.plot(t, sg.s[:, j], lw=0.9)
         if band > 0:
-            a.axhline(band, color="k", ls=":", lw=0.8, label=f"± band {band:.3g}")
+            a.axhline(band, color="k", ls=":", lw=0.8, label=f"± band {band:.3g} {S_UNIT}")
             a.axhline(-band, color="k", ls=":", lw=0.8)
         smax = float(np.nanmax(np.abs(sg.s[:, j]), initial=1.0))
         lin = band if band > 0 else max(1e-9, 1e-6 * smax)
-        a.set_yscale("symlog", linthresh=lin)
         top = 2.0 * max(smax if np.isfinite(smax) else 1.0, band, lin)
-        a.set_ylim(-top, top)  # symmetric: 0 and the band in the middle
-        a.set_ylabel(f"s{j + 1}")
+        symlog_axis(a, lin, top)  # symmetric: 0 and the band in the middle
+        a.set_ylabel(f"s{j + 1} [{S_UNIT}]")
     ax[2].plot(t, np.maximum(sg.V, 1e-300), lw=0.9)
     ax[2].set_yscale("log")
-    ax[2].set_ylabel("V = ½ sᵀs")
+    ax[2].set_ylabel(f"V = ½ sᵀs [{V_UNIT}]")
     ax[3].plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
     if rep.sim.scenario.noise_std > 0:
         ax[3].plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
     vmax = float(np.nanmax(np.abs(sg.Vdot), initial=1.0))
-    ax[3].set_yscale("symlog", linthresh=max(1e-9, 1e-4 * vmax))
-    ax[3].set_ylim(-2.0 * vmax, 2.0 * vmax)
+    symlog_axis(ax[3], max(1e-9, 1e-4 * vmax), 2.0 * vmax)
     ax[3].axhline(0, color="k", lw=0.6)
-    ax[3].set_ylabel("V̇")
+    ax[3].set_ylabel(f"V̇ [{VDOT_UNIT}]")
     ax[3].set_xlabel("t [s]")
     for a in ax:
         _shade(a, t, sg.violation, "red", "violation (V̇ ≥ 0 off the surface)")
@@ -1123,16 +1129,22 @@ def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
         _shade(a, t, sg.on, "green", "on the surface (‖s‖∞ ≤ band)", alpha=0.08)
         a.grid(True, alpha=0.3)
         if a.get_legend_handles_labels()[0]:
-            a.legend(loc="best", fontsize=7)
+            a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     fig.suptitle(f"{rep.name}: {rep.verdict.upper()}")
-    fig.tight_layout()
-    return save_figure(fig, path)
+    fig.text(0.99, 0.003, UNIT_NOTE, ha="right", va="bottom", fontsize=7, color="0.35")
+    fig.tight_layout(rect=(0, 0.015, 1, 1))
+    return fig
 
 
 def plot_phase(rep: AuditReport, path: Path) -> Path:
-    """Phase portrait ``(e, ė)`` per joint with the sliding line (curve, for NSMC)."""
+    """Write :func:`phase_figure` of ``rep`` as PNG; returns the path."""
     from .report import save_figure
 
+    return save_figure(phase_figure(rep), path)
+
+
+def phase_figure(rep: AuditReport):
+    """Phase portrait ``(e, ė)`` per joint with the sliding line (curve, for NSMC)."""
     plt = _plt()
     sg = rep.signals
     g = rep.sim.gains
@@ -1160,7 +1172,7 @@ def plot_phase(rep: AuditReport, path: Path) -> Path:
         a.legend(loc="best", fontsize=7)
     fig.suptitle(f"{rep.name}: phase portrait")
     fig.tight_layout()
-    return save_figure(fig, path)
+    return fig
 
 
 # =========================================================================== Markdown

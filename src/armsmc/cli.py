@@ -302,8 +302,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         "--save-run",
         type=output_file,
         metavar="RUN.json",
-        help="write this run (summary and trajectory) as JSON, for --compare; it also "
-        "replays with --gains-file",
+        help="write this run (summary, scenario and trajectory) as JSON, for --compare",
     )
     p.add_argument(
         "--compare",

@@ -35,14 +35,34 @@ S_UNIT, V_UNIT, VDOT_UNIT = "rad/s", "rad²/s²", "rad²/s³"
 UNIT_NOTE = "units with k_d dimensionless: s in rad/s, V in rad²/s², V̇ in rad²/s³"
 
 
-def _decade_label(y: float, _pos=None) -> str:
-    if y == 0:
-        return "0"
-    k = round(math.log10(abs(y)))
-    sign = "−" if y < 0 else ""
-    if -2 <= k <= 3:
-        return f"{sign}{10.0**k:g}"
-    return f"{sign}$10^{{{k}}}$"
+def plain_log_axis(ax) -> None:
+    """A log-scale y axis with plain numbers (minor ticks labelled 2, 3 and 5 over wide
+    ranges, every minor tick over narrow ones)."""
+    from matplotlib.ticker import FuncFormatter
+
+    ax.set_yscale("log")
+    lo, hi = ax.get_ylim()
+    wide = hi > 10 * lo
+
+    def minor(y: float, _pos=None) -> str:
+        return f"{y:g}" if not wide or f"{y:.0e}"[0] in "235" else ""
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _pos=None: f"{y:g}"))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
+
+
+def _decade_label(plain: bool):
+    """Tick labels ``0`` and ``±10^k``: plain numbers (``0.01`` … ``1000``) when every tick
+    of the axis fits them, powers of ten otherwise (one style per axis)."""
+
+    def label(y: float, _pos=None) -> str:
+        if y == 0:
+            return "0"
+        k = round(math.log10(abs(y)))
+        sign = "−" if y < 0 else ""
+        return f"{sign}{10.0**k:g}" if plain else f"{sign}$10^{{{k}}}$"
+
+    return label
 
 
 def symlog_axis(ax, linthresh: float, top: float, *, per_side: int = 3) -> list[float]:
@@ -67,7 +87,7 @@ def symlog_axis(ax, linthresh: float, top: float, *, per_side: int = 3) -> list[
         ks = ks[::-1][::step][::-1]  # keep the largest decade
     if ks:
         pos = [10.0**k for k in ks]
-        fmt = _decade_label
+        fmt = _decade_label(plain=-2 <= ks[0] and ks[-1] <= 3)
     else:
         pos = [linthresh]
         fmt = lambda y, _pos=None: "0" if y == 0 else f"{y:.2g}".replace("-", "−")  # noqa: E731
@@ -104,12 +124,15 @@ def _phase(a, res, j: int) -> None:
     a.legend(loc="best", fontsize=7)
 
 
-def plot_simulation(res, path, title: str | None = None):
+def plot_simulation(res, path, title: str | None = None) -> Path:
+    """Write :func:`simulation_figure` of ``res`` as PNG (atomically); returns the path."""
+    return save_figure(simulation_figure(res, title), path)
+
+
+def simulation_figure(res, title: str | None = None):
     """Tracking, tracking error and torque of both joints; for a sliding controller also
     ``s(t)`` (symmetric log) and the phase portrait ``(e, ė)`` with the line ``s = 0``.
-
-    Returns the path written.
-    """
+    Returns the matplotlib figure."""
     from .params import SLIDING
 
     plt = _plt()
@@ -158,7 +181,7 @@ def plot_simulation(res, path, title: str | None = None):
         fig.text(0.99, 0.003, f"units with k_d dimensionless: s in {S_UNIT}", ha="right",
                  va="bottom", fontsize=7, color="0.35")  # fmt: skip
     fig.tight_layout()
-    return save_figure(fig, path)
+    return fig
 
 
 # --------------------------------------------------------------------------- saved runs
@@ -168,17 +191,22 @@ RUN_KIND = "armsmc-simulate-run"
 
 
 def write_run(res, path) -> Path:
-    """Write ``res`` as JSON: its summary (so ``--gains-file`` replays it), the scenario
-    and the trajectory (``t``, ``q``, ``qd``, ``e``, ``de``, ``tau``, ``s``), atomically."""
+    """Write ``res`` as JSON, atomically: its summary, the scenario and the trajectory
+    (``t``, ``q``, ``qd``, ``e``, ``de``, ``tau``, ``s``, one list per joint)."""
     from . import __version__
     from .io import atomic_write_json, jsonable
 
+    scn = res.scenario.to_dict()
+    # The run's gains are the top-level table; the scenario's default gains are left out
+    # (as in Scenario.digest): to_dict writes all seven, which from_dict refuses for
+    # controllers other than nsmc.
+    scn.pop("gains", None)
     data = {
         "kind": RUN_KIND,
         "armsmc_version": __version__,
         **res.summary(),
         "scenario_name": res.scenario.name,
-        "scenario": res.scenario.to_dict(),
+        "scenario": scn,
         "trajectory": {
             "t": res.t,
             "q": res.q.T,
@@ -233,9 +261,14 @@ def read_run(path) -> dict:
     return data
 
 
-def plot_comparison(runs, path, title: str | None = None):
+def plot_comparison(runs, path, title: str | None = None) -> Path:
     """Tracking error of several runs overlaid, one axis per joint, the legend below the
     data. ``runs`` is a list of ``(label, t, e)`` with ``e`` of shape ``(n, 2)``."""
+    return save_figure(comparison_figure(runs, title), path)
+
+
+def comparison_figure(runs, title: str | None = None):
+    """The figure of :func:`plot_comparison`."""
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(10, 7.5), sharex=True)
     styles = ["-", "--", "-.", ":"]
@@ -252,4 +285,4 @@ def plot_comparison(runs, path, title: str | None = None):
                  fontsize=8, frameon=False)  # fmt: skip
     fig.suptitle(title or f"tracking error of {len(runs)} runs")
     fig.tight_layout()
-    return save_figure(fig, path)
+    return fig

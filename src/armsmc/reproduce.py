@@ -464,43 +464,119 @@ def load_results(path: Path) -> dict:
 
 FIG_SIZE = (10, 7)
 FIG_DPI = 100
+# Within a panel every run has its own colour and dash pattern. GWO and EGWO with the same
+# gains family nearly coincide, so GWO is a wide pale band and EGWO a dashed line on top:
+# where they overlap one sees both.
 _STYLE = {
     "smc": dict(color="tab:orange", ls="-"),
-    "pdsmc": dict(color="tab:green", ls="-"),
-    "nsmc": dict(color="tab:red", ls="-"),
-    "nsmc-gwo": dict(color="tab:purple", ls="--"),
-    "nsmc-egwo": dict(color="tab:blue", ls="--"),
-    "nsmc-gwo-ours": dict(color="tab:purple", ls="-"),
-    "nsmc-egwo-ours": dict(color="tab:blue", ls="-", lw=1.8),
+    "pdsmc": dict(color="tab:green", ls=(0, (6, 2, 1, 2))),
+    "nsmc": dict(color="tab:red", ls="-", lw=1.4),
+    "nsmc-gwo": dict(color="tab:purple", ls="-", lw=4.0, alpha=0.45),
+    "nsmc-egwo": dict(color="tab:blue", ls=(0, (4, 2)), lw=1.4),
+    "nsmc-gwo-ours": dict(color="tab:purple", ls="-", lw=4.0, alpha=0.45),
+    "nsmc-egwo-ours": dict(color="tab:blue", ls=(0, (4, 2)), lw=1.4),
     "pd": dict(color="tab:gray", ls=":"),
-    "ctlqr": dict(color="black", ls="-."),
+    "ctlqr": dict(color="black", ls="-.", lw=1.2),
     "nsmc-dt1e-4": dict(color="tab:brown", ls=":"),
 }
 FIGURE_RUNS = ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo", "nsmc-gwo-ours",
                "nsmc-egwo-ours", "ctlqr")  # fmt: skip
+#: The panels (columns) of Figs. 4-6 and the torque figure: at most five runs each.
+FIGURE_PANELS = (
+    ("Table 1 gains (the paper's)", ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")),
+    ("our tuning and the CT/LQR baseline", ("nsmc-gwo-ours", "nsmc-egwo-ours", "ctlqr")),
+)
+
+
+def _figure_label(sim, name: str) -> str:
+    label = LABELS[name]
+    if sim.diverged:
+        label += f" — diverges at t = {sim.t_diverged:.3g} s"
+    return label
 
 
 def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False):
-    from .report import _plt, save_figure
+    """Write :func:`_signal_axes`' figure to ``path``."""
+    from .report import save_figure
+
+    save_figure(_signal_axes(sims, names, signal, ylabel, title, reference=reference),
+                path, dpi=FIG_DPI)  # fmt: skip
+
+
+def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
+    """Small multiples: one column per group of :data:`FIGURE_PANELS` (runs not in
+    ``names`` left out), one row per joint, the legend of each column under it, outside
+    the data. A run that diverges is drawn but does not set the y range (its values
+    before the divergence would squash the others). Returns the figure."""
+    from .report import _plt
 
     plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
-    for j in range(2):
-        if reference:
-            any_sim = next(iter(sims.values()))
-            ax[j].plot(any_sim.t, any_sim.qd[:, j], color="k", lw=2.2, alpha=0.35,
+    panels = [(head, [n for n in group if n in names]) for head, group in FIGURE_PANELS]
+    panels = [(h, g) for h, g in panels if g]
+    fig, ax = plt.subplots(2, len(panels), figsize=FIG_SIZE, sharex=True,
+                           squeeze=False)  # fmt: skip
+    for c, (head, group) in enumerate(panels):
+        for j in range(2):
+            a = ax[j, c]
+            lo, hi = np.inf, -np.inf
+            if reference:
+                any_sim = sims[group[0]]
+                a.plot(any_sim.t, any_sim.qd[:, j], color="k", lw=2.6, alpha=0.25,
                        label="reference")  # fmt: skip
-        for n in names:
-            sim = sims[n]
-            ax[j].plot(sim.t, signal(sim)[:, j], lw=_STYLE[n].get("lw", 1.1),
-                       color=_STYLE[n]["color"], ls=_STYLE[n]["ls"], label=LABELS[n])  # fmt: skip
-        ax[j].set_ylabel(ylabel.format(j=j + 1))
-        ax[j].grid(True, alpha=0.3)
-    ax[1].set_xlabel("t [s]")
-    ax[0].legend(loc="upper right", fontsize=7, ncol=3)
+                lo, hi = np.nanmin(any_sim.qd[:, j]), np.nanmax(any_sim.qd[:, j])
+            for n in group:
+                sim = sims[n]
+                st = _STYLE[n]
+                y = signal(sim)[:, j]
+                a.plot(sim.t, y, lw=st.get("lw", 1.1), color=st["color"], ls=st["ls"],
+                       alpha=st.get("alpha", 1.0), label=_figure_label(sim, n))  # fmt: skip
+                if not sim.diverged and np.isfinite(y).any():
+                    lo, hi = min(lo, np.nanmin(y)), max(hi, np.nanmax(y))
+            if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+                pad = 0.06 * (hi - lo)
+                a.set_ylim(lo - pad, hi + pad)
+            a.set_ylabel(ylabel.format(j=j + 1))
+            a.grid(True, alpha=0.3)
+        ax[0, c].set_title(head, fontsize=10)
+        ax[1, c].set_xlabel("t [s]")
+        ax[1, c].legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8,
+                        frameon=False)  # fmt: skip
     fig.suptitle(title)
     fig.tight_layout()
-    save_figure(fig, path, dpi=FIG_DPI)
+    return fig
+
+
+def _convergence_axes(tuning: dict):
+    """Fig. 7: best J per iteration (log) and, below, J − J_final of each run (log), which
+    shows the small late improvements that the first panel draws as a flat line."""
+    from .report import _plt, plain_log_axis
+
+    plt = _plt()
+    fig, (ax, gap_ax) = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
+    for m, ls, color in (("gwo", "--", "tab:purple"), ("egwo", "-", "tab:blue")):
+        h = np.asarray(tuning[m]["history"], float)
+        it = np.arange(1, len(h) + 1)
+        label = f"{m.upper()} (seed {tuning[m]['seed']}), final J = {h[-1]:.5g}"
+        ax.plot(it, h, ls=ls, lw=1.6, color=color, label=label)
+        gap = h - h[-1]
+        if (gap > 0).any():
+            last = int(np.flatnonzero(gap > 0)[-1]) + 1
+            g = np.where(gap > 0, gap, np.nan)[: last + 1]
+            gap_ax.step(it[: last + 1], g, where="post", ls=ls, lw=1.6, color=color,
+                        label=f"{m.upper()}: final J reached at iteration {last + 1}")  # fmt: skip
+    ax.set_ylabel("best objective J (eq. 27)")
+    plain_log_axis(ax)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    ax.set_title("Fig. 7: convergence of GWO and EGWO")
+    if gap_ax.lines:
+        gap_ax.set_yscale("log")
+        gap_ax.legend()
+    gap_ax.set_xlabel("iteration")
+    gap_ax.set_ylabel("J − final J of the run")
+    gap_ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig
 
 
 def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]:
@@ -541,27 +617,11 @@ def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]
                    "Joint torques (not in the paper)", out / "fig_torque.png")  # fmt: skip
     files.append("fig_torque.png")
 
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=FIG_SIZE)
-    for m, ls in (("gwo", "--"), ("egwo", "-")):
-        h = tuning[m]["history"]
-        ax.plot(
-            np.arange(1, len(h) + 1),
-            h,
-            ls=ls,
-            lw=1.6,
-            label=f"{m.upper()} (seed {tuning[m]['seed']}), final J = {h[-1]:.5g}",
-        )
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("best objective J (eq. 27)")
-    ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    ax.set_title("Fig. 7: convergence of GWO and EGWO")
-    fig.tight_layout()
+    fig = _convergence_axes(tuning)
     save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI)
     files.append("fig7_convergence.png")
 
+    plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
     for j in range(2):
         for n, color in (("nsmc-egwo", "tab:blue"), ("nsmc-egwo-ours", "tab:green")):
