@@ -149,6 +149,9 @@ def test_compare_overlays_saved_runs(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert [c["controller"] for c in out["compared"]] == ["pd", "ctlqr"]
     assert png.read_bytes()[:8] == PNG
+    assert main(["simulate", "--preset", "pd", "--horizon", "0.1", "--compare", str(b),
+                 "--plot", str(png)]) == 0  # fmt: skip
+    assert f"compared with {b}: ctlqr, J = " in capsys.readouterr().out
     # The recorded scenario reads back (for every controller).
     from armsmc.params import scenario_from_dict
 

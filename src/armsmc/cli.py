@@ -383,6 +383,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
           f"{_fmt_pair(m['overshoot'], 'rad', nan='never inside')}")  # fmt: skip
     if m["arm_independent"]:
         print(f"  note: {m['arm_note']}")
+    for f, run in compared:
+        print(f"  compared with {f}: {run.get('controller', '?')}, J = {run['J']:.10g}")
     for f in (args.out, args.plot, args.save_run):
         if f:
             print(f"  wrote {f}")
