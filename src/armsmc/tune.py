@@ -46,6 +46,7 @@ from .executors import EXECUTORS, Executor, make_executor
 from .io import atomic_write_json, output_file
 from .optimize import METHODS, GreyWolfSolver
 from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
+from .polish import GRAD_COST, polish
 
 __all__ = [
     "ArmObjective",
@@ -62,6 +63,8 @@ __all__ = [
 
 #: The controller whose gains are tuned.
 TUNED_CONTROLLER = "nsmc"
+#: Share of the budget that ``--polish`` gives the gradient polish (the rest: GWO/EGWO).
+POLISH_SHARE = 0.2
 RESULT_FORMAT = "armsmc.tune.result/1"
 CHECKPOINT_FORMAT = "armsmc.tune.checkpoint/1"
 DEFAULT_OUT = Path("tune-result.json")
@@ -136,6 +139,15 @@ class TuneSettings:
     bounds : dict or None
         Name → ``(lo, hi)`` for some of :data:`~armsmc.params.GAIN_NAMES`, over the
         scenario's bounds; None for the scenario's.
+    polish : bool
+        Follow the GWO/EGWO run by bounded L-BFGS-B on the exact gradient
+        (:mod:`armsmc.polish`), from the best wolf. Off: today's run, bit for bit.
+    budget : int or None
+        Rollout equivalents of the whole run (a gradient costs
+        :data:`armsmc.polish.GRAD_COST`); default ``wolves * (iterations + 1)``, the cost of
+        the plain run. With ``polish`` the optimizer gets ``1 − POLISH_SHARE`` of it (its
+        iterations are cut to fit) and the polish the rest; without, the budget fixes the
+        iterations (``budget // wolves − 1``).
     """
 
     method: str = "egwo"
@@ -144,6 +156,8 @@ class TuneSettings:
     seed: int | None = None
     emphasis: tuple[float, float, float] | None = None
     bounds: Mapping[str, tuple[float, float]] | None = None
+    polish: bool = False
+    budget: int | None = None
 
     def __post_init__(self) -> None:
         check_choice("method", self.method, METHODS)
@@ -176,6 +190,38 @@ class TuneSettings:
             b = {str(k): (float(v[0]), float(v[1])) for k, v in dict(self.bounds).items()}
             validate_bounds(b)  # names and values; the scenario supplies the rest
             object.__setattr__(self, "bounds", b)
+        if not isinstance(self.polish, bool):
+            raise ParameterError(f"polish must be True or False; got {self.polish!r}")
+        if self.budget is not None:
+            b = self.budget
+            least = 2 * self.wolves + (math.ceil(GRAD_COST) if self.polish else 0)
+            if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < least:
+                raise ParameterError(
+                    f"budget must be an integer >= {least} (two populations of {self.wolves}"
+                    f"{' and one gradient' if self.polish else ''}); got {b!r}"
+                )
+            object.__setattr__(self, "budget", int(b))
+
+    @property
+    def total_budget(self) -> int:
+        """Rollout equivalents of the whole run."""
+        return self.budget if self.budget is not None else self.wolves * (self.iterations + 1)
+
+    @property
+    def optimizer_iterations(self) -> int:
+        """Iterations of GWO/EGWO under the budget (see ``budget``)."""
+        if self.budget is None and not self.polish:
+            return self.iterations
+        B = self.total_budget
+        share = B - max(POLISH_SHARE * B, math.ceil(GRAD_COST)) if self.polish else B
+        return max(1, int(share // self.wolves) - 1)
+
+    @property
+    def polish_budget(self) -> float:
+        """Rollout equivalents left for the polish (0 without it)."""
+        if not self.polish:
+            return 0.0
+        return float(self.total_budget - self.wolves * (self.optimizer_iterations + 1))
 
     def resolve(self, scn: Scenario) -> TuneSettings:
         """A copy with the seed drawn (if None), the default emphasis and all seven bounds."""
@@ -187,8 +233,9 @@ class TuneSettings:
         )
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain dict (``bounds`` as name → ``[lo, hi]``)."""
-        return {
+        """Plain dict (``bounds`` as name → ``[lo, hi]``); ``polish`` and ``budget`` only
+        when used (so a plain run's settings, and their hash, are today's)."""
+        d = {
             "method": self.method,
             "wolves": self.wolves,
             "iterations": self.iterations,
@@ -198,6 +245,11 @@ class TuneSettings:
             if self.bounds is None
             else {k: [float(v[0]), float(v[1])] for k, v in self.bounds.items()},
         }
+        if self.polish:
+            d["polish"] = True
+        if self.budget is not None:
+            d["budget"] = self.budget
+        return d
 
     @property
     def bounds_array(self) -> list[tuple[float, float]]:
@@ -251,6 +303,19 @@ class ArmObjective:
         self.seconds += time.perf_counter() - t0
         self.nfev += len(J)
         return J
+
+
+def _fun_grad(scn: Scenario, backend: str) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """``x -> (J, dJ/dx)`` of the tuned controller under ``scn`` (compiled sensitivities)."""
+    from .simulate import rollout_grad
+
+    def fg(x: np.ndarray) -> tuple[float, np.ndarray]:
+        if x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:  # outside what the law accepts
+            return math.inf, np.full(len(x), math.nan)
+        r, g = rollout_grad(scn, Gains.from_vector(TUNED_CONTROLLER, x), backend=backend)
+        return r.J, g
+
+    return fg
 
 
 # --------------------------------------------------------------------------- result
@@ -312,10 +377,30 @@ class TuneResult:
     sessions: int = 1
     executor: dict = field(default_factory=dict)
     evaluations_per_second: float = math.nan
+    polish: dict | None = None
 
     @property
     def controller(self) -> str:
         return self.gains.controller
+
+    @property
+    def rollout_equivalents(self) -> float:
+        """What the run cost: its rollouts plus the polish's gradients at their cost."""
+        return self.nfev + (self.polish["cost"] if self.polish else 0.0)
+
+    def at_bounds(self, rtol: float = 1e-6) -> dict[str, str]:
+        """The gains that sit on an edge of the search box: name → ``"lower"``/``"upper"``
+        (within ``rtol`` of the box width). An optimum on the edge says the box, not the
+        objective, stopped the search."""
+        out = {}
+        for name, v in self.gains.as_dict().items():
+            lo, hi = self.settings.bounds[name]
+            tol = rtol * (hi - lo)
+            if v <= lo + tol:
+                out[name] = "lower"
+            elif v >= hi - tol:
+                out[name] = "upper"
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``result.json`` (non-finite numbers as ``None``)."""
@@ -335,7 +420,7 @@ class TuneResult:
             "optimizer": {
                 "method": s.method,
                 "wolves": s.wolves,
-                "iterations": s.iterations,
+                "iterations": s.optimizer_iterations,
                 "emphasis": list(s.emphasis) if s.emphasis else None,
                 "bounds": s.as_dict()["bounds"],
             },
@@ -346,6 +431,12 @@ class TuneResult:
             "wall_time": self.wall_time,
             "sessions": self.sessions,
             "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
+            "at_bounds": self.at_bounds(),
+            **(
+                {"polish": self.polish, "rollout_equivalents": self.rollout_equivalents}
+                if self.polish is not None
+                else {}
+            ),
         }
 
 
@@ -491,6 +582,8 @@ def _check_resume(path: Path, ckpt: Mapping[str, Any], settings: TuneSettings, s
         seed=saved["seed"],
         emphasis=tuple(saved["emphasis"]),
         bounds={k: tuple(v) for k, v in saved["bounds"].items()},
+        polish=bool(saved.get("polish", False)),
+        budget=saved.get("budget"),
     )
 
 
@@ -524,7 +617,7 @@ class _Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(
-                total=settings.iterations,
+                total=settings.optimizer_iterations,
                 initial=start,
                 desc=settings.method.upper(),
                 unit="it",
@@ -639,7 +732,7 @@ def tune(
             same = (
                 solver.method == settings.method
                 and solver.n_agents == settings.wolves
-                and solver.max_iter == settings.iterations
+                and solver.max_iter == settings.optimizer_iterations
                 and tuple(solver.emphasis) == tuple(settings.emphasis)
                 and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
             )
@@ -657,7 +750,7 @@ def tune(
                 settings.bounds_array,
                 method=settings.method,
                 n_agents=settings.wolves,
-                max_iter=settings.iterations,
+                max_iter=settings.optimizer_iterations,
                 seed=settings.seed,
                 emphasis=settings.emphasis,
                 batch=True,
@@ -689,10 +782,31 @@ def tune(
             return bool(callback(intermediate)) if callback is not None else False
 
         res = solver.solve(callback=on_iteration, checkpoint=save)
+        x_best, J_best, pol = res.x, float(res.fun), None
+        if settings.polish and math.isfinite(J_best):
+            # Deterministic from the optimizer's result: a run killed here resumes (the
+            # checkpoint holds the finished optimizer) and polishes to the same point.
+            pol = polish(
+                _fun_grad(scn, backend), res.x, settings.bounds_array,
+                budget=settings.polish_budget,
+            )  # fmt: skip
+            if pol.fun < J_best:
+                x_best, J_best = pol.x, float(pol.fun)
         wall = elapsed()
         return TuneResult(
-            gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
-            J=float(res.fun),
+            gains=Gains.from_vector(TUNED_CONTROLLER, x_best),
+            J=J_best,
+            polish=None
+            if pol is None
+            else {
+                "J_before": float(res.fun),
+                "J_after": min(float(res.fun), float(pol.fun)),
+                "gradient_evaluations": int(pol.nfev),
+                "cost": float(pol.cost),
+                "grad_cost": GRAD_COST,
+                "history": [float(v) for v in pol.history],
+                "message": pol.message,
+            },
             initial_J=float(initial_J),
             history=np.asarray(res.history, dtype=float),
             nfev=int(res.nfev),
@@ -764,6 +878,18 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         help="search box as name=lo:hi pairs, e.g. kp1=1:500,mu=1:3 (default: the "
         "scenario's; names kp1 kd1 kp2 kd2 Ks gamma mu)",
     )
+    g.add_argument(
+        "--polish",
+        action="store_true",
+        help="after the optimizer, bounded L-BFGS-B on the exact gradient of J from the best "
+        f"wolf, with {POLISH_SHARE:.0%} of the budget",
+    )
+    g.add_argument(
+        "--budget",
+        type=int,
+        help="rollout equivalents of the whole run (default wolves x (iterations + 1); a "
+        f"gradient counts {GRAD_COST:g})",
+    )
     e = p.add_argument_group("execution")
     e.add_argument(
         "--executor",
@@ -805,6 +931,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         seed=args.seed,
         emphasis=_parse_emphasis(args.emphasis),
         bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
+        polish=args.polish,
+        budget=args.budget,
     )
     out = Path(args.out)
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
@@ -862,7 +990,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     s = result.settings
     print(
         f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
-        f"s): {s.wolves} wolves x {s.iterations} iterations, seed {s.seed}, executor "
+        f"s): {s.wolves} wolves x {s.optimizer_iterations} iterations, seed {s.seed}, executor "
         f"{result.executor.get('executor')} ({result.executor.get('workers')})"
     )
     if math.isfinite(result.J):
@@ -878,7 +1006,22 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             else ""
         )
     )
+    if result.polish is not None:
+        p = result.polish
+        print(
+            f"  polish: J {p['J_before']:.10g} -> {p['J_after']:.10g} in "
+            f"{p['gradient_evaluations']} gradient evaluations ({p['cost']:g} rollout "
+            f"equivalents); whole run {result.rollout_equivalents:g} of budget "
+            f"{s.total_budget}"
+        )
     print("  gains: " + ", ".join(f"{k}={v:.6g}" for k, v in result.gains.as_dict().items()))
+    edge = result.at_bounds()
+    if edge:
+        print(
+            "  on the edge of the search box: "
+            + ", ".join(f"{k} at its {side} bound" for k, side in edge.items())
+            + " (widen --bounds to see whether J improves past it)"
+        )
     for f in files:
         print(f"  wrote {f}")
     print(f"  replay: armsmc simulate --gains-file {out} (with the same scenario options)")

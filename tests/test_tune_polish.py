@@ -1,0 +1,87 @@
+"""``armsmc tune --polish``: GWO/EGWO then L-BFGS-B on the exact gradient, in a budget of
+rollout equivalents; gains on the edge of the box are named."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from armsmc.cli import main
+from armsmc.params import PAPER
+from armsmc.polish import GRAD_COST, polish
+from armsmc.tune import TuneSettings, tune
+
+SCN = PAPER.replace(horizon=0.5)
+
+
+def test_plain_settings_are_unchanged_by_the_new_options():
+    """Without --polish/--budget the settings (and the campaign's hash of them) are today's."""
+    s = TuneSettings(wolves=5, iterations=4, seed=1)
+    assert set(s.as_dict()) == {"method", "wolves", "iterations", "seed", "emphasis", "bounds"}
+    assert s.optimizer_iterations == 4 and s.polish_budget == 0.0
+
+
+def test_budget_split_and_polish_improve_within_the_budget(tmp_path):
+    s = TuneSettings(wolves=6, iterations=9, seed=3, polish=True)  # budget 60
+    assert s.total_budget == 60
+    assert s.optimizer_iterations == 7 and s.polish_budget == 60 - 6 * 8
+    r = tune(SCN, s, executor="serial")
+    plain = tune(SCN, TuneSettings(wolves=6, iterations=7, seed=3), executor="serial")
+    assert r.polish["J_before"] == plain.J  # the optimizer part is the plain run, bit for bit
+    assert r.J <= plain.J
+    assert r.rollout_equivalents <= s.total_budget + 1e-9
+    assert r.polish["cost"] == r.polish["gradient_evaluations"] * GRAD_COST
+
+
+def test_resume_after_the_optimizer_finished_polishes_to_the_same_result(tmp_path):
+    """A run killed during the polish leaves a checkpoint of the finished optimizer; the
+    resumed run polishes again from it, to the identical result."""
+    ck = tmp_path / "ck.json"
+    s = TuneSettings(wolves=5, iterations=6, seed=2, polish=True)
+    a = tune(SCN, s, executor="serial", checkpoint=ck)
+    b = tune(SCN, s, executor="serial", checkpoint=ck, resume=True)
+    assert b.sessions == 2
+    assert a.J == b.J and a.gains == b.gains and a.polish["history"] == b.polish["history"]
+
+
+def test_polish_respects_a_hard_budget_and_never_returns_worse():
+    calls = []
+
+    def fg(x):
+        calls.append(x.copy())
+        return float(np.sum((x - 0.3) ** 2)), 2 * (x - 0.3)
+
+    r = polish(fg, [0.9, 0.9], [(0, 1), (0, 1)], budget=5 * GRAD_COST + 1)
+    assert len(calls) <= 5 and r.cost <= 5 * GRAD_COST + 1
+    r2 = polish(fg, [0.9, 0.9], [(0, 1), (0, 1)], budget=1000)
+    assert r2.fun == pytest.approx(0.0, abs=1e-12)
+    assert r2.x == pytest.approx([0.3, 0.3], abs=1e-6)
+
+    def diverges(x):
+        return math.inf, np.full(2, math.nan)
+
+    r3 = polish(diverges, [0.5, 0.5], [(0, 1), (0, 1)], budget=3 * GRAD_COST)
+    assert r3.fun == math.inf and not r3.success
+
+
+def test_cli_names_gains_on_the_box_edge(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    rc = main(["tune", "--horizon", "0.5", "--wolves", "6", "--iterations", "9", "--seed", "1",
+               "--polish", "--bounds", "Ks=0.1:0.2,kd1=1:1.5", "--out", str(out),
+               "--executor", "serial", "--json"])  # fmt: skip
+    assert rc == 0
+    data = json.loads(capsys.readouterr().out)
+    box = data["optimizer"]["bounds"]
+    expect = {}
+    for k, v in data["gains"].items():
+        lo, hi = box[k]
+        if v <= lo + 1e-6 * (hi - lo):
+            expect[k] = "lower"
+        elif v >= hi - 1e-6 * (hi - lo):
+            expect[k] = "upper"
+    assert data["at_bounds"] == expect and expect  # some gain ends on the edge here
+    assert data["rollout_equivalents"] <= 6 * 10
+    assert data["polish"]["J_after"] <= data["polish"]["J_before"]
