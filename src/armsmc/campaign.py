@@ -49,13 +49,14 @@ Files (``<out-dir>/<name>/``)
 from __future__ import annotations
 
 import argparse
-import fcntl
+import errno
 import hashlib
 import json
 import math
 import multiprocessing
 import os
 import re
+import stat
 import sys
 import time
 import uuid
@@ -71,7 +72,7 @@ import numpy as np
 from . import __version__
 from .errors import ArmsmcError, ParameterError, check_choice
 from .executors import START_METHODS, DaskExecutor, _worker_init, cpu_count
-from .io import atomic_write_json, atomic_write_text, output_folder
+from .io import atomic_write_json, atomic_write_text, output_folder, try_lock
 from .optimize import METHODS
 from .params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
 
@@ -597,13 +598,45 @@ def _parse_lines(path: Path, data: bytes, fmt: str) -> list[dict[str, Any]]:
     return out
 
 
+#: The files of a campaign folder: each must be a regular file (not a symbolic link, device
+#: or FIFO) or not exist yet.
+RESULTS_FILES = ("runs.jsonl", "robustness.jsonl", "campaign.json", "summary.json",
+                 "README.md", "convergence.png", "robustness.png")  # fmt: skip
+
+
+def _check_regular(path: Path) -> bool:
+    """Whether ``path`` exists (False: it does not); raises :class:`CampaignError` when it is
+    anything but a regular file (a symbolic link included: it is never followed)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return False
+    except OSError as exc:
+        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        what = "a symbolic link" if stat.S_ISLNK(st.st_mode) else "not a regular file"
+        raise CampaignError(
+            f"{path} is {what}; the results files of a campaign must be regular files in its "
+            "folder (move it away, or use another --name)"
+        )
+    return True
+
+
+def check_results_files(folder: str | Path) -> None:
+    """Refuse (:class:`CampaignError`) a campaign folder with a file of
+    :data:`RESULTS_FILES` that is not a regular file; nothing is changed."""
+    for name in RESULTS_FILES:
+        _check_regular(Path(folder) / name)
+
+
 def read_jsonl(path: str | Path, fmt: str = RUN_FORMAT) -> tuple[list[dict[str, Any]], int]:
     """Read a results file without changing it: ``(records, bytes of a torn last line)``.
 
     A last line without its newline is a write that a kill interrupted; it is not returned.
+    A symbolic link or another non-regular file is refused (:class:`CampaignError`).
     """
     path = Path(path)
-    if not path.exists():
+    if not _check_regular(path):
         return [], 0
     data = path.read_bytes()
     cut = data.rfind(b"\n") + 1
@@ -620,10 +653,23 @@ class _Store:
 
     def open(self) -> list[dict[str, Any]]:
         """Lock the file, cut off a torn last line, and return its records."""
-        self.fh = open(self.path, "a+b")  # noqa: SIM115 - held for the whole session
+        _check_regular(self.path)
+        # O_NOFOLLOW: a symbolic link put there since the check is not followed either.
+        flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
         try:
-            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+            fd = os.open(self.path, flags, 0o666)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                _check_regular(self.path)  # raises: a symbolic link
+            raise CampaignError(f"cannot open {self.path}: {exc.strerror or exc}") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise CampaignError(
+                f"{self.path} is not a regular file; the results files of a campaign must be "
+                "regular files in its folder (move it away, or use another --name)"
+            )
+        self.fh = open(fd, "a+b")  # noqa: SIM115 - held for the whole session
+        if not try_lock(self.fh.fileno()):
             self.fh.close()
             self.fh = None
             raise CampaignError(
@@ -1118,6 +1164,30 @@ def _index(records: list[dict[str, Any]], key: Callable) -> dict[tuple, dict[str
     return out
 
 
+#: Fields of a record that may differ between two computations of one task (timing).
+_TIMING = ("wall_time",)
+
+
+def duplicates(records: list[dict[str, Any]], key: Callable, name: str) -> tuple[list, list]:
+    """``(repeated, conflicting)``: one message per task recorded more than once in the
+    results file ``name``, with the same results (timing aside) or with different ones."""
+    seen: dict[tuple, list[dict[str, Any]]] = {}
+    for r in records:
+        seen.setdefault(key(r), []).append(r)
+    repeated, conflicting = [], []
+    for k, group in seen.items():
+        if len(group) < 2:
+            continue
+        first = {f: v for f, v in group[0].items() if f not in _TIMING}
+        same = all({f: v for f, v in r.items() if f not in _TIMING} == first for r in group)
+        what = f"{name} records run {'/'.join(str(p) for p in k[:3])} {len(group)} times"
+        if same:
+            repeated.append(f"{what} (the same results)")
+        else:
+            conflicting.append(f"{what} with different results")
+    return repeated, conflicting
+
+
 def check_campaign(folder: str | Path) -> list[str]:
     """What is stale in a campaign folder (empty: fresh).
 
@@ -1127,6 +1197,7 @@ def check_campaign(folder: str | Path) -> list[str]:
     again from ``summary.json``; each difference is one entry.
     """
     folder = Path(folder)
+    check_results_files(folder)
     path = folder / "summary.json"
     if not path.is_file():
         return [f"{path} is missing"]
@@ -1142,8 +1213,14 @@ def check_campaign(folder: str | Path) -> list[str]:
         if recorded.get(k) != v:
             stale.append(f"inputs.{k}")
     try:
-        runs = _index(read_jsonl(folder / "runs.jsonl", RUN_FORMAT)[0], _run_key)
-        rob = _index(read_jsonl(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)[0], _rob_key)
+        run_lines = read_jsonl(folder / "runs.jsonl", RUN_FORMAT)[0]
+        rob_lines = read_jsonl(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)[0]
+        for lines, key, name in ((run_lines, _run_key, "runs.jsonl"),
+                                 (rob_lines, _rob_key, "robustness.jsonl")):  # fmt: skip
+            repeated, conflicting = duplicates(lines, key, name)
+            stale += conflicting + repeated
+        runs = _index(run_lines, _run_key)
+        rob = _index(rob_lines, _rob_key)
         results = _clean(summarize(spec, runs, rob))
     except KeyError:
         stale.append("runs.jsonl/robustness.jsonl lack runs of the campaign")
@@ -1318,6 +1395,7 @@ def run_campaign(
     _check_executor(executor, workers, scheduler)
     folder = Path(out_dir) / spec.name
     folder.mkdir(parents=True, exist_ok=True)
+    check_results_files(folder)
     runs_store = _Store(folder / "runs.jsonl", RUN_FORMAT)
     rob_store = _Store(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)
     runner = None
@@ -1325,6 +1403,17 @@ def run_campaign(
         old_runs = runs_store.open()
         old_rob = rob_store.open()
         _check_manifest(folder, spec)
+        repeated = []
+        for lines, key, store in ((old_runs, _run_key, runs_store),
+                                  (old_rob, _rob_key, rob_store)):  # fmt: skip
+            same, conflicting = duplicates(lines, key, store.path.name)
+            if conflicting:
+                raise CampaignError(
+                    f"{conflicting[0]} in {folder}"
+                    + (f" (and {len(conflicting) - 1} more)" if len(conflicting) > 1 else "")
+                    + "; delete the wrong lines (or the file) and run again"
+                )
+            repeated += same
         runs = _index(old_runs, _run_key)
         rob = _index(old_rob, _rob_key)
         tasks = spec.run_tasks(backend)
@@ -1348,6 +1437,8 @@ def run_campaign(
             mc_on and (*t.key, spec.mc.digest()) not in rob for t in todo
         )
         bar = _Progress(progress, spec.name, len(tasks), len(todo), n_rob, n_rob_todo)
+        for msg in repeated:
+            bar.say(f"note: {msg}; the first is used")
         for store in (runs_store, rob_store):
             if store.repaired:
                 bar.say(f"cut off a torn last line ({store.repaired} bytes) of {store.path.name}")

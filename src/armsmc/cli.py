@@ -14,9 +14,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from . import __version__
-from .errors import ArmsmcError
+from .errors import ECHO_LIMIT, ArmsmcError, shorten
+from .io import is_stream, output_file, output_folder, output_stream_file
 from .io import jsonable as _jsonable
-from .io import output_file, output_folder
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -29,6 +29,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports bad usage as one line and exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        message = shorten(message, 2 * ECHO_LIMIT, quote=False)  # it may echo a value
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
@@ -138,11 +139,13 @@ def _parse_pairs(text: str) -> dict[str, float]:
             continue
         name, sep, val = item.partition("=")
         if not sep:
-            raise UsageError(f"--gains: expected name=value, got {item!r}")
+            raise UsageError(f"--gains: expected name=value, got {shorten(item)}")
         try:
             out[name.strip()] = float(val)
         except ValueError:
-            raise UsageError(f"--gains: {name.strip()} needs a number; got {val!r}") from None
+            raise UsageError(
+                f"--gains: {shorten(name.strip(), quote=False)} needs a number; got {shorten(val)}"
+            ) from None
     return out
 
 
@@ -289,7 +292,9 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         "--gains-file) through the compiled rollout and report the objective of eq. 27.",
     )
     add_scenario_args(p)
-    p.add_argument("--out", type=output_file, help="write the trajectory as CSV")
+    p.add_argument(
+        "--out", type=output_stream_file, help="write the trajectory as CSV (- for stdout)"
+    )
     p.add_argument("--plot", type=output_file, help="write tracking/error/torque as PNG")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
@@ -298,12 +303,17 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .simulate import simulate
 
+    to_stdout = args.out is not None and is_stream(args.out)
+    if to_stdout and args.json:
+        raise UsageError(f"--out {args.out} and --json both write to standard output; drop one")
     scn, gains = scenario_from_args(args)
     res = simulate(scn, gains, backend=args.backend)
     if args.out:
         res.to_csv(args.out)
     if args.plot:
         res.plot(args.plot)
+    if to_stdout:  # standard output carries the CSV alone
+        return EXIT_OK
     summary = res.summary()
     if args.json:
         emit_json(summary)

@@ -30,8 +30,46 @@ class BuildError(ArmsmcError, RuntimeError):
     """Generated code could not be compiled or loaded."""
 
 
+class OutputError(ArmsmcError, OSError):
+    """An output path cannot be written (names the path and the reason)."""
+
+
+class BusyError(ArmsmcError, RuntimeError):
+    """A file is in use by another armsmc process (its lock is held)."""
+
+
+#: Longest echo of a user value in an error message (characters of its ``repr``).
+ECHO_LIMIT = 200
+
+
+def shorten(value: object, limit: int = ECHO_LIMIT, *, quote: bool = True) -> str:
+    """``repr(value)`` (``str`` with ``quote=False``), cut to about ``limit`` characters: a
+    user value echoed in an error message never makes the message much longer than a line.
+
+    Examples
+    --------
+    >>> shorten("x" * 1000, limit=20)
+    "'xxxxxxxxxxxxxxxxxxx... (1000 characters)"
+    >>> shorten(1.5)
+    '1.5'
+    """
+    if isinstance(value, str):  # do not build the whole repr of a huge string
+        head = value[: limit + 1]
+        text, size = (repr(head) if quote else head), f"{len(value)} characters"
+        if len(value) <= limit and len(text) <= limit + 2:
+            return text
+    else:
+        text = repr(value) if quote else str(value)
+        size = f"{len(text)} characters"
+        if len(text) <= limit:
+            return text
+    return f"{text[:limit]}... ({size})"
+
+
 def closest(name: str, allowed: Iterable[str]) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest allowed name, or ``""``."""
+    if len(name) > ECHO_LIMIT:  # no name that long is allowed, and difflib would be slow
+        return ""
     match = difflib.get_close_matches(name, list(allowed), n=1, cutoff=0.6)
     return f" (did you mean {match[0]!r}?)" if match else ""
 
@@ -47,5 +85,7 @@ def check_choice(arg: str, value: object, allowed: Iterable[str]) -> str:
     allowed = list(allowed)
     if not isinstance(value, str) or value not in allowed:
         hint = closest(value, allowed) if isinstance(value, str) else ""
-        raise ParameterError(f"{arg} must be one of {', '.join(allowed)}; got {value!r}{hint}")
+        raise ParameterError(
+            f"{arg} must be one of {', '.join(allowed)}; got {shorten(value)}{hint}"
+        )
     return value

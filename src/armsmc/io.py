@@ -1,35 +1,141 @@
 """Atomic file output: write to a temporary name beside the target, then rename.
 
 A run killed at any moment leaves either the old file or the new one, never half of one.
+Only regular files are ever replaced: an existing device node, FIFO, socket or folder at an
+output path is refused (a symbolic link is followed, and its target must be a regular file
+or not exist yet). The names in :data:`STREAMS` mean standard output for the outputs that
+can be streamed (see :func:`write_output_text`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
 import os
+import re
 import secrets
+import stat
+import sys
 from pathlib import Path
+
+from .errors import BusyError, OutputError
+
+#: Output names that mean standard output: written in place as a stream, never replaced.
+STREAMS = ("-", "/dev/stdout")
+
+
+def is_stream(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is one of :data:`STREAMS` (standard output)."""
+    return os.fspath(path) in STREAMS
 
 
 def _tmp_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (same-directory temporary file + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_name(path)
+def _kind(mode: int) -> str:
+    """What a non-regular file is, for messages."""
+    for test, name in (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid <= 0:
+        return True  # not a process id armsmc writes; keep the file
     try:
-        with open(tmp, "wb") as fh:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. another user's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files of ``path`` (``.<name>.<pid>[.<hex>].tmp`` beside it) that
+    a killed armsmc process left behind: only those whose process is gone, only regular
+    files, only of this target. Returns what was deleted."""
+    path = Path(path)
+    pattern = re.compile(re.escape(f".{path.name}.") + r"(\d+)(?:\.[0-9a-f]{8})?\.tmp")
+    removed = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.fullmatch(entry.name)
+        if not m or int(m.group(1)) == os.getpid() or _pid_alive(int(m.group(1))):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:
+            pass
+    return removed
+
+
+def _write_target(path: Path) -> Path:
+    """The file an atomic write of ``path`` replaces: ``path``, or the target of a symbolic
+    link (the link is kept); raises :class:`OutputError` when that exists and is not a
+    regular file."""
+    target = Path(os.path.realpath(path)) if os.path.islink(path) else path
+    try:
+        st = os.lstat(target)
+    except FileNotFoundError:
+        return target
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        shown = path if target == path else f"{path} (a link to {target})"
+        raise OutputError(
+            f"{shown} is {_kind(st.st_mode)}, not a regular file; armsmc does not replace it"
+        )
+    return target
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (same-directory temporary file + rename).
+
+    Raises
+    ------
+    OutputError
+        ``path`` exists and is not a regular file (nothing is written), or the write failed
+        (the message names ``path``; the old file is left as it was).
+    """
+    path = Path(path)
+    target = _write_target(path)
+    tmp = None
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(target)
+        tmp = _tmp_name(target)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666)
+        with open(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        _write_target(path)  # still not something else (narrows the window of a race)
+        os.replace(tmp, target)
+    except OutputError:
+        raise
+    except OSError as exc:
+        err = OutputError(f"cannot write {path}: {exc.strerror or exc}")
+        err.errno = exc.errno
+        raise err from exc
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        if tmp is not None and os.path.lexists(tmp):
+            os.unlink(tmp)
     return path
 
 
@@ -41,6 +147,61 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 def atomic_write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically."""
     return atomic_write_text(path, json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
+
+
+def write_output_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to standard output when ``path`` is one of :data:`STREAMS`, else to
+    ``path`` atomically (:func:`atomic_write_text`)."""
+    if is_stream(path):
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return Path(path)
+    return atomic_write_text(path, text)
+
+
+def try_lock(fd: int) -> bool:
+    """Take an exclusive ``flock`` on the open file ``fd`` without waiting: False when
+    another process holds it. The lock goes with the file description (closing it, or the
+    process ending in any way, releases it)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def lock_beside(path: str | os.PathLike, busy: str):
+    """Hold an exclusive lock on ``path`` for the ``with`` block, through the lock file
+    ``.<name>.lock`` beside it (deleted when released).
+
+    Raises
+    ------
+    BusyError
+        With the message ``busy`` when another process holds the lock.
+    """
+    path = Path(path)
+    lock = path.with_name(f".{path.name}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o600)
+        if not try_lock(fd):
+            os.close(fd)
+            raise BusyError(busy)
+        try:  # the file locked is still the one at that name (not deleted by its holder)
+            st, now = os.fstat(fd), os.stat(lock, follow_symlinks=False)
+            same = (st.st_dev, st.st_ino) == (now.st_dev, now.st_ino)
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        yield lock
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
 
 
 def cache_dir() -> Path:
@@ -79,18 +240,44 @@ def jsonable(obj: object, *, nan: object = None) -> object:
     return obj
 
 
-def output_problem(path: str | os.PathLike, *, folder: bool) -> str | None:
+def output_problem(path: str | os.PathLike, *, folder: bool, stream: bool = False) -> str | None:
     """Why ``path`` cannot be written as an output file (``folder=False``) or an output
-    folder (``folder=True``), or None when it can: an existing path of the wrong kind, or a
-    first existing ancestor that is not a folder or not writable. Nothing is created."""
+    folder (``folder=True``), or None when it can: an existing path of the wrong kind (for a
+    file: anything but a regular file, e.g. a device or a FIFO, which is never replaced), an
+    existing file whose folder is not writable (the atomic rename needs it), or a first
+    existing ancestor that is not a folder or not writable. With ``stream``, the names of
+    :data:`STREAMS` (standard output) are accepted; without it they are refused. Nothing is
+    created."""
+    if not folder and is_stream(path):
+        if stream:
+            return None
+        return f"{os.fspath(path)}: standard output is not possible here; give a file name"
     path = Path(path)
-    if path.exists():
-        if folder and not path.is_dir():
-            return f"{path} exists and is not a folder"
-        if not folder and path.is_dir():
+    try:
+        st = os.stat(path)  # follows a symbolic link
+    except (FileNotFoundError, NotADirectoryError):
+        st = None
+    except OSError as exc:
+        return f"{path} cannot be examined ({exc.strerror or exc})"
+    if st is not None:
+        if folder:
+            return None if stat.S_ISDIR(st.st_mode) else f"{path} exists and is not a folder"
+        if stat.S_ISDIR(st.st_mode):
             return f"{path} is a folder, not a file"
-        if not folder and not os.access(path, os.W_OK):
+        if not stat.S_ISREG(st.st_mode):
+            hint = " (use - for standard output)" if stream else ""
+            return (
+                f"{path} is {_kind(st.st_mode)}, not a regular file; armsmc does not replace "
+                f"it{hint}"
+            )
+        if not os.access(path, os.W_OK):
             return f"{path} is not writable"
+        parent = Path(os.path.realpath(path)).parent
+        if not os.access(parent, os.W_OK | os.X_OK):
+            return (
+                f"{parent} is not writable, so {path} cannot be replaced (the new file is "
+                "written beside it and renamed)"
+            )
         return None
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
@@ -102,11 +289,11 @@ def output_problem(path: str | os.PathLike, *, folder: bool) -> str | None:
     return None
 
 
-def _output_type(folder: bool):
+def _output_type(folder: bool, stream: bool = False):
     import argparse
 
     def convert(text: str) -> Path:
-        problem = output_problem(text, folder=folder)
+        problem = output_problem(text, folder=folder, stream=stream)
         if problem:
             raise argparse.ArgumentTypeError(problem)
         return Path(text)
@@ -116,6 +303,8 @@ def _output_type(folder: bool):
 
 
 #: ``argparse`` types of output paths: checked when the command line is read (before any
-#: work is done), so a run never ends in an unwritable path.
+#: work is done), so a run never ends in an unwritable path. ``output_stream_file`` also
+#: accepts ``-`` and ``/dev/stdout`` (write with :func:`write_output_text`).
 output_file = _output_type(folder=False)
+output_stream_file = _output_type(folder=False, stream=True)
 output_folder = _output_type(folder=True)

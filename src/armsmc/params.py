@@ -11,16 +11,16 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, shorten
 
 
 def _real(owner: str, name: str, value: object) -> float:
     """Return ``value`` as a float, or raise naming ``owner.name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{owner}.{name} must be a real number; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be a real number; got {shorten(value)}")
     value = float(value)
     if not math.isfinite(value):
-        raise ParameterError(f"{owner}.{name} must be finite; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be finite; got {shorten(value)}")
     return value
 
 
@@ -28,7 +28,7 @@ def positive(owner: str, name: str, value: object) -> float:
     """Validate a finite, strictly positive real number."""
     v = _real(owner, name, value)
     if v <= 0.0:
-        raise ParameterError(f"{owner}.{name} must be > 0; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be > 0; got {shorten(value)}")
     return v
 
 
@@ -36,7 +36,7 @@ def nonnegative(owner: str, name: str, value: object) -> float:
     """Validate a finite real number >= 0."""
     v = _real(owner, name, value)
     if v < 0.0:
-        raise ParameterError(f"{owner}.{name} must be >= 0; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be >= 0; got {shorten(value)}")
     return v
 
 
@@ -195,7 +195,7 @@ class Gains:
         for k in values:
             if k not in allowed:
                 raise ParameterError(
-                    f"gain {k!r} is not a gain of {controller}{_hint(k, allowed)}; "
+                    f"gain {shorten(k)} is not a gain of {controller}{_hint(k, allowed)}; "
                     f"allowed: {', '.join(allowed)}"
                 )
         start = base.as_dict() if base is not None and base.controller == controller else {}
@@ -286,13 +286,13 @@ def validate_bounds(bounds: dict) -> dict[str, tuple[float, float]]:
     for k, v in bounds.items():
         if k not in GAIN_NAMES:
             raise ParameterError(
-                f"bounds: {k!r} is not a tuning parameter{_hint(k, GAIN_NAMES)}; "
+                f"bounds: {shorten(k)} is not a tuning parameter{_hint(k, GAIN_NAMES)}; "
                 f"allowed: {', '.join(GAIN_NAMES)}"
             )
         try:
             lo, hi = v
         except (TypeError, ValueError):
-            raise ParameterError(f"bounds.{k} must be a pair [lo, hi]; got {v!r}") from None
+            raise ParameterError(f"bounds.{k} must be a pair [lo, hi]; got {shorten(v)}") from None
         lo, hi = finite("bounds", f"{k}[0]", lo), finite("bounds", f"{k}[1]", hi)
         if lo >= hi:
             raise ParameterError(f"bounds.{k} needs lo < hi; got [{lo:g}, {hi:g}]")
@@ -535,7 +535,7 @@ def _constant(where: str, value: object) -> float:
         t = ca.SX.sym("t")
         ex = parse(value, t, what=where)
         if ca.depends_on(ex, t):
-            raise ParameterError(f"{where} must be a constant; got {value!r} (depends on t)")
+            raise ParameterError(f"{where} must be a constant; got {shorten(value)} (depends on t)")
         return float(ca.evalf(ex))
     return finite("scenario", where, value)
 
@@ -574,7 +574,9 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
             if key in tab:
                 vals = tab[key]
                 if not isinstance(vals, list) or len(vals) != 2:
-                    raise ConfigError(f"initial.{key} must be a list of 2 values; got {vals!r}")
+                    raise ConfigError(
+                        f"initial.{key} must be a list of 2 values; got {shorten(vals)}"
+                    )
                 kw[fld] = tuple(_constant(f"initial.{key}[{i}]", v) for i, v in enumerate(vals))
     from .errors import check_choice
 

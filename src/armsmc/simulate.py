@@ -17,7 +17,7 @@ import numpy as np
 
 from .codegen import BuildKey, Library, load
 from .errors import ParameterError
-from .io import atomic_write_text
+from .io import write_output_text
 from .laws import LawSpec, reference
 from .params import SLIDING, Gains, Scenario
 
@@ -229,11 +229,12 @@ class SimResult:
         }
 
     def to_csv(self, path) -> None:
-        """Write the trajectory with the columns of DESIGN §5 (atomically)."""
+        """Write the trajectory with the columns of DESIGN §5 (atomically; ``-`` or
+        ``/dev/stdout``: to standard output)."""
         cols = np.column_stack([self.t, self.q, self.dq, self.qd, self.e, self.tau, self.s])
         lines = [",".join(CSV_COLUMNS)]
         lines += [",".join(f"{v:.17g}" for v in row) for row in cols]
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        write_output_text(path, "\n".join(lines) + "\n")
 
     def plot(self, path, title: str | None = None) -> None:
         """Tracking, error and torque per joint in one PNG (atomically)."""

@@ -41,9 +41,9 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import ArmsmcError, ParameterError, check_choice
+from .errors import ArmsmcError, ParameterError, check_choice, shorten
 from .executors import EXECUTORS, Executor, make_executor
-from .io import atomic_write_json, output_file
+from .io import atomic_write_json, lock_beside, output_file, output_problem
 from .optimize import METHODS, GreyWolfSolver
 from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
 
@@ -93,18 +93,21 @@ def parse_bounds(text: str) -> dict[str, tuple[float, float]]:
         name = name.strip()
         lo, sep2, hi = rng.partition(":")
         if not sep or not sep2 or not name:
-            raise ParameterError(f"--bounds: expected name=lo:hi (e.g. kp1=1:500); got {item!r}")
+            raise ParameterError(
+                f"--bounds: expected name=lo:hi (e.g. kp1=1:500); got {shorten(item)}"
+            )
         try:
             pair = (float(lo), float(hi))
         except ValueError:
             raise ParameterError(
-                f"--bounds: {name} needs two numbers lo:hi; got {rng.strip()!r}"
+                f"--bounds: {shorten(name, quote=False)} needs two numbers lo:hi; got "
+                f"{shorten(rng.strip())}"
             ) from None
         if name in out:
-            raise ParameterError(f"--bounds: {name} is given twice")
+            raise ParameterError(f"--bounds: {shorten(name, quote=False)} is given twice")
         out[name] = pair
     if not out:
-        raise ParameterError(f"--bounds: expected name=lo:hi pairs; got {text!r}")
+        raise ParameterError(f"--bounds: expected name=lo:hi pairs; got {shorten(text)}")
     return out
 
 
@@ -698,7 +701,7 @@ def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
     if len(vals) != 3:
         raise ParameterError(
             f"--emphasis: expected three numbers alpha_F,beta_F,delta_F (e.g. 1.1,1.0,0.9); "
-            f"got {text!r}"
+            f"got {shorten(text)}"
         )
     return vals  # type: ignore[return-value]
 
@@ -764,6 +767,19 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
+    """``armsmc tune``, holding the lock of its checkpoint: a second ``armsmc tune`` on the
+    same checkpoint (with ``--resume`` or not) is refused while this one runs."""
+    out = Path(args.out)
+    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
+    busy = (
+        f"checkpoint {ckpt} is in use by another 'armsmc tune'; wait for it to finish, or "
+        "give another --out or --checkpoint"
+    )
+    with lock_beside(ckpt, busy):
+        return _tune_command(args)
+
+
+def _tune_command(args: argparse.Namespace) -> int:
     from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
 
     scn, _ = scenario_from_args(args)
@@ -781,6 +797,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
     if ckpt.resolve() == out.resolve():
         raise UsageError(f"--checkpoint must differ from --out; both are {out}")
+    derived = [out.with_suffix(".png")] + ([ckpt] if args.checkpoint is None else [])
+    for path in derived:  # the files written beside --out (--out itself is checked by argparse)
+        problem = output_problem(path, folder=False)
+        if problem:
+            raise UsageError(problem)
     if not args.resume and ckpt.exists():
         try:
             old = read_checkpoint(ckpt)
