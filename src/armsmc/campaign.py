@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import ArmsmcError, ParameterError, check_choice
+from .errors import ArmsmcError, ParameterError, check_choice, shorten
 from .executors import START_METHODS, DaskExecutor, _worker_init, cpu_count
 from .io import atomic_write_json, atomic_write_text, output_folder, try_lock
 from .optimize import METHODS
@@ -2141,7 +2141,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             raise UsageError("--check needs --name (the campaign folder to check)")
         if not _NAME_RE.match(args.name):
             raise UsageError(
-                f"--name must be 1-80 letters, digits or ._+- (no '/'); got {args.name!r}"
+                f"--name must be 1-80 letters, digits or ._+- (no '/'); got {shorten(args.name)}"
             )
         folder = Path(args.out_dir) / args.name
         stale = check_campaign(folder)

@@ -216,7 +216,7 @@ def scenario_from_args(args: argparse.Namespace):
             if args.controller and args.controller != gains.controller:
                 raise UsageError(
                     f"--preset {args.preset} is a {gains.controller} preset; "
-                    f"it cannot be used with --controller {args.controller}"
+                    f"it cannot be used with --controller {shorten(args.controller, quote=False)}"
                 )
         elif gains_file is not None:
             ctrl, values, data = gains_file
