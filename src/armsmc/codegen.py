@@ -50,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import BuildError, ParameterError, check_choice
-from .io import atomic_write_text, cache_dir
+from .io import atomic_write_text, private_cache_dir, read_private_bytes, write_private_bytes
 from .laws import N_ARM, N_CFG, N_P, LawSpec, closed_loop
 
 BACKENDS = ("auto", "c", "vm")
@@ -256,15 +256,16 @@ def _sha256(data: bytes) -> str:
 def library_path(source: str, cc: str, flags=CFLAGS) -> Path:
     """Cache path of the library built from ``source`` with ``cc`` and ``flags``."""
     h = _sha256("\0".join([source, cc, _compiler_id(cc), *flags]).encode())[:24]
-    return cache_dir() / f"armsmc-{h}.so"
+    return private_cache_dir(create=False) / f"armsmc-{h}.so"
 
 
 def _valid(lib: Path) -> bool:
-    side = lib.with_suffix(".sha256")
-    try:
-        return lib.is_file() and side.read_text().strip() == _sha256(lib.read_bytes())
-    except OSError:
+    """A library and its sidecar are private files of ours and the hash matches."""
+    side = read_private_bytes(lib.with_suffix(".sha256"))
+    data = read_private_bytes(lib)
+    if side is None or data is None:
         return False
+    return side.decode("ascii", "replace").strip() == _sha256(data)
 
 
 def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path:
@@ -276,32 +277,61 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (tried $CC, cc, gcc, clang)")
+    try:
+        private_cache_dir(create=True)  # a CacheError (not private) is not caught
+    except OSError as exc:
+        raise BuildError(f"cannot create the cache folder: {exc}") from None
     lib = library_path(source, cc, flags)
     if _valid(lib):
         return lib
-    lib.parent.mkdir(parents=True, exist_ok=True)
     # Build in a private folder under the final file name, so that the binary does not
     # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
-    build = Path(tempfile.mkdtemp(prefix=f".build-{os.getpid()}-", dir=lib.parent))
-    src = build / f"{lib.stem}.c"
-    tmp = build / lib.name
     try:
+        build = Path(tempfile.mkdtemp(prefix=f".build-{os.getpid()}-", dir=lib.parent))
+    except OSError as exc:  # a read-only cache
+        raise BuildError(f"cannot write to the cache folder {lib.parent}: {exc}") from None
+    try:
+        src = build / f"{lib.stem}.c"
+        tmp = build / lib.name
         src.write_text(source, encoding="utf-8")
         cmd = [cc, *flags, src.name, "-o", tmp.name, "-lm"]
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=build)
         if res.returncode != 0:
             raise BuildError(f"compiling generated code failed: {res.stderr.strip()[:2000]}")
         digest = _sha256(tmp.read_bytes())
-        atomic_write_text(lib.with_suffix(".sha256"), digest + "\n")
+        write_private_bytes(lib.with_suffix(".sha256"), (digest + "\n").encode())
+        os.chmod(tmp, 0o700)
         os.replace(tmp, lib)
+        if not _valid(lib):  # another process replaced it between our two writes
+            digest = _sha256(lib.read_bytes())
+            write_private_bytes(lib.with_suffix(".sha256"), (digest + "\n").encode())
     except (OSError, subprocess.SubprocessError) as exc:
         raise BuildError(f"compiling generated code failed: {exc}") from None
     finally:
         shutil.rmtree(build, ignore_errors=True)
-    if not _valid(lib):  # another process replaced it between our two writes: check again
-        side = lib.with_suffix(".sha256")
-        atomic_write_text(side, _sha256(lib.read_bytes()) + "\n")
     return lib
+
+
+def _load_compiled(source: str) -> tuple[Path, dict[str, ca.Function]]:
+    """Compile (or reuse) ``source`` and load its functions. A cached library that does
+    not load (a valid file without our functions) is a bad cache entry: it is removed and
+    rebuilt once; if that fails too, :class:`BuildError`."""
+    path = compile_library(source)
+    try:
+        return path, {n: ca.external(n, str(path)) for n in _FUNCTION_NAMES}
+    except RuntimeError:
+        pass
+    for bad in (path, path.with_suffix(".sha256")):
+        try:
+            bad.unlink()
+        except OSError:
+            pass
+    path = compile_library(source)
+    try:
+        return path, {n: ca.external(n, str(path)) for n in _FUNCTION_NAMES}
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[-1][:300] if str(exc).strip() else ""
+        raise BuildError(f"loading the compiled library {path} failed: {first}") from None
 
 
 # --------------------------------------------------------------------------- library
@@ -449,8 +479,7 @@ def load(key: BuildKey, backend: str = "auto") -> Library:
     if backend in ("auto", "c"):
         try:
             source = generate_source(key)
-            path = compile_library(source)
-            fns = {n: ca.external(n, str(path)) for n in _FUNCTION_NAMES}
+            path, fns = _load_compiled(source)
             lib = Library(key, "c", fns, path)
         except BuildError as exc:
             if backend == "c":

@@ -30,6 +30,10 @@ class BuildError(ArmsmcError, RuntimeError):
     """Generated code could not be compiled or loaded."""
 
 
+class CacheError(ArmsmcError, RuntimeError):
+    """The cache folder is not private (others could write to it) or is not a folder."""
+
+
 def closest(name: str, allowed: Iterable[str]) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest allowed name, or ``""``."""
     match = difflib.get_close_matches(name, list(allowed), n=1, cutoff=0.6)
