@@ -466,8 +466,7 @@ def test_cached_library_without_our_functions_is_rebuilt(small_key, tmp_path, mo
     lib = codegen.compile_library(source)
     good = lib.read_bytes()
     shutil.copy(_other_library(tmp_path), lib)  # a valid .so, right sidecar, wrong symbols
-    digest = hashlib.sha256(lib.read_bytes()).hexdigest()
-    codegen.write_private_bytes(lib.with_suffix(".sha256"), (digest + "\n").encode())
+    lib.with_suffix(".sha256").write_text(hashlib.sha256(lib.read_bytes()).hexdigest() + "\n")
     assert codegen._valid(lib)
     loaded = codegen.load(small_key, "c")
     assert loaded.backend == "c" and lib.read_bytes() == good
