@@ -272,7 +272,15 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     """Compile ``source`` into the cache (or reuse a valid cached build); return its path.
 
     Safe under concurrency: each process compiles to its own temporary name and renames
-    the result into place; a library whose sidecar hash does not match is rebuilt.
+    the result into place; a library whose sidecar hash does not match, or that is not a
+    private file of ours, is rebuilt.
+
+    Raises
+    ------
+    CacheError
+        The cache folder is not private (:func:`armsmc.io.private_cache_dir`).
+    BuildError
+        No compiler, a failed build, or a cache folder that cannot be created or written.
     """
     cc = cc or compiler()
     if cc is None:
