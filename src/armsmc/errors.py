@@ -66,6 +66,10 @@ def shorten(value: object, limit: int = ECHO_LIMIT, *, quote: bool = True) -> st
     return f"{text[:limit]}... ({size})"
 
 
+class CacheError(ArmsmcError, RuntimeError):
+    """The cache folder is not private (others could write to it) or is not a folder."""
+
+
 def closest(name: str, allowed: Iterable[str]) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest allowed name, or ``""``."""
     if len(name) > ECHO_LIMIT:  # no name that long is allowed, and difflib would be slow
