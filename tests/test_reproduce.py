@@ -99,7 +99,7 @@ def test_verdicts_flip_with_the_numbers(quick):
     assert _claim(r, "lower objective")["verdict"] == "fails"
     r["tuning"]["gwo"]["history"] = [x * 2.0 for x in r["tuning"]["egwo"]["history"]]
     assert _claim(r, "lower objective")["verdict"] == "holds"
-    # With a campaign recorded, the one-run result needs a significant test to hold.
+    # With a campaign recorded, its significance decides (not the one run).
     r["campaign"] = {
         "source": "x",
         "n_egwo": 30,
@@ -114,7 +114,7 @@ def test_verdicts_flip_with_the_numbers(quick):
     }
     assert _claim(r, "lower objective")["verdict"] == "holds"
     r["campaign"]["pvalue_egwo_less"] = 0.3
-    assert _claim(r, "lower objective")["verdict"] == "partly"
+    assert _claim(r, "lower objective")["verdict"] == "fails"
     r["campaign"] = None
     # Noise: a noisy J far above the clean one fails the suppression claim.
     r["noise_runs"]["nsmc-egwo"]["J"] = 10 * r["runs"]["nsmc-egwo"]["J"]

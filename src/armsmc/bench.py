@@ -1160,9 +1160,12 @@ def render_markdown(result: dict) -> str:
 
     add("## Targets\n")
     add("| target | measured | bound | met |\n|---|---|---|---|")
+    quick = result["config"]["quick"]
     for t in result["targets"]:
         sign = "≤" if t["kind"] == "max" else "≥"
         met = {True: "yes", False: "**no**", None: "—"}[t["met"]]
+        if quick:  # the targets are for the full-scale run
+            met = "not measured (quick)"
         add(f"| {t['what']} | {_f(t['value'])} | {sign} {t['target']:g} | {met} |")
 
     add("\n## One rollout\n")
@@ -1477,17 +1480,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         emit_json({**result, "written": [str(p) for p in written]})
         return EXIT_OK
     q = result["ratios"]
+    quick = result["config"]["quick"]
+    tuning = "not measured (quick)" if quick else f"{q['tuning_wall_s']:.2f} s"
     print(
         f"one rollout (C): {q['c_rollout_ms']:.3g} ms; NumPy / C = "
         f"{q.get('numpy_over_c', math.nan):.0f}x; VM / C = {q['vm_over_c']:.2f}x; "
         f"all cores / one core = {q['all_cores_over_one_core']:.2f}x; tuning "
-        f"{q['tuning_wall_s']:.2f} s"
+        f"{tuning}"
     )
     for t in result["targets"]:
-        print(
-            f"  {'met' if t['met'] else 'NOT met'}: {t['what']} = {t['value']:.4g} "
-            f"({'<=' if t['kind'] == 'max' else '>='} {t['target']:g})"
-        )
+        bound = f"{'<=' if t['kind'] == 'max' else '>='} {t['target']:g}"
+        if quick:  # the targets are for the full-scale run: a quick run does not measure them
+            print(f"  not measured (quick): {t['what']} (target {bound})")
+            continue
+        print(f"  {'met' if t['met'] else 'NOT met'}: {t['what']} = {t['value']:.4g} ({bound})")
     for path in written:
         print(f"wrote {path}")
     return EXIT_OK

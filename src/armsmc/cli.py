@@ -291,6 +291,13 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     add_scenario_args(p)
     p.add_argument("--out", type=output_file, help="write the trajectory as CSV")
     p.add_argument("--plot", type=output_file, help="write tracking/error/torque as PNG")
+    p.add_argument(
+        "--integrator",
+        choices=("rk4", "cvodes"),
+        default="rk4",
+        help="rk4 (default): the compiled fixed-step rollout; cvodes: a CVODES reference run "
+        "of the same closed loop (adaptive, for checking a stiff case; output on the dt grid)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
 
@@ -299,12 +306,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .simulate import simulate
 
     scn, gains = scenario_from_args(args)
-    res = simulate(scn, gains, backend=args.backend)
+    if args.integrator == "cvodes":
+        from .cvodes import simulate_cvodes
+
+        res = simulate_cvodes(scn, gains)
+    else:
+        res = simulate(scn, gains, backend=args.backend)
     if args.out:
         res.to_csv(args.out)
     if args.plot:
         res.plot(args.plot)
     summary = res.summary()
+    summary["integrator"] = args.integrator
     if args.json:
         emit_json(summary)
         return EXIT_OK

@@ -306,14 +306,19 @@ def check_claims(results: dict) -> list[dict]:
     evidence = f"final J of one run each: EGWO {fmt(he[-1])}, GWO {fmt(hg[-1])}"
     camp = results.get("campaign")
     if camp:
+        # One seed each is an anecdote; the seeded runs decide. The claim is directional, so
+        # it is tested one-sided (H1: EGWO's J tends to be lower); NaN p is not significant.
         sig = camp["pvalue_egwo_less"] < camp["alpha"]
-        verdict6 = ("holds" if sig else "partly") if one_run else ("partly" if sig else "fails")
+        verdict6 = "holds" if sig else "fails"
+        two = camp.get("pvalue_two_sided")
         evidence += (
             f"; over {camp['n_egwo']} + {camp['n_gwo']} seeded runs ({camp['source']}): median "
             f"J EGWO {fmt(camp['median_egwo'])} vs GWO {fmt(camp['median_gwo'])}, mean "
             f"{fmt(camp['mean_egwo'])} vs {fmt(camp['mean_gwo'])}, Wilcoxon rank-sum one-sided "
-            f"p = {camp['pvalue_egwo_less']:.3g} (EGWO lower) — "
-            + ("significant" if sig else "not significant")
+            f"p = {camp['pvalue_egwo_less']:.3g} (H1: EGWO lower"
+            + (f"; two-sided p = {two:.3g}" if two is not None else "")
+            + ") — "
+            + ("significant" if sig else "not significant, so the difference is not shown")
             + f" at α = {camp['alpha']:g}"
         )
     else:
@@ -759,6 +764,18 @@ def render_readme(results: dict) -> str:
         f"{inp['optimizer']['iterations']} iterations): GWO J = {_f(tg['J'])}, EGWO J = "
         f"{_f(te['J'])}, against {_f(e1['J'])} for Table 1's NSMC-EGWO gains."
     )
+    camp = res.get("campaign")
+    if camp:
+        sig = camp["pvalue_egwo_less"] < camp["alpha"]
+        lines.append(
+            f"- **EGWO against GWO over {camp['n_egwo']} + {camp['n_gwo']} seeded runs** "
+            f"(`{camp['source']}`): median J {_f(camp['median_egwo'])} (EGWO) vs "
+            f"{_f(camp['median_gwo'])} (GWO); Wilcoxon rank-sum p = "
+            f"{camp['pvalue_egwo_less']:.3g} one-sided (H1: EGWO lower, the paper's claim), "
+            f"p = {camp['pvalue_two_sided']:.3g} two-sided (the campaign report's verdict) — "
+            + ("significant" if sig else "not significant")
+            + f" at α = {camp['alpha']:g}."
+        )
     lines += [
         "",
         "## Results",

@@ -339,7 +339,8 @@ def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
         return (
             f"{head}: the closed loop is stiff — (kp + gamma*mu*|e(0)|^(mu-1))/kd = "
             f"{lam:.3g} 1/s, so dt*rate = {ratio:.3g} > {RK4_LIMIT} (RK4's stability limit); "
-            f"try --dt {_nice_dt(dt_ok, scn.horizon)} or smaller, or a CVODES reference run"
+            f"try --dt {_nice_dt(dt_ok, scn.horizon)} or smaller, or check it "
+            "with a CVODES reference run (armsmc simulate --integrator cvodes)"
         )
     return (
         f"{head}: the state left the bound {scn.divergence_bound:g} or became non-finite "
