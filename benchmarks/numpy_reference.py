@@ -1,10 +1,10 @@
-"""Plain-NumPy reference simulation of the closed loop of DESIGN.md section 3.
+"""Plain-NumPy reference simulation of the closed loop of docs/mathematics.md.
 
 This module is an *independent* implementation, written by hand from the equations
 (it imports nothing from ``armsmc`` and uses no SymPy), used to cross-check the
 project's CasADi / generated-C rollouts.  It is deliberately an ordinary per-step
 Python loop over small NumPy arrays so that it can be read line by line against
-DESIGN.md section 3.
+docs/mathematics.md.
 
 Model (point masses M1, M2 at the link tips, angles from the upward vertical)::
 
@@ -322,7 +322,7 @@ def simulate(
     reference=None,
     record=True,
 ):
-    """Closed-loop RK4 rollout of DESIGN.md section 3.
+    """Closed-loop RK4 rollout of docs/mathematics.md.
 
     Returns a dict with
       t (N+1,), x (N+1, 4), z (N+1, 2), tau (N+1, 2), s (N+1, 2)  -- None if record=False;

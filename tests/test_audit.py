@@ -44,7 +44,8 @@ def test_nsmc_decoupled_without_disturbance_passes():
     assert f["eta_componentwise"] == pytest.approx(g.Ks, rel=1e-9)
     assert f["band"] == pytest.approx(2 * g.Ks * SHORT.dt, rel=1e-9)
     assert_allclose(rep.signals.Vdot, -g.Ks * np.abs(rep.signals.s).sum(axis=1), rtol=1e-9)
-    # the surface is far: ‖s(0)‖∞/K_s is hundreds of seconds (DESIGN §3 "What to expect")
+    # the surface is far: ‖s(0)‖∞/K_s is hundreds of seconds (docs/mathematics.md, "Where
+    # the paper is wrong or silent")
     assert not f["reached"] and f["t_reach_bound_inf"] > 100
 
 

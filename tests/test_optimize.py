@@ -229,8 +229,8 @@ PUBLISHED_BANDS = {
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(PUBLISHED_BANDS))
 def test_benchmark_mean_of_30_runs(name):
-    """armsmc's leader rule (DESIGN §4: demotion of α to β). Means measured with seeds 0..29:
-    F1 3.4e-31, F5 26.82, F9 8.0, F10 3.5e-14, F11 0.0060."""
+    """armsmc's leader rule (docs/mathematics.md, GWO: demotion of α to β). Means measured
+    with seeds 0..29: F1 3.4e-31, F5 26.82, F9 8.0, F10 3.5e-14, F11 0.0060."""
     lower, upper = PUBLISHED_BANDS[name]
     mean = np.mean([run_benchmark(name, seed).fun for seed in range(RUNS)])
     assert lower <= mean <= upper

@@ -1,6 +1,6 @@
 """Sliding surfaces, control laws and the closed loop, built symbolically with CasADi.
 
-Stage 2 of the pipeline. Everything here is DESIGN §3 written as CasADi SX expressions:
+Stage 2 of the pipeline. Everything here is docs/mathematics.md written as CasADi SX expressions:
 
 - surfaces ``s = K_e e + K_v ė + φ(e)`` with ``φ(e) = γ sig(e)^μ`` (SMC: ``K_e = λ,
   K_v = 1, γ = 0``; PDSMC: ``γ = 0``; NSMC: all terms), ``sig(e)^μ = sign(e)|e|^μ``;

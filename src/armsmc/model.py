@@ -312,7 +312,7 @@ def compare_appendix_a(
 
 
 def model_json(model: ArmModel | None = None) -> dict:
-    """The model in the ``symbolic/arm2dof.json`` format of DESIGN §5."""
+    """The model in the ``symbolic/arm2dof.json`` format of docs/architecture.md (Files)."""
     m = model or derive()
 
     def mat(M: sp.Matrix) -> list:

@@ -318,7 +318,7 @@ MAX_STEPS = 2_000_000
 class Scenario:
     """Everything that defines one closed-loop experiment except the gains being tuned.
 
-    Fields marked * are our assumptions where the paper is silent (DESIGN §3).
+    Fields marked * are our assumptions where the paper is silent (docs/assumptions.md).
 
     Attributes
     ----------
@@ -618,5 +618,5 @@ def load_scenario(path) -> Scenario:
     return scenario_from_dict(data)
 
 
-#: The paper scenario of DESIGN §3.
+#: The paper scenario (docs/assumptions.md, "The paper scenario").
 PAPER = Scenario()

@@ -229,7 +229,7 @@ class SimResult:
         }
 
     def to_csv(self, path) -> None:
-        """Write the trajectory with the columns of DESIGN §5 (atomically)."""
+        """Write the trajectory with the columns of docs/architecture.md (atomically)."""
         cols = np.column_stack([self.t, self.q, self.dq, self.qd, self.e, self.tau, self.s])
         lines = [",".join(CSV_COLUMNS)]
         lines += [",".join(f"{v:.17g}" for v in row) for row in cols]
