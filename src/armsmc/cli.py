@@ -316,6 +316,13 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         metavar="RUN.json",
         help="runs written by --save-run: --plot draws their tracking error over this run's",
     )
+    p.add_argument(
+        "--integrator",
+        choices=("rk4", "cvodes"),
+        default="rk4",
+        help="rk4 (default): the compiled fixed-step rollout; cvodes: a CVODES reference run "
+        "of the same closed loop (adaptive, for checking a stiff case; output on the dt grid)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
 
@@ -349,7 +356,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         except ArmsmcError as exc:
             raise UsageError(f"--compare: {exc}") from None
     scn, gains = scenario_from_args(args)
-    res = simulate(scn, gains, backend=args.backend)
+    if args.integrator == "cvodes":
+        from .cvodes import simulate_cvodes
+
+        res = simulate_cvodes(scn, gains)
+    else:
+        res = simulate(scn, gains, backend=args.backend)
     if args.out:
         res.to_csv(args.out)
     if args.save_run:
@@ -370,6 +382,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         summary["compared"] = [
             {"file": str(f), "controller": r.get("controller"), "J": r["J"]} for f, r in compared
         ]
+    summary["integrator"] = args.integrator
     if args.json:
         emit_json(summary)
         return EXIT_OK
