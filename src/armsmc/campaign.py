@@ -834,6 +834,10 @@ def _check_executor(executor: Any, workers: int | None, scheduler: str | None) -
             raise ParameterError("workers and scheduler belong to the DaskExecutor given")
         return
     check_choice("executor", executor, (*EXECUTOR_NAMES, "inline"))
+    if executor == "dask":
+        from .executors import _distributed
+
+        _distributed()  # the one-line install hint when the dask extra is missing
     if scheduler is not None and executor != "dask":
         raise ParameterError(f"scheduler needs executor 'dask'; got executor {executor!r}")
     if workers is not None:

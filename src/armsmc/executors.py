@@ -383,10 +383,12 @@ def make_executor(
 def _distributed() -> Any:
     """The ``distributed`` module, or a one-line error saying how to install it."""
     try:
+        import dask  # noqa: F401 - the package that distributed needs
         import distributed
     except ImportError:
         raise ParameterError(
-            "executor 'dask' needs Dask distributed: pip install 'armsmc[dask]'"
+            "executor 'dask' needs Dask distributed: pip install 'armsmc[dask]' "
+            "(from a clone: python -m pip install -e '.[dask]')"
         ) from None
     return distributed
 
