@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import sys
 
+import pytest
+
 from armsmc.cli import main
 
 
@@ -32,3 +34,42 @@ def test_campaign_dask_without_extra_is_one_line_and_creates_nothing(tmp_path, c
     assert "pip install" in lines[0] and ".[dask]" in lines[0]
     assert "Traceback" not in err
     assert not (tmp_path / "camp").exists()
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def _keys(obj) -> set[str]:
+    if isinstance(obj, dict):
+        return set(obj) | {k for v in obj.values() for k in _keys(v)}
+    if isinstance(obj, list):
+        return {k for v in obj for k in _keys(v)}
+    return set()
+
+
+def test_quickstart_leaves_a_clean_clone_clean(repo_root, tmp_path):
+    """The Quickstart's first command (quick form) in a fresh clone: `git status` stays
+    clean, the report lands in runs/, and its results.json holds no wall-clock times."""
+    import json
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "clone", "-q", str(repo_root), str(clone)], check=True)
+    env = {**os.environ, "PYTHONPATH": str(clone / "src"), "MPLBACKEND": "Agg"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "armsmc.cli", "reproduce", "--quick", "--quiet"],
+        cwd=clone, env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    status = subprocess.run(
+        ["git", "status", "--porcelain"], cwd=clone, capture_output=True, text=True, check=True
+    ).stdout
+    assert status == "", status
+    out = clone / "runs" / "paper-quick"
+    assert (out / "README.md").is_file() and (out / "timings.json").is_file()
+    results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert not _keys(results) & {"timings", "wall_time"}

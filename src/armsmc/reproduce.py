@@ -1,4 +1,5 @@
-"""``armsmc reproduce``: the paper's whole experiment, end to end, into ``reports/paper/``.
+"""``armsmc reproduce``: the paper's whole experiment, end to end, into ``runs/paper/``
+(``--out reports/paper`` regenerates the committed report).
 
 Stages: derive (Appendix A check) → codegen (compile the libraries) → tune NSMC with GWO and
 EGWO → simulate every controller with Table 1's gains and with ours, plus a computed-torque
@@ -384,7 +385,7 @@ def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: in
         "history": [float(v) for v in res.history],
         "nfev": int(res.nfev),
         "nit": int(res.nit),
-        "wall_time": res.wall_time,
+        "wall_time": res.wall_time,  # moved to timings.json by reproduce()
     }
 
 
@@ -433,6 +434,7 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
         tuning[method] = tune_nsmc(scn, method, seed, settings.wolves, settings.iterations)
         say(f"      best J = {tuning[method]['J']:.6g}")
         timings[f"tune_{method}"] = time.perf_counter() - t0
+        timings[f"tune_{method}_optimizer"] = tuning[method].pop("wall_time")
 
     t0 = time.perf_counter()
     say("simulate: Table 1 gains, our tuned gains, the CT/LQR baseline")
@@ -478,10 +480,12 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
     figures = write_figures(out, sims, noisy, tuning)
     results["figures"] = figures
     timings["report"] = time.perf_counter() - t0
-    results["timings"] = timings
+    # The wall-clock times differ on every run: they go to timings.json (not committed), so
+    # that results.json changes only when the results do.
     atomic_write_json(out / "results.json", _clean(results))
     atomic_write_text(out / "README.md", render_readme(_clean(results)))
-    say(f"wrote {out}/README.md, results.json and {len(figures)} figures")
+    atomic_write_json(out / "timings.json", _clean(timings))
+    say(f"wrote {out}/README.md, results.json, timings.json and {len(figures)} figures")
     return results
 
 
@@ -854,16 +858,30 @@ def check_inputs(out: Path, settings: Settings) -> list[str]:
     return [k for k in now if recorded.get(k) != now[k]]
 
 
+#: Where ``armsmc reproduce`` writes by default (``runs/`` is not committed), and the
+#: committed report that ``--check`` checks and ``--out reports/paper`` regenerates.
+RUNS_OUT = Path("runs/paper")
+RUNS_QUICK_OUT = Path("runs/paper-quick")
+COMMITTED_OUT = Path("reports/paper")
+
+
 def register_cli(sub) -> None:
     from .cli import EXIT_CHECK_FAILED, EXIT_OK, emit_json
 
     p = sub.add_parser(
         "reproduce",
-        help="re-run the paper's whole experiment and write reports/paper/",
+        help="re-run the paper's whole experiment and write runs/paper/",
         description="Derive, generate code, tune NSMC with GWO and EGWO, simulate and audit "
-        "every controller, and write reports/paper/ (README.md, results.json, figures).",
+        "every controller, and write README.md, results.json, timings.json and the figures "
+        f"into {RUNS_OUT}/ (--quick: {RUNS_QUICK_OUT}/). The committed report is "
+        f"{COMMITTED_OUT}/: regenerate it with --out {COMMITTED_OUT}.",
     )
-    p.add_argument("--out", type=output_folder, default=Path("reports/paper"), help="output folder")
+    p.add_argument(
+        "--out",
+        type=output_folder,
+        help=f"output folder (default {RUNS_OUT}, with --quick {RUNS_QUICK_OUT}; with --check "
+        f"{COMMITTED_OUT}, the committed report)",
+    )
     p.add_argument("--quick", action="store_true", help="short horizon, few iterations")
     p.add_argument("--seed", type=int, help="seed of both tuning runs (default 1)")
     p.add_argument(
@@ -880,6 +898,10 @@ def register_cli(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the claims as JSON")
 
     def run(args) -> int:
+        if args.out is None:
+            args.out = (
+                COMMITTED_OUT if args.check else (RUNS_QUICK_OUT if args.quick else RUNS_OUT)
+            )
         settings = Settings.quick_settings() if args.quick else Settings()
         if args.seed is not None:
             if args.seed < 0:
@@ -903,7 +925,7 @@ def register_cli(sub) -> None:
 
                 print(
                     f"stale: {', '.join(stale)} in {args.out}/results.json differ; run "
-                    "'armsmc reproduce' and commit reports/paper/",
+                    f"'armsmc reproduce --out {args.out}' and commit {args.out}/",
                     file=sys.stderr,
                 )
             else:

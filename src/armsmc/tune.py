@@ -8,7 +8,7 @@ the same seed gives the same result on every one).
 
 Files
 -----
-``result.json`` (``--out``, default ``tune-result.json`` in the current folder)
+``result.json`` (``--out``, default ``runs/tune-result.json`` under the current folder)
     One JSON object, the schema of :meth:`TuneResult.to_dict`: ``controller`` ("nsmc") and
     ``gains`` by name (what ``armsmc simulate --gains-file`` reads), ``J``, ``initial_J``,
     ``history`` (best ``J`` after each iteration), ``nfev``, ``nit``, ``seed``,
@@ -64,7 +64,7 @@ __all__ = [
 TUNED_CONTROLLER = "nsmc"
 RESULT_FORMAT = "armsmc.tune.result/1"
 CHECKPOINT_FORMAT = "armsmc.tune.checkpoint/1"
-DEFAULT_OUT = Path("tune-result.json")
+DEFAULT_OUT = Path("runs/tune-result.json")  # runs/ is not committed
 
 
 class TuneError(ArmsmcError, ValueError):
@@ -748,7 +748,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "--out",
         type=output_file,
         default=DEFAULT_OUT,
-        help=f"result JSON (default {DEFAULT_OUT} in the current folder); the convergence "
+        help=f"result JSON (default {DEFAULT_OUT} under the current folder); the convergence "
         "plot goes beside it as <stem>.png",
     )
     o.add_argument(
