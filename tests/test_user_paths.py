@@ -73,3 +73,31 @@ def test_quickstart_leaves_a_clean_clone_clean(repo_root, tmp_path):
     assert (out / "README.md").is_file() and (out / "timings.json").is_file()
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert not _keys(results) & {"timings", "wall_time"}
+
+
+def test_default_outputs_go_under_runs(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _run(["audit", "--preset", "pd", "--horizon", "0.2", "--name", "a"], capsys)
+    assert code == 0, err
+    assert (tmp_path / "runs" / "audit" / "a.json").is_file()
+    code, out, err = _run(
+        ["tune", "--wolves", "3", "--iterations", "1", "--seed", "0", "--horizon", "0.2",
+         "--quiet"], capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert (tmp_path / "runs" / "tune-result.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
+
+
+@pytest.mark.parametrize(
+    "argv, committed",
+    [
+        (["reproduce", "--check"], "reports/paper"),
+        (["campaign", "--check", "--name", "paper-30"], "reports/campaign/paper-30"),
+    ],
+)
+def test_check_still_checks_the_committed_reports(argv, committed, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing committed here: the check must look and fail
+    code, out, err = _run(argv, capsys)
+    assert code == 1
+    assert committed in err
