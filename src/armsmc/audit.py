@@ -1654,7 +1654,8 @@ def register_cli(sub) -> None:
 
 _SCENARIO_OPTS = ("config", "preset", "controller", "gains", "gains_file", "reaching",
                   "switching", "phi", "noise_std", "seed", "dt", "horizon", "torque_limit",
-                  "band", "name")  # fmt: skip
+                  "band", "name", "arm_param", "plant_param", "reference", "q0",
+                  "dq0")  # fmt: skip
 
 
 def _cmd_audit(args) -> int:

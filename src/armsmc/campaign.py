@@ -1586,6 +1586,49 @@ def _seeds_text(seeds: Sequence[int]) -> str:
     return ", ".join(map(str, s))
 
 
+def scenario_flags(scn: Mapping[str, Any]) -> list[str]:
+    """The command-line options that turn the paper scenario into ``scn`` (a
+    :meth:`Scenario.to_dict`); ``--config SCENARIO.toml`` when options cannot say it."""
+    paper = PAPER.to_dict()
+    parts: list[str] = []
+    opts = {
+        "horizon": "--horizon",
+        "dt": "--dt",
+        "reaching": "--reaching",
+        "switching": "--switching",
+        "phi": "--phi",
+        "noise_std": "--noise-std",
+        "seed": "--noise-seed",
+    }
+    for k, opt in opts.items():
+        if scn.get(k) != paper.get(k):
+            parts.append(f"{opt} {scn[k]:g}" if isinstance(scn[k], float) else f"{opt} {scn[k]}")
+    if scn.get("torque_limit"):
+        tl = scn["torque_limit"]
+        parts.append(f"--torque-limit {','.join(f'{x:g}' for x in dict.fromkeys(tl))}")
+    flags = ("torque_limit", "arm", "plant", "reference", "initial")
+    if scn.get("arm") != paper["arm"]:
+        arm = {k: v for k, v in scn["arm"].items() if v != paper["arm"][k]}
+        parts.append("--arm-param " + ",".join(f"{k}={v!r}" for k, v in arm.items()))
+    if scn.get("plant") is not None:
+        plant = {k: v for k, v in scn["plant"].items() if v != scn["arm"][k]}
+        parts.append("--plant-param " + ",".join(f"{k}={v!r}" for k, v in plant.items()))
+    if scn.get("reference") != paper["reference"]:
+        ref = scn["reference"]
+        parts.append(f"--reference '{ref['qd1']}; {ref['qd2']}'")
+    for key, opt in (("q", "--q0"), ("dq", "--dq0")):
+        if scn["initial"][key] != paper["initial"][key]:
+            parts.append(f"{opt} " + ",".join(repr(float(x)) for x in scn["initial"][key]))
+    # The name of a scenario changed by these options, "paper (modified: ...)", comes back
+    # with them; any other difference needs the scenario file.
+    rest = {k: v for k, v in scn.items() if k not in (*opts, *flags)}
+    if rest.get("name", "").startswith(f"{paper['name']} (modified: "):
+        rest["name"] = paper["name"]
+    if rest != {k: v for k, v in paper.items() if k not in (*opts, *flags)}:
+        parts.append("--config SCENARIO.toml  # the scenario recorded in summary.json")
+    return parts
+
+
 def command_line(spec_d: Mapping[str, Any]) -> str:
     """The ``armsmc campaign`` command that reruns a recorded campaign (from its spec)."""
     seeds = list(spec_d["seeds"])
@@ -1600,24 +1643,7 @@ def command_line(spec_d: Mapping[str, Any]) -> str:
         parts.append(
             "--bounds " + ",".join(f"{k}={v[0]:g}:{v[1]:g}" for k, v in spec_d["bounds"].items())
         )
-    scn, paper = spec_d["scenario"], PAPER.to_dict()
-    opts = {
-        "horizon": "--horizon",
-        "dt": "--dt",
-        "reaching": "--reaching",
-        "switching": "--switching",
-        "phi": "--phi",
-        "noise_std": "--noise-std",
-        "seed": "--noise-seed",
-    }
-    for k, opt in opts.items():
-        if scn.get(k) != paper.get(k):
-            parts.append(f"{opt} {scn[k]:g}" if isinstance(scn[k], float) else f"{opt} {scn[k]}")
-    if scn.get("torque_limit"):
-        parts.append(f"--torque-limit {scn['torque_limit'][0]:g}")
-    rest = {k: v for k, v in scn.items() if k not in (*opts, "torque_limit")}
-    if rest != {k: v for k, v in paper.items() if k not in (*opts, "torque_limit")}:
-        parts.append("--config SCENARIO.toml  # the scenario recorded in summary.json")
+    parts += scenario_flags(spec_d["scenario"])
     for v in spec_d["variants"]:
         if v["label"] != "base" or v["overrides"]:
             ov = ",".join(f"{k}={x}" for k, x in v["overrides"].items())
@@ -1846,9 +1872,22 @@ def render_readme(summary: Mapping[str, Any]) -> str:
             "a larger box may give a lower J.")  # fmt: skip
         add("")
     add(
-        "Replay one: `armsmc simulate --controller nsmc --gains kp1=…,kd1=…` with the scenario "
-        "options above."
+        "Replay a best run with its gains in full (`--gains-file summary.json` replays the best "
+        "of all runs and `summary.json#GROUP` a group's best, e.g. `#egwo`, on the scenario "
+        "recorded here):"
     )
+    add("")
+    add("```sh")
+    spec_obj = CampaignSpec.from_dict(spec)
+    for g in groups:
+        b = g["best_run"]
+        flags = scenario_flags(spec_obj.variant_scenario(g["variant"]).to_dict())
+        flags = [f.split("  #")[0] for f in flags]
+        gains = ",".join(f"{n}={float(b['gains'][n])!r}" for n in GAIN_NAMES)
+        pre = f"{g['variant']}, " if len(variants) > 1 else ""
+        add(" ".join(["armsmc simulate --controller nsmc --gains", gains, *flags])
+            + f"  # {pre}{g['optimizer'].upper()}, seed {b['seed']}, J = {_f(b['J'])}")  # fmt: skip
+    add("```")
     add("")
     add("## Execution")
     add("")
@@ -2029,7 +2068,8 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     variants = tuple(Variant.parse(t) for t in args.variant) if args.variant else (Variant(),)
     name = args.name
     if name is None:
-        name = f"{scn.name}-{len(seeds)}"
+        # A modified scenario's name, e.g. "paper (modified: horizon)", as a folder name.
+        name = re.sub(r"[^A-Za-z0-9._+-]+", "-", scn.name).strip("-") + f"-{len(seeds)}"
         if not _NAME_RE.match(name):
             raise UsageError(f"give --name: the default {name!r} is not a folder name")
     elif not _NAME_RE.match(name):

@@ -31,8 +31,20 @@ class BuildError(ArmsmcError, RuntimeError):
 
 
 def closest(name: str, allowed: Iterable[str]) -> str:
-    """Return ``" (did you mean 'x'?)"`` for the closest allowed name, or ``""``."""
-    match = difflib.get_close_matches(name, list(allowed), n=1, cutoff=0.6)
+    """Return ``" (did you mean 'x'?)"`` for the closest allowed name, or ``""``.
+
+    Case is ignored when the exact spelling has no close match (``NSMC-EGWO`` →
+    ``nsmc-egwo``, ``m2`` → ``M2``).
+    """
+    allowed = list(allowed)
+    match = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+    if not match:
+        lower = {a.lower(): a for a in allowed}
+        if name.lower() in lower:
+            match = [lower[name.lower()]]
+        else:
+            folded = difflib.get_close_matches(name.lower(), list(lower), n=1, cutoff=0.6)
+            match = [lower[folded[0]]] if folded else []
     return f" (did you mean {match[0]!r}?)" if match else ""
 
 

@@ -599,6 +599,39 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
     return base.replace(**kw)
 
 
+#: Fields that do not make a scenario "modified": its label, its default gains, and the
+#: law's reaching and switching options (report names carry those).
+_NOT_MODIFYING = ("name", "controller", "gains", "reaching", "switching")
+
+
+def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
+    """``scn``, renamed ``"<name> (modified: horizon, arm)"`` when it still carries the name
+    of ``base`` but differs from it in a field the digest covers (other than reaching and
+    switching), so that no output calls a changed scenario by the unchanged one's name.
+
+    An unmodified scenario is returned as it is (its name, :meth:`Scenario.to_dict` and
+    :meth:`Scenario.digest` unchanged).
+
+    >>> mark_modified(PAPER.replace(horizon=2.0), PAPER).name
+    'paper (modified: horizon)'
+    """
+    import re
+
+    if scn.name != base.name:
+        return scn
+    now, before = scn.to_dict(), base.to_dict()
+    changed = [k for k in (*now, *(k for k in before if k not in now))
+               if k not in _NOT_MODIFYING and now.get(k) != before.get(k)]  # fmt: skip
+    if not changed:
+        return scn
+    root, earlier = base.name, []
+    m = re.fullmatch(r"(.*) \(modified: (.*)\)", base.name)
+    if m:
+        root, earlier = m.group(1), m.group(2).split(", ")
+    names = [*earlier, *(k for k in changed if k not in earlier)]
+    return scn.replace(name=f"{root} (modified: {', '.join(names)})")
+
+
 def load_scenario(path) -> Scenario:
     """Read a scenario TOML file (see ``examples/paper.toml``)."""
     import tomllib
@@ -615,7 +648,7 @@ def load_scenario(path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config {path} is not valid TOML: {exc}") from None
-    return scenario_from_dict(data)
+    return mark_modified(scenario_from_dict(data), Scenario())
 
 
 #: The paper scenario of DESIGN §3.
