@@ -1469,9 +1469,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     cfg = BenchConfig.make(quick=args.quick, repeats=args.repeats)
     out_dir = (
-        args.out_dir
-        if args.out_dir is not None
-        else (None if args.quick else Path("runs/bench"))
+        args.out_dir if args.out_dir is not None else (None if args.quick else Path("runs/bench"))
     )
     result = run(cfg, progress=_progress)
     written = write(result, out_dir) if out_dir is not None else []

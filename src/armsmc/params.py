@@ -500,6 +500,7 @@ class Scenario:
         d = self.to_dict()
         d.pop("gains")
         d.pop("controller")
+        d["name"] = unmarked_name(self.name)  # "(modified: ...)" labels, it does not define
         text = json.dumps(d, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -604,13 +605,29 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
 _NOT_MODIFYING = ("name", "controller", "gains", "reaching", "switching")
 
 
+_MODIFIED_RE = r"(.*) \(modified: (.*)\)"
+
+
+def unmarked_name(name: str) -> str:
+    """``name`` without the ``" (modified: ...)"`` of :func:`mark_modified`.
+
+    >>> unmarked_name("paper (modified: horizon)")
+    'paper'
+    """
+    import re
+
+    m = re.fullmatch(_MODIFIED_RE, name)
+    return m.group(1) if m else name
+
+
 def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
     """``scn``, renamed ``"<name> (modified: horizon, arm)"`` when it still carries the name
     of ``base`` but differs from it in a field the digest covers (other than reaching and
     switching), so that no output calls a changed scenario by the unchanged one's name.
 
     An unmodified scenario is returned as it is (its name, :meth:`Scenario.to_dict` and
-    :meth:`Scenario.digest` unchanged).
+    :meth:`Scenario.digest` unchanged); the digest ignores the added label, so a scenario
+    has the same digest whether it was changed by options or built in Python.
 
     >>> mark_modified(PAPER.replace(horizon=2.0), PAPER).name
     'paper (modified: horizon)'
@@ -625,7 +642,7 @@ def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
     if not changed:
         return scn
     root, earlier = base.name, []
-    m = re.fullmatch(r"(.*) \(modified: (.*)\)", base.name)
+    m = re.fullmatch(_MODIFIED_RE, base.name)
     if m:
         root, earlier = m.group(1), m.group(2).split(", ")
     names = [*earlier, *(k for k in changed if k not in earlier)]

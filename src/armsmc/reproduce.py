@@ -899,9 +899,7 @@ def register_cli(sub) -> None:
 
     def run(args) -> int:
         if args.out is None:
-            args.out = (
-                COMMITTED_OUT if args.check else (RUNS_QUICK_OUT if args.quick else RUNS_OUT)
-            )
+            args.out = COMMITTED_OUT if args.check else (RUNS_QUICK_OUT if args.quick else RUNS_OUT)
         settings = Settings.quick_settings() if args.quick else Settings()
         if args.seed is not None:
             if args.seed < 0:
