@@ -86,6 +86,12 @@ def test_default_outputs_go_under_runs(tmp_path, capsys, monkeypatch):
     )  # fmt: skip
     assert code == 0, err
     assert (tmp_path / "runs" / "tune-result.json").is_file()
+    code, out, err = _run(
+        ["campaign", "--runs", "1", "--optimizers", "egwo", "--wolves", "3", "--iterations", "1",
+         "--mc", "0", "--horizon", "0.2", "--workers", "1", "--quiet"], capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert (tmp_path / "runs" / "campaign" / "paper-modified-horizon-1" / "summary.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
 
 
