@@ -286,3 +286,8 @@ def test_campaign_default_name_of_a_modified_scenario():
 
     args = build_parser().parse_args(["campaign", "--horizon", "0.2", "--runs", "2"])
     assert spec_from_args(args).name == "paper-modified-horizon-2"
+
+
+def test_audit_table1_refuses_the_new_scenario_flags(capsys):
+    code, out, err = _run(["audit", "--table1", "--arm-param", "M2=2"], capsys)
+    assert code == 2 and "takes no --arm-param" in err
