@@ -618,9 +618,7 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     return lib
 
 
-def _load_compiled(
-    source: str, names: tuple[str, ...] = ()
-) -> tuple[Path, dict[str, ca.Function]]:
+def _load_compiled(source: str, names: tuple[str, ...] = ()) -> tuple[Path, dict[str, ca.Function]]:
     """Compile (or reuse) ``source`` and load its functions. A cached library that does
     not load (a valid file without our functions) is a bad cache entry: it is removed and
     rebuilt once; if that fails too, :class:`BuildError`."""
