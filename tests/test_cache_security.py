@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import sympy as sp
 
@@ -448,7 +449,7 @@ def test_read_only_cache_falls_back_to_the_vm(tmp_path, monkeypatch, rederive):
 def small_key():
     _cc()
     spec = LawSpec.for_scenario(PAPER, "pd")
-    return codegen.BuildKey(spec, 7, batch=2, threads=1)
+    return codegen.BuildKey(spec)
 
 
 def _other_library(tmp_path: Path) -> Path:
@@ -470,7 +471,8 @@ def test_cached_library_without_our_functions_is_rebuilt(small_key, tmp_path, mo
     assert codegen._valid(lib)
     loaded = codegen.load(small_key, "c")
     assert loaded.backend == "c" and lib.read_bytes() == good
-    assert loaded.call("armsmc_step", *[[0.0] * n for n in (8, 7, 5, 5, 3, 2, 3)])
+    out = loaded["armsmc_step"](*[[0.0] * n for n in (8, 7, 5, 5, 3, 2, 3)])
+    assert np.array(out).shape == (8, 1)
 
 
 def test_library_that_never_loads_falls_back_to_the_vm(small_key, tmp_path, monkeypatch):
