@@ -55,20 +55,28 @@ def test_finite_runs_are_not_latched():
 
 def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
     """2·10⁶ steps (the most a scenario allows) with no trajectory kept: peak RSS of the
-    Python process below 300 MB (it was 7 GB when the horizon was written into the source).
-    Measured in a fresh process, by ``getrusage`` (the compiler is a child, not counted)."""
+    Python process below 300 MB and within 150 MB of a 10³-step rollout (the step count is
+    an input: only the disturbance input grows, 24 bytes a step). It was 7 GB when the
+    horizon was written into the source. Measured in fresh processes by ``getrusage`` (the
+    compiler is a child, not counted), after a first process has filled the cache (a cold
+    SymPy derivation alone peaks near 500 MB)."""
     code = textwrap.dedent(
         """
-        import resource
+        import resource, sys
         from armsmc.params import PAPER, preset
         from armsmc.simulate import rollout
-        r = rollout(PAPER.replace(horizon=2000.0), preset("pd"))
+        r = rollout(PAPER.replace(horizon=float(sys.argv[1])), preset("pd"))
         assert r.J > 0
         print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
         """
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
-    )
-    peak_mb = int(out.stdout.split()[-1]) / 1024
-    assert peak_mb < 300, f"peak RSS {peak_mb:.0f} MB"
+
+    def peak_mb(horizon: str) -> float:
+        out = subprocess.run([sys.executable, "-c", code, horizon], capture_output=True,
+                             text=True, cwd=ROOT, check=True)  # fmt: skip
+        return int(out.stdout.split()[-1]) / 1024
+
+    peak_mb("0.01")  # fills the cache (model, compiled library)
+    short, long = peak_mb("1"), peak_mb("2000")
+    assert long < 300, f"peak RSS {long:.0f} MB at 2e6 steps"
+    assert long - short < 150, f"{short:.0f} MB at 1e3 steps, {long:.0f} MB at 2e6"
