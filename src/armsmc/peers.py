@@ -135,8 +135,7 @@ class _Counter:
                     v = None
                 if v is None or v.size != 1:
                     raise ParameterError(
-                        "fun (batch=False) must return one real number per point; "
-                        f"got {raw!r:.80}"
+                        f"fun (batch=False) must return one real number per point; got {raw!r:.80}"
                     )
                 f[i] = v.reshape(())
         return np.where(np.isfinite(f), f, np.inf)
@@ -246,18 +245,20 @@ def _run_de(
     def count(intermediate_result) -> None:  # scipy passes by this name
         obj.nit += 1
 
-    res = differential_evolution(
-        vfun,
-        list(zip(obj.lo.tolist(), obj.hi.tolist(), strict=True)),
-        maxiter=maxiter,
-        init=init,
-        rng=rng,
-        polish=polish,
-        vectorized=True,
-        updating="deferred",
-        callback=count,
-        **kwargs,
-    )
+    # inf/nan objective values make L-BFGS-B's finite differences warn; they still rank last
+    with np.errstate(invalid="ignore"):
+        res = differential_evolution(
+            vfun,
+            list(zip(obj.lo.tolist(), obj.hi.tolist(), strict=True)),
+            maxiter=maxiter,
+            init=init,
+            rng=rng,
+            polish=polish,
+            vectorized=True,
+            updating="deferred",
+            callback=count,
+            **kwargs,
+        )
     return f"{_MESSAGES[0]} ({res.message})" if not polish else f"{_MESSAGES[0]} (polished)"
 
 
@@ -292,10 +293,10 @@ def _run_cma(
         "verb_disp": 0,
         "verb_log": 0,
     }
-    forbidden = sorted({"bounds", "popsize", "seed"} & set(options))
-    if forbidden:
+    unknown = sorted(set(options) - set(cma.CMAOptions()))
+    if unknown:
         raise ParameterError(
-            f"method 'cma' sets {', '.join(forbidden)} itself (use budget, popsize and seed)"
+            f"method 'cma' takes sigma0, x0, penalty and cma options; got {', '.join(unknown)}"
         )
     opts.update(options)
 
