@@ -148,3 +148,12 @@ def test_all_diverged():
 def test_bad_input(runs, kwargs, match):
     with pytest.raises(ParameterError, match=match):
         compare_tuners(runs, **kwargs)
+
+
+def test_runs_diverged_on_the_same_seed_tie():
+    # Both diverge on seed 0 (a tie, dropped); 'a' is better on the 6 others: exact p = 2 / 2^6
+    a = [math.inf, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    b = [math.inf, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5]
+    (e,) = compare_tuners({"a": a, "b": b})["pairwise"]
+    assert (e["wins_a"], e["wins_b"], e["ties"]) == (6, 0, 1)
+    assert e["p"] == pytest.approx(2 / 2**6) and e["note"] is None
