@@ -97,6 +97,7 @@ def test_de_polish_budget_is_a_hard_cap():
     res = minimize_peer(counted, BOX4, "de-polish", budget=2023, seed=2, polish_budget=3)
     assert res.nfev == counted.rows == 2023
     assert res.nit == 100  # (2023 - 3) // 20 - 1 generations
+    assert res.polish_nfev == 3 and res.message == "budget spent"
     plain = minimize_peer(rosenbrock, BOX4, "de", budget=2020, seed=2)
     assert res.fun <= plain.fun  # same DE run, then polish steps that only keep improvements
     assert np.array_equal(res.history[: plain.nit + 1], plain.history)
@@ -108,6 +109,7 @@ def test_de_polish_counts_the_polish():
     # 202 rows reserved: 89 generations (1,800 rows), the polish gets the rest at most
     assert res.nit == 89
     assert 1800 < res.nfev == counted.rows <= 2020
+    assert res.polish_nfev == res.nfev - 1800
 
 
 def test_batch_false_and_generator_seed():
@@ -165,6 +167,8 @@ def test_callback_stops():
         ({"method": "cma", "budget": 100, "sigmo0": 1.0}, "got sigmo0"),
         ({"method": "random", "budget": 100, "sigma0": 1.0}, "takes no options"),
         ({"method": "de", "budget": 100, "polish_budget": 5}, "only for method 'de-polish'"),
+        ({"method": "de", "budget": 100, "updating": "immediate"}, "sets updating itself"),
+        ({"method": "de", "budget": 100, "mutaton": 0.5}, "got mutaton"),
     ],
 )
 def test_bad_arguments(kwargs, match):

@@ -45,6 +45,7 @@ Common rules
 
 from __future__ import annotations
 
+import inspect
 import math
 import operator
 from collections.abc import Callable
@@ -212,11 +213,20 @@ def _run_de(
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
 
-    forbidden = {"vectorized", "polish", "rng", "seed", "maxiter", "popsize", "init", "callback"}
+    forbidden = {
+        "vectorized", "polish", "rng", "seed", "maxiter", "popsize", "init", "callback",
+        "updating", "func", "bounds", "workers",
+    }  # fmt: skip
     bad = sorted(forbidden & set(options))
     if bad:
         raise ParameterError(
             f"method 'de' sets {', '.join(bad)} itself (use budget, popsize and seed)"
+        )
+    unknown = sorted(set(options) - set(inspect.signature(differential_evolution).parameters))
+    if unknown:
+        raise ParameterError(
+            "method 'de' takes polish_budget (de-polish) and keywords of "
+            f"scipy.optimize.differential_evolution; got {', '.join(unknown)}"
         )
     budget = obj.budget
     if polish:
@@ -259,7 +269,9 @@ def _run_de(
             callback=count,
             **kwargs,
         )
-    return f"{_MESSAGES[0]} ({res.message})" if not polish else f"{_MESSAGES[0]} (polished)"
+    if polish:
+        return f"DE then scipy's polish finished within the budget ({obj.nfev} of {budget})"
+    return f"DE: {obj.nit} generations ({res.message})"
 
 
 def _run_cma(
@@ -375,7 +387,7 @@ def minimize_peer(
         ``x``, ``fun`` (best value, ``inf`` if none was finite), ``nit`` (generations or
         batches), ``nfev``, ``success``, ``status`` (0 done, 1 stopped by the callback, 2 done
         without a finite value), ``message``, ``history``, ``nfev_history``, ``method``,
-        ``budget``, ``popsize``.
+        ``budget``, ``popsize`` and, for ``de-polish``, ``polish_nfev`` (rows spent polishing).
     """
     method = check_choice("method", method, PEER_METHODS)
     lo, hi = _check_bounds(bounds)
@@ -399,4 +411,8 @@ def minimize_peer(
         status = 0 if math.isfinite(obj.best_f) else 2
         if status == 2:
             message = _MESSAGES[2]
-    return obj.result(status, message, method=method, budget=budget, popsize=popsize)
+    extra: dict[str, Any] = {"method": method, "budget": budget, "popsize": popsize}
+    if method == "de-polish":
+        # every generation (and the initial population) evaluates popsize rows
+        extra["polish_nfev"] = max(0, obj.nfev - popsize * (obj.nit + 1))
+    return obj.result(status, message, **extra)
