@@ -871,21 +871,34 @@ def describe_J(values: Sequence[float]) -> dict[str, Any]:
     """Best, worst, mean, median and sample standard deviation (``ddof=1``) of ``J``.
 
     A diverged run counts with ``J = inf`` (so ``worst`` and ``mean`` are then ``inf`` and
-    ``std`` undefined); ``n_diverged`` counts them.
+    ``std`` undefined); ``n_diverged`` counts them. A statistic that is undefined (``std``
+    of one value or of values with a diverged one; everything when no value is given) is
+    ``nan`` and named, with the reason, in ``"undefined"`` (present only then).
     """
-    a = np.asarray(values, dtype=float)
+    a = np.asarray(values, dtype=float).ravel()
+    n_div = int(np.sum(~np.isfinite(a)))
+    out: dict[str, Any] = {"n": int(a.size), "n_diverged": n_div}
+    if a.size == 0:
+        out.update(best=math.nan, worst=math.nan, mean=math.nan, median=math.nan, std=math.nan)
+        out["undefined"] = {"best, worst, mean, median, std": "no values"}
+        return out
     with np.errstate(invalid="ignore"):
-        std = float(np.std(a, ddof=1)) if a.size > 1 else math.nan
+        std = float(np.std(a, ddof=1)) if a.size > 1 and n_div == 0 else math.nan
         mean = float(np.mean(a))
-    return {
-        "n": int(a.size),
-        "n_diverged": int(np.sum(~np.isfinite(a))),
-        "best": float(np.min(a)),
-        "worst": float(np.max(a)),
-        "mean": mean,
-        "median": float(_finite_quantile(a, 0.5)),
-        "std": std,
-    }
+    out.update(
+        best=float(np.min(a)),
+        worst=float(np.max(a)),
+        mean=mean,
+        median=float(_finite_quantile(a, 0.5)),
+        std=std,
+    )
+    if math.isnan(std):
+        out["undefined"] = {
+            "std": "one value only"
+            if a.size == 1 and n_div == 0
+            else ("every run diverged" if n_div == a.size else "a run diverged (J = inf)")
+        }
+    return out
 
 
 def _verdict(p: float, med_egwo: float, med_gwo: float, n: int) -> str:
@@ -912,10 +925,43 @@ def compare(egwo: Sequence[float], gwo: Sequence[float], what: str) -> dict[str,
     better — the paper's claim). Also, because the two optimizers' runs with the same seed
     start from the same population, the paired signed-rank test (``scipy.stats.wilcoxon``,
     two-sided) when every value is finite and not every pair is tied.
+
+    When no value of either side is finite (every run diverged) or a side is empty, there is
+    nothing to rank: the statistic and p-values are ``nan`` and the verdict says why.
     """
     from scipy import stats
 
     x, y = np.asarray(egwo, dtype=float), np.asarray(gwo, dtype=float)
+    if x.size == 0 or y.size == 0 or not (np.isfinite(x).any() or np.isfinite(y).any()):
+        why = (
+            "no runs"
+            if x.size == 0 or y.size == 0
+            else "every run of both optimizers diverged (J = ∞)"
+        )
+        nan = math.nan
+        return {
+            "what": what,
+            "test": "wilcoxon rank-sum (scipy.stats.ranksums)",
+            "x": "egwo",
+            "y": "gwo",
+            "n_egwo": int(x.size),
+            "n_gwo": int(y.size),
+            "statistic": nan,
+            "pvalue_two_sided": nan,
+            "pvalue_egwo_less": nan,
+            "alpha": ALPHA,
+            "significant": False,
+            "median_egwo": float(_finite_quantile(x, 0.5)) if x.size else nan,
+            "median_gwo": float(_finite_quantile(y, 0.5)) if y.size else nan,
+            "verdict": f"not computed: {why}, so there is nothing to rank",
+            "paired": {
+                "test": "wilcoxon signed-rank (paired by seed)",
+                "alternative": "two-sided",
+                "statistic": None,
+                "pvalue": None,
+                "note": f"not computed ({why})",
+            },
+        }
     two = stats.ranksums(x, y, alternative="two-sided")
     less = stats.ranksums(x, y, alternative="less")
     paired: dict[str, Any] = {
@@ -1020,7 +1066,7 @@ def summarize(
             g["near_best"] = {
                 "rtol": NEAR_BEST,
                 "J_best_any": best_any,
-                "n": int(np.sum(J <= best_any * (1.0 + NEAR_BEST))),
+                "n": int(np.sum(np.isfinite(J) & (J <= best_any * (1.0 + NEAR_BEST)))),
             }
         if "egwo" in per_opt and "gwo" in per_opt:
             e, gw = per_opt["egwo"], per_opt["gwo"]
@@ -1447,10 +1493,17 @@ def _pooled(spec: CampaignSpec, rob: Mapping[tuple, Mapping[str, Any]]) -> dict:
     return out
 
 
-def _log_axis(ax: Any) -> None:
-    """A log-scale y axis with plain numbers (minor ticks labelled 2 and 5 over wide ranges)."""
+def _log_axis(ax: Any) -> bool:
+    """A log-scale y axis with plain numbers (minor ticks labelled 2 and 5 over wide ranges).
+
+    Only when the axis holds finite positive data: otherwise (every run diverged, nothing
+    plotted) the axis stays linear and ``False`` is returned.
+    """
     from matplotlib.ticker import FuncFormatter
 
+    lo, hi = ax.dataLim.intervaly
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > 0):
+        return False
     ax.set_yscale("log")
     lo, hi = ax.get_ylim()
     wide = hi > 10 * lo
@@ -1461,6 +1514,13 @@ def _log_axis(ax: Any) -> None:
 
     ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _pos: f"{y:g}"))
     ax.yaxis.set_minor_formatter(FuncFormatter(minor))
+    return True
+
+
+def _nothing_finite(ax: Any, what: str) -> None:
+    """Say on an empty axis that there is nothing to plot (every value diverged)."""
+    ax.text(0.5, 0.5, f"{what}:\nnothing finite to plot", ha="center", va="center",
+            transform=ax.transAxes, fontsize=9, color="0.3")  # fmt: skip
 
 
 def write_figures(
@@ -1500,7 +1560,9 @@ def write_figures(
                         label=f"{name} median ({g['J']['n']} runs)")  # fmt: skip
                 ax.fill_between(it[sel], q1[sel], q3[sel], color=col, alpha=0.2,
                                 label=f"{name} quartiles")  # fmt: skip
-        _log_axis(axes[0])
+        if not _log_axis(axes[0]):
+            for ax in axes:
+                _nothing_finite(ax, "every run diverged (J = ∞)")
         axes[0].set_title(f"{summary['name']}, variant {v}: best J so far, median and "
                           "quartiles over the runs", fontsize=9)  # fmt: skip
         axes[1].set_title(f"the same from iteration {start} on", fontsize=9)
@@ -1526,11 +1588,13 @@ def write_figures(
         fin = [a[np.isfinite(a)] for a in nominal]
         ax1.boxplot(fin, showmeans=True)
         for k, vals in enumerate(fin):
-            jitter = np.linspace(-0.15, 0.15, vals.size) if vals.size > 1 else np.zeros(1)
+            jitter = np.linspace(-0.15, 0.15, vals.size) if vals.size > 1 else np.zeros(vals.size)
             ax1.plot(k + 1 + jitter, vals, ".", color="0.35", ms=4)
         ax1.set_xticks(range(1, len(gs) + 1), [
             f"{g['optimizer'].upper()}\n{int(np.sum(~np.isfinite(a)))}/{a.size} diverged"
             for g, a in zip(gs, nominal, strict=True)])  # fmt: skip
+        if not any(f.size for f in fin):
+            _nothing_finite(ax1, "every run diverged (J = ∞)")
         ax1.set_ylabel("J of the tuned gains (tuning scenario)")
         ax1.set_title(f"variant {v}: tuned J, one point per run (triangle: mean)", fontsize=9)
         mc = [np.asarray(pooled.get((v, g["optimizer"]), []), dtype=float) for g in gs]
@@ -1539,7 +1603,9 @@ def write_figures(
         ax2.set_xticks(range(1, len(gs) + 1), [
             f"{g['optimizer'].upper()}\n{int(np.sum(~np.isfinite(m)))}/{m.size} diverged"
             for g, m in zip(gs, mc, strict=True)])  # fmt: skip
-        if all(f.size for f in fin) and max(f.max() for f in fin) > 5 * min(f.min() for f in fin):
+        if not any(f.size for f in fin):
+            _nothing_finite(ax2, "every case diverged (J = ∞)")
+        elif all(f.size for f in fin) and max(f.max() for f in fin) > 5 * min(f.min() for f in fin):
             _log_axis(ax2)
         cases = gs[0]["robustness"]["cases"]
         ax2.set_ylabel("J in the Monte Carlo cases")
@@ -1566,8 +1632,18 @@ def _f(x: Any, digits: int = 5) -> str:
     return f"{x:.{digits}g}"
 
 
+def _fi(x: Any, digits: int = 5) -> str:
+    """A ``J`` statistic read back from ``summary.json``, where ``null`` is ``J = inf``."""
+    return _f(_inf(x), digits)
+
+
 def _p(x: Any) -> str:
     return "—" if x is None else f"{float(x):.3g}"
+
+
+def _z(x: Any) -> str:
+    """A test statistic, or "not computed" (``None``/nan: nothing to rank)."""
+    return "not computed" if x is None or math.isnan(float(x)) else f"{float(x):.3f}"
 
 
 def _seeds_text(seeds: Sequence[int]) -> str:
@@ -1722,12 +1798,33 @@ def render_readme(summary: Mapping[str, Any]) -> str:
     add("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for g in groups:
         j = g["J"]
+        std = "undefined" if "std" in (j.get("undefined") or {}) else _f(j["std"], 3)
         add(
-            f"| {g['variant']} | {g['optimizer'].upper()} | {j['n']} | {_f(j['best'])} | "
-            f"{_f(j['worst'])} | {_f(j['mean'])} | {_f(j['median'])} | {_f(j['std'], 3)} | "
+            f"| {g['variant']} | {g['optimizer'].upper()} | {j['n']} | {_fi(j['best'])} | "
+            f"{_fi(j['worst'])} | {_fi(j['mean'])} | {_fi(j['median'])} | {std} | "
             f"{j['n_diverged']} | {g['near_best']['n']} of {j['n']} |"
         )
     add("")
+    all_div = [g for g in groups if g["J"]["n"] and g["J"]["n_diverged"] == g["J"]["n"]]
+    if all_div and len(all_div) == len(groups):
+        add(
+            "**Every run of this campaign diverged** (J = ∞ for each of the "
+            f"{sum(g['J']['n'] for g in groups)} runs): no gains the optimizers tried in the "
+            "search box kept the closed loop bounded over the horizon. So best, worst, mean "
+            "and median are ∞, the standard deviation is undefined, no run counts as finding "
+            "the best, the rank-sum test is not computed, and the figures have nothing finite "
+            "to plot. The gains below are those of a diverged run; widen or move the box."
+        )
+        add("")
+    else:
+        for g in all_div:
+            pre = f"variant `{g['variant']}`, " if len(variants) > 1 else ""
+            add(
+                f"- {pre}{g['optimizer'].upper()}: every run diverged (J = ∞ for all "
+                f"{g['J']['n']}); its statistics are ∞ and its std undefined."
+            )
+        if all_div:
+            add("")
     if res["tests"]:
         add("## Is EGWO better than GWO? Wilcoxon rank-sum test")
         add("")
@@ -1747,7 +1844,7 @@ def render_readme(summary: Mapping[str, Any]) -> str:
                 if k in t:
                     c = t[k]
                     add(
-                        f"| {t['variant']} | {c['what']} | {c['statistic']:.3f} | "
+                        f"| {t['variant']} | {c['what']} | {_z(c['statistic'])} | "
                         f"{_p(c['pvalue_two_sided'])} | {_p(c['pvalue_egwo_less'])} | "
                         f"{_p(c['paired'].get('pvalue'))} |"
                     )
@@ -1806,9 +1903,9 @@ def render_readme(summary: Mapping[str, Any]) -> str:
             frac = p["n_diverged"] / p["n"] if p["n"] else 0.0
             add(
                 f"| {g['variant']} | {g['optimizer'].upper()} | {p['n']} | {p['n_diverged']} "
-                f"({100 * frac:.1f} %) | {_f(p['median'])} [{_f(p['q1'])}, {_f(p['q3'])}] | "
-                f"{_f(p['worst'])} | {_f(m['best'])} | {_f(m['mean'])} | {_f(m['median'])} | "
-                f"{_f(m['worst'])} |"
+                f"({100 * frac:.1f} %) | {_fi(p['median'])} [{_fi(p['q1'])}, {_fi(p['q3'])}] | "
+                f"{_fi(p['worst'])} | {_fi(m['best'])} | {_fi(m['mean'])} | {_fi(m['median'])} | "
+                f"{_fi(m['worst'])} |"
             )
         add("")
     add("## Best gains found")
@@ -1818,7 +1915,7 @@ def render_readme(summary: Mapping[str, Any]) -> str:
     for g in groups:
         b = g["best_run"]
         add(
-            f"| {g['variant']} | {g['optimizer'].upper()} | {b['seed']} | {_f(b['J'])} | "
+            f"| {g['variant']} | {g['optimizer'].upper()} | {b['seed']} | {_fi(b['J'])} | "
             + " | ".join(_f(b["gains"][n], 6) for n in GAIN_NAMES)
             + " |"
         )
@@ -2114,9 +2211,12 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     for g in res["groups"]:
         j = g["J"]
         print(
-            f"  {g['variant']:<10} {g['optimizer']:<5} {_f(j['best']):>10} {_f(j['worst']):>10} "
-            f"{_f(j['mean']):>10} {_f(j['median']):>10} {_f(j['std'], 3):>9}"
+            f"  {g['variant']:<10} {g['optimizer']:<5} {_fi(j['best']):>10} {_fi(j['worst']):>10} "
+            f"{_fi(j['mean']):>10} {_fi(j['median']):>10} "
+            f"{'undefined' if 'std' in (j.get('undefined') or {}) else _f(j['std'], 3):>9}"
         )
+    if res["groups"] and all(g["J"]["n_diverged"] == g["J"]["n"] for g in res["groups"]):
+        print("  every run diverged (J = ∞): std undefined, no test computed; see the report")
     for t in res["tests"]:
         print(f"  rank-sum EGWO vs GWO ({t['variant']}): {t['J']['verdict']}")
         if "robustness" in t:
