@@ -527,7 +527,8 @@ def _settle_time(kp: float, kd: float, gamma: float, mu: float, e0: float, frac:
         return 0.0
 
     def integrand(u: float) -> float:
-        return kd / (kp + gamma * math.exp((mu - 1.0) * u))
+        x = (mu - 1.0) * u
+        return kd / (kp + gamma * (math.exp(x) if x < 709.0 else math.inf))
 
     val, _ = quad(integrand, math.log(frac * e0), math.log(e0), epsabs=0.0, epsrel=1e-10)
     return float(val)
@@ -603,24 +604,33 @@ def sliding_dynamics(gains: Gains, e0) -> dict:
             continue
         g, mu = float(gains.gamma), float(gains.mu)
         linear = mu == 1.0 or g == 0.0
-        a = (kp + g) / kd if linear else kp / kd
-        sys = control.tf([a], [1.0, a])
-        pole = float(np.real(control.poles(sys))[0])
-        info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
-        ej = float(e0[j])
-        rate = (kp + g * mu * ej ** (mu - 1.0)) / kd if ej > 0 or mu == 1.0 else kp / kd
+        with np.errstate(all="ignore"):  # extreme gains: a or the rate may overflow to inf
+            a = float(np.float64(kp + g) / kd if linear else np.float64(kp) / kd)
+            ej = float(e0[j])
+            rate = (
+                np.float64(kp + g * mu * np.float64(ej) ** (mu - 1.0)) / kd
+                if ej > 0 or mu == 1.0
+                else np.float64(kp) / kd
+            )
+        if 1e-6 < a < 1e12:  # python-control's step_info is numerical: keep it in range
+            sys = control.tf([a], [1.0, a])
+            pole = float(np.real(control.poles(sys))[0])
+            info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
+        else:  # python-control cannot take it; the first-order system's exact figures
+            pole = -a
+            info = {"SettlingTime": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf}
         joints.append(
             {
                 "joint": j + 1,
                 "equation": f"{kd:.6g} ė + {kp:.6g} e + {g:.6g} sig(e)^{mu:.6g} = 0",
                 "kind": "linear" if linear else "linearised at e = 0",
                 "pole": pole,
-                "time_constant": -1.0 / pole,
+                "time_constant": -1.0 / pole if pole else math.inf,
                 "settling_time": float(info["SettlingTime"]),
                 "e0": ej,
                 "rate_at_e0": float(rate),
                 "time_to_2pct_from_e0": _settle_time(kp, kd, g, mu, ej, SETTLE_FRACTION),
-                "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a,
+                "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf,
             }
         )
     kind = "error dynamics (computed torque)" if c == "ctlqr" else "sliding phase"
@@ -1090,7 +1100,8 @@ def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
 
     plt = _plt()
     sg = rep.signals
-    band = float(rep.figures["band"])
+    band = rep.figures["band"]
+    band = float(band) if band is not None and math.isfinite(band) else 0.0  # extreme gains
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     t = sg.t
     for j in range(2):
@@ -1111,7 +1122,8 @@ def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
     ax[3].plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
     if rep.sim.scenario.noise_std > 0:
         ax[3].plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
-    vmax = float(np.nanmax(np.abs(sg.Vdot), initial=1.0))
+    av = np.abs(sg.Vdot)
+    vmax = float(np.max(av[np.isfinite(av)], initial=1.0))  # V̇ may overflow to inf
     ax[3].set_yscale("symlog", linthresh=max(1e-9, 1e-4 * vmax))
     ax[3].set_ylim(-2.0 * vmax, 2.0 * vmax)
     ax[3].axhline(0, color="k", lw=0.6)

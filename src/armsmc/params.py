@@ -240,8 +240,18 @@ def lqr_gains(qe: float = 1.0e4, qv: float = 1.0, r: float = 1.0) -> Gains:
     r = positive("gains", "r", r)
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
     Bm = np.array([[0.0], [1.0]])
-    K, _, _ = control.lqr(A, Bm, np.diag([qe, qv]), np.array([[r]]))
-    kp, kd = float(K[0, 0]), float(K[0, 1])
+    try:
+        K, _, _ = control.lqr(A, Bm, np.diag([qe, qv]), np.array([[r]]))
+        kp, kd = float(K[0, 0]), float(K[0, 1])
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        kp = kd = math.nan
+    # Exactly kp = sqrt(qe/r), kd = sqrt((qv + 2 sqrt(qe r))/r); extreme weights break the
+    # solver (no solution, or a wrong sign): one line, not a traceback.
+    if not (math.isfinite(kp) and math.isfinite(kd) and kp > 0 and kd > 0):
+        raise ParameterError(
+            f"gains qe={qe:g}, qv={qv:g}, r={r:g}: the LQR solver finds no stabilising gains "
+            "for weights this extreme; use less extreme ratios qe/r and qv/r"
+        )
     return Gains("ctlqr", kp1=kp, kd1=kd, kp2=kp, kd2=kd, Ks=0.0, gamma=0.0, mu=1.0)
 
 

@@ -23,6 +23,8 @@ from .params import SLIDING, Gains, Scenario
 
 #: Classic RK4's stability limit on the negative real axis, |λ dt| <= 2.785.
 RK4_LIMIT = 2.785
+#: Below this step [s] the diagnosis of a stiff loop suggests smaller gains, not a --dt.
+MIN_SUGGESTED_DT = 1e-9
 
 CSV_COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "qd1", "qd2", "e1", "e2",
                "tau1", "tau2", "s1", "s2")  # fmt: skip
@@ -332,10 +334,18 @@ def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
             f"{scn.divergence_bound:g} (a division by zero, a function outside its domain "
             "or a blow-up in the expression); change the reference"
         )
-    lam = stiffness(scn, gains)
+    with np.errstate(all="ignore"):
+        lam = stiffness(scn, gains)
     ratio = lam * scn.dt
     if gains.controller in SLIDING and ratio > RK4_LIMIT:
         dt_ok = 0.9 * RK4_LIMIT / lam
+        if not (math.isfinite(dt_ok) and dt_ok >= MIN_SUGGESTED_DT):
+            return (
+                f"{head}: the closed loop is stiff beyond any practical step — "
+                f"(kp + gamma*mu*|e(0)|^(mu-1))/kd = {lam:.3g} 1/s (dt*rate = {ratio:.3g} > "
+                f"{RK4_LIMIT}, RK4's stability limit); use smaller gains (a smaller mu or "
+                "gamma, a larger kd)"
+            )
         return (
             f"{head}: the closed loop is stiff — (kp + gamma*mu*|e(0)|^(mu-1))/kd = "
             f"{lam:.3g} 1/s, so dt*rate = {ratio:.3g} > {RK4_LIMIT} (RK4's stability limit); "
@@ -366,12 +376,16 @@ def _bad_reference(scn: Scenario, t_div: float) -> str:
 
 
 def _nice_dt(dt: float, horizon: float) -> str:
-    """A round step below ``dt`` that divides the horizon."""
+    """A round step below ``dt`` that divides the horizon (``dt`` itself, formatted, when
+    it is not a positive finite number or too small for a round one; never raises)."""
+    if not (math.isfinite(dt) and dt > 0):
+        return f"{dt:g}"
+    e = math.floor(math.log10(dt))
     for m in (5, 2, 1):
-        e = math.floor(math.log10(dt))
         cand = m * 10.0**e
-        if cand <= dt:
+        if 0 < cand <= dt:
             n = horizon / cand
-            if abs(n - round(n)) < 1e-9 * n:
+            if math.isfinite(n) and abs(n - round(n)) < 1e-9 * n:
                 return f"{cand:g}"
-    return f"{10.0 ** math.floor(math.log10(dt)):g}"
+    cand = 10.0**e
+    return f"{cand:g}" if 0 < cand <= dt else f"{dt:g}"
