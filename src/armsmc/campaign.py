@@ -584,7 +584,7 @@ def _parse_lines(path: Path, data: bytes, fmt: str) -> list[dict[str, Any]]:
             continue
         try:
             obj = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError):
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
             obj = None
         ok = isinstance(obj, dict) and obj.get("format") == fmt
         ok = ok and all(k in obj for k in _REQUIRED[fmt])
@@ -1180,6 +1180,11 @@ def check_campaign(folder: str | Path) -> list[str]:
         summary = json.loads(path.read_text(encoding="utf-8"))
         recorded = summary["inputs"]
         spec = CampaignSpec.from_dict(recorded["spec"])
+    except UnicodeDecodeError as exc:
+        return [f"{path} is unreadable (not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at "
+                f"offset {exc.start})"]  # fmt: skip
+    except RecursionError:
+        return [f"{path} is unreadable (too deeply nested)"]
     except (json.JSONDecodeError, KeyError, TypeError, ArmsmcError) as exc:
         return [f"{path} is unreadable ({exc})"]
     stale = []
@@ -1199,7 +1204,11 @@ def check_campaign(folder: str | Path) -> list[str]:
         if results != summary.get("results"):
             stale.append("summary.json does not match runs.jsonl/robustness.jsonl")
     readme = folder / "README.md"
-    if not readme.is_file() or readme.read_text(encoding="utf-8") != render_readme(summary):
+    try:
+        readme_text = readme.read_text(encoding="utf-8") if readme.is_file() else None
+    except UnicodeDecodeError:
+        readme_text = None  # not UTF-8: not what render_readme writes
+    if readme_text != render_readme(summary):
         stale.append("README.md")
     return stale
 
@@ -1258,7 +1267,7 @@ def _previous_sessions(path: Path) -> list[dict[str, Any]]:
     """The sessions recorded in an existing ``summary.json`` (those that computed runs)."""
     try:
         old = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         return []
     if not isinstance(old, dict):
         return []
@@ -1278,7 +1287,9 @@ def _check_manifest(folder: Path, spec: CampaignSpec) -> None:
         try:
             rec = json.loads(path.read_text(encoding="utf-8"))
             old = rec["settings"]
-        except (json.JSONDecodeError, KeyError, TypeError):
+            if not isinstance(old, dict):
+                raise TypeError(old)
+        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError, RecursionError):
             raise CampaignError(f"{path} is unreadable; delete the folder to start over") from None
         if old != now:
             diff = []

@@ -154,6 +154,13 @@ def read_gains_file(path: Path) -> tuple[str, dict[str, float], dict]:
         raise UsageError(f"--gains-file: cannot read {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise UsageError(f"--gains-file: {path} is not JSON ({exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"--gains-file: {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start})"
+        ) from None
+    except RecursionError:
+        raise UsageError(f"--gains-file: {path} is too deeply nested to be a result") from None
     if not isinstance(data, dict) or not isinstance(data.get("gains"), dict):
         raise UsageError(f"--gains-file: {path} has no 'gains' table")
     return str(data.get("controller", "nsmc")), data["gains"], data

@@ -406,6 +406,13 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         raise TuneError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise TuneError(f"checkpoint {path} is not JSON ({exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise TuneError(
+            f"checkpoint {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start})"
+        ) from None
+    except RecursionError:
+        raise TuneError(f"checkpoint {path} is too deeply nested to be a checkpoint") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise TuneError(
