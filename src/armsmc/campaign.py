@@ -70,7 +70,15 @@ import numpy as np
 
 from . import __version__
 from .errors import ArmsmcError, ParameterError, check_choice
-from .executors import START_METHODS, DaskExecutor, _worker_init, cpu_count
+from .executors import (
+    DASK_TIMEOUT,
+    START_METHODS,
+    DaskError,
+    DaskExecutor,
+    _worker_init,
+    cpu_count,
+    dask_failure,
+)
 from .io import atomic_write_json, atomic_write_text, output_folder
 from .optimize import METHODS
 from .params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
@@ -795,9 +803,20 @@ class _DaskRunner:
         self._ac.add(fut)
 
     def completed(self) -> Iterator[tuple[Any, Any]]:
+        """Finished tasks as they come; :class:`~armsmc.executors.DaskError` when the
+        scheduler is lost or the cluster has had no worker for the executor's
+        ``progress_timeout`` (what finished before is already in the results files)."""
         from distributed import KilledWorker
 
-        for fut in self._ac:
+        watch = self.executor.stall_watch()
+        address = self.executor.describe()["scheduler"]
+        while not self._ac.is_empty():
+            if not self._ac.has_ready():
+                watch.check()
+                time.sleep(0.05)
+                continue
+            fut = next(self._ac)
+            watch.progress()
             tag = self._tags.pop(fut.key)
             try:
                 result = fut.result()
@@ -806,13 +825,21 @@ class _DaskRunner:
                     f"task {tag} killed its Dask worker too often ({exc}); a crash in the "
                     "compiled code, or a worker out of memory?"
                 ) from None
+            except Exception as exc:
+                lost = dask_failure(exc, address)
+                if lost is None:
+                    raise
+                raise lost from None
             fut.release()
             yield tag, result
 
     def close(self) -> None:
         futures = list(self._ac.futures) if hasattr(self._ac, "futures") else []
-        if futures:
-            self.client.cancel(futures)
+        try:
+            if futures:
+                self.client.cancel(futures)
+        except Exception:  # noqa: BLE001 - the scheduler may be gone; nothing to cancel
+            pass
         if self.own:
             self.executor.close()
 
@@ -846,14 +873,21 @@ def _check_executor(executor: Any, workers: int | None, scheduler: str | None) -
             )
 
 
-def _make_runner(executor: Any, workers: int | None, scheduler: str | None, backend: str):
+def _make_runner(
+    executor: Any,
+    workers: int | None,
+    scheduler: str | None,
+    backend: str,
+    dask_timeout: float = DASK_TIMEOUT,
+):
     if isinstance(executor, DaskExecutor):
         return _DaskRunner(executor, own=False)
     if executor == "inline":
         return _InlineRunner()
     if executor == "local":
         return _LocalRunner(workers)
-    return _DaskRunner(DaskExecutor(workers, backend=backend, scheduler=scheduler), own=True)
+    ex = DaskExecutor(workers, backend=backend, scheduler=scheduler, progress_timeout=dask_timeout)
+    return _DaskRunner(ex, own=True)
 
 
 # --------------------------------------------------------------------------- statistics
@@ -1318,6 +1352,7 @@ def run_campaign(
     backend: str = "auto",
     progress: bool = False,
     plots: bool = True,
+    dask_timeout: float = DASK_TIMEOUT,
 ) -> dict[str, Any]:
     """Run (or continue) a campaign and write its folder ``out_dir/spec.name``.
 
@@ -1339,6 +1374,9 @@ def run_campaign(
         Runs done / total and an ETA on stderr.
     plots : bool
         Write ``convergence.png`` and ``robustness.png``.
+    dask_timeout : float, default 300
+        ``executor="dask"``: seconds with no worker in the cluster and no task finished
+        before the campaign gives up (:class:`~armsmc.executors.DaskError`).
 
     Returns
     -------
@@ -1410,7 +1448,7 @@ def run_campaign(
                 bar.say(f"cut off a torn last line ({store.repaired} bytes) of {store.path.name}")
         computed = {"runs": 0, "robustness": 0}
         if todo or rob_todo:
-            runner = _make_runner(executor, workers, scheduler, backend)
+            runner = _make_runner(executor, workers, scheduler, backend, dask_timeout)
             bar.say(
                 f"{len(todo)} of {len(tasks)} runs to do ({len(tasks) - len(todo)} already in "
                 f"runs.jsonl), {len(rob_todo) + len(todo) * mc_on} robustness sweeps of "
@@ -2088,6 +2126,14 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--workers", type=int, help="processes of the pool or LocalCluster (default: all cores)"
     )
+    e.add_argument(
+        "--dask-timeout",
+        type=float,
+        default=DASK_TIMEOUT,
+        metavar="SECONDS",
+        help="--executor dask: give up (exit 2, finished runs kept) after this long with no "
+        f"worker in the cluster and no task finished (default {DASK_TIMEOUT:g})",
+    )
     e.add_argument("--name", help="campaign folder name (default <scenario>-<runs>, e.g. paper-30)")
     e.add_argument(
         "--out-dir",
@@ -2178,6 +2224,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         raise UsageError("--scheduler needs --executor dask")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be an integer >= 1; got {args.workers}")
+    if not 0 < args.dask_timeout < math.inf:
+        raise UsageError(f"--dask-timeout must be a number of seconds > 0; got {args.dask_timeout}")
     if args.workers is not None and args.scheduler is not None:
         raise UsageError(
             "--workers does not apply with --scheduler (the cluster has its own workers)"
@@ -2185,6 +2233,18 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     progress = not args.quiet and not args.json
     folder = Path(args.out_dir) / spec.name
+    if args.executor == "dask":
+        # Dask logs its own tracebacks when the scheduler goes away; the campaign reports
+        # that as one line (DaskError) and keeps what finished.
+        import logging
+
+        try:
+            import distributed  # noqa: F401 - its loggers exist once it is imported
+        except ImportError:
+            pass  # DaskExecutor says how to install it
+        for name in ["distributed", *logging.root.manager.loggerDict]:
+            if name == "distributed" or name.startswith("distributed."):
+                logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
         summary = run_campaign(
             spec,
@@ -2194,7 +2254,14 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             backend=args.backend,
             progress=progress,
+            dask_timeout=args.dask_timeout,
         )
+    except DaskError as exc:
+        done, _ = read_jsonl(folder / "runs.jsonl")
+        raise CampaignError(
+            f"{exc}; {len(done)} finished runs are in {folder}/runs.jsonl; run the same "
+            "command again to continue"
+        ) from None
     except KeyboardInterrupt:
         done, _ = read_jsonl(folder / "runs.jsonl")
         print(

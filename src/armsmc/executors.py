@@ -39,13 +39,14 @@ import operator
 import os
 import signal
 import threading
+import time
 from abc import ABC, abstractmethod
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import ParameterError, check_choice
+from .errors import ArmsmcError, ParameterError, check_choice
 from .params import Scenario
 
 __all__ = [
@@ -391,6 +392,64 @@ def _distributed() -> Any:
     return distributed
 
 
+#: Default of ``DaskExecutor(progress_timeout=...)`` and ``campaign --dask-timeout`` [s].
+DASK_TIMEOUT = 300.0
+
+
+class DaskError(ArmsmcError, RuntimeError):
+    """The Dask cluster lost its scheduler, or went without workers for too long."""
+
+
+def dask_failure(exc: BaseException, address: str) -> DaskError | None:
+    """The one-line :class:`DaskError` for an exception that means the cluster is gone
+    (a cancelled future, a closed connection), else ``None``."""
+    from concurrent.futures import CancelledError
+
+    try:
+        from distributed.comm.core import CommClosedError
+    except ImportError:  # pragma: no cover - distributed is there when this is called
+        CommClosedError = OSError  # noqa: N806
+    if isinstance(exc, CancelledError):
+        why = str(exc).split("\n")[0].strip() or type(exc).__name__
+        return DaskError(f"the Dask scheduler at {address} was lost ({why})")
+    if isinstance(exc, (CommClosedError, OSError)):
+        cause = exc.__cause__ or exc.__context__
+        why = type(cause if isinstance(cause, OSError) else exc).__name__
+        return DaskError(f"the Dask scheduler at {address} was lost (connection failed: {why})")
+    return None
+
+
+class _StallWatch:
+    """Raises :class:`DaskError` when no task has finished while the cluster had no worker
+    for ``timeout`` seconds (probing the scheduler about once a second)."""
+
+    def __init__(self, client: Any, timeout: float, address: str) -> None:
+        self.client, self.timeout, self.address = client, float(timeout), address
+        self.last = time.monotonic()
+        self._probe_at = 0.0
+        self._interval = min(1.0, self.timeout / 4)
+
+    def progress(self) -> None:
+        self.last = time.monotonic()
+
+    def check(self) -> None:
+        now = time.monotonic()
+        if now < self._probe_at:
+            return
+        self._probe_at = now + self._interval
+        try:
+            workers = len(self.client.nthreads())
+        except Exception:  # noqa: BLE001 - an unreachable scheduler has no workers for us
+            workers = 0
+        if workers:
+            self.last = now
+        elif now - self.last > self.timeout:
+            raise DaskError(
+                f"no Dask worker for {self.timeout:g} s (scheduler {self.address}) and no task "
+                "finished; start workers, or raise the timeout (--dask-timeout)"
+            )
+
+
 class DaskExecutor(Executor):
     """A Dask distributed cluster: each worker evaluates a contiguous slice of the population.
 
@@ -411,6 +470,10 @@ class DaskExecutor(Executor):
         interface.
     timeout : float, default 10
         Seconds to wait for the scheduler.
+    progress_timeout : float, default :data:`DASK_TIMEOUT` (300)
+        Seconds a computation may go with no worker connected and no task finished before
+        it is abandoned with a :class:`DaskError` (every worker gone: Dask would wait for
+        one forever). A lost scheduler is a :class:`DaskError` at once.
 
     Notes
     -----
@@ -445,6 +508,7 @@ class DaskExecutor(Executor):
         backend: str = "auto",
         scheduler: str | None = None,
         timeout: float = 10.0,
+        progress_timeout: float = DASK_TIMEOUT,
     ) -> None:
         super().__init__(workers, backend=backend)
         if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
@@ -458,8 +522,17 @@ class DaskExecutor(Executor):
             )
         if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
             raise ParameterError(f"timeout must be a number of seconds > 0; got {timeout!r}")
+        if (
+            isinstance(progress_timeout, bool)
+            or not isinstance(progress_timeout, (int, float))
+            or not 0 < progress_timeout < float("inf")
+        ):
+            raise ParameterError(
+                f"progress_timeout must be a number of seconds > 0; got {progress_timeout!r}"
+            )
         self.scheduler = scheduler.strip() if scheduler else None
         self.timeout = float(timeout)
+        self.progress_timeout = float(progress_timeout)
         self._client: Any = None
         self._cluster: Any = None
         self._address: str | None = None
@@ -527,11 +600,35 @@ class DaskExecutor(Executor):
             for sl in split_rows(X.shape[0], self.workers)
         ]
         try:
+            self.wait(futures)
             parts = client.gather(futures)
-        except BaseException:
-            client.cancel(futures)
+        except BaseException as exc:
+            try:
+                client.cancel(futures)
+            except Exception:  # noqa: BLE001 - the cluster may be gone already
+                pass
+            lost = dask_failure(exc, self.describe()["scheduler"])
+            if lost is not None:
+                raise lost from None
             raise
         return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+
+    def stall_watch(self) -> _StallWatch:
+        """A watch of this cluster for :attr:`progress_timeout` (see :class:`_StallWatch`)."""
+        return _StallWatch(self.client, self.progress_timeout, self.describe()["scheduler"])
+
+    def wait(self, futures: list) -> None:
+        """Wait until every future is done; :class:`DaskError` if the cluster stalls."""
+        watch = self.stall_watch()
+        pending = list(futures)
+        while pending:
+            still = [f for f in pending if not f.done()]
+            if len(still) < len(pending):
+                watch.progress()
+            else:
+                watch.check()
+                time.sleep(0.02)
+            pending = still
 
     def close(self) -> None:
         if self._client is not None:
@@ -547,4 +644,4 @@ class DaskExecutor(Executor):
 
 
 EXECUTORS["dask"] = DaskExecutor
-__all__.append("DaskExecutor")
+__all__ += ["DaskExecutor", "DaskError"]
