@@ -17,7 +17,9 @@ Executors
 ``dask``
     A Dask distributed cluster (:class:`armsmc.executors.DaskExecutor`): the scheduler at
     ``--scheduler tcp://HOST:PORT``, or a ``LocalCluster`` on loopback. Tasks are submitted
-    with ``retries``; a task whose worker dies is rescheduled by the scheduler.
+    with ``retries``; a task whose worker dies is rescheduled by the scheduler. A lost
+    scheduler, or a cluster with no worker and no finished task for ``--dask-timeout``
+    seconds (default 300), ends the session with one line; what finished is kept.
 
 Every worker builds or loads the compiled library itself from the generated source through
 the content-hash cache (nothing binary is shipped) and evaluates its populations serially
