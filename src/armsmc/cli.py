@@ -293,6 +293,13 @@ def read_gains_file(path: Path) -> tuple[str, dict[str, float], dict]:
         raise UsageError(f"--gains-file: cannot read {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise UsageError(f"--gains-file: {path} is not JSON ({exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"--gains-file: {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start})"
+        ) from None
+    except RecursionError:
+        raise UsageError(f"--gains-file: {path} is too deeply nested to be a result") from None
     if isinstance(data, dict) and isinstance(data.get("runs"), dict) and "inputs" in data:
         return _gains_from_reproduce(path, data, pick)
     if isinstance(data, dict) and isinstance(data.get("results"), dict) and "inputs" in data:
