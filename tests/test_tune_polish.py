@@ -85,3 +85,24 @@ def test_cli_names_gains_on_the_box_edge(tmp_path, capsys):
     assert data["at_bounds"] == expect and expect  # some gain ends on the edge here
     assert data["rollout_equivalents"] <= 6 * 10
     assert data["polish"]["J_after"] <= data["polish"]["J_before"]
+
+
+@pytest.mark.parametrize("method", ["de", "de-polish", "cma", "random"])
+def test_peers_run_in_the_same_harness_and_budget(method):
+    s = TuneSettings(method=method, wolves=6, iterations=4, seed=5)  # budget 30
+    a = tune(SCN, s, executor="serial")
+    b = tune(SCN, s, executor="serial")
+    assert a.J == b.J and a.gains == b.gains and a.nfev == b.nfev  # seeded: identical
+    assert a.nfev <= s.total_budget
+    if method == "random":
+        assert a.nfev == s.total_budget
+    assert a.to_dict()["nfev_history"][-1] == a.nfev
+
+
+def test_peers_refuse_gwo_options():
+    from armsmc.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="gwo/egwo"):
+        TuneSettings(method="cma", polish=True)
+    with pytest.raises(ParameterError, match="gwo/egwo"):
+        TuneSettings(method="de", emphasis=(1.1, 1.0, 0.9))

@@ -46,7 +46,11 @@ from .executors import EXECUTORS, Executor, make_executor
 from .io import atomic_write_json, lock_beside, output_file, output_problem
 from .optimize import METHODS, GreyWolfSolver
 from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
+from .peers import PEER_METHODS
 from .polish import GRAD_COST, polish
+
+#: Every ``--optimizer``: the paper's two and the peers of :mod:`armsmc.peers`.
+OPTIMIZERS = (*METHODS, *PEER_METHODS)
 
 __all__ = [
     "ArmObjective",
@@ -163,7 +167,12 @@ class TuneSettings:
     budget: int | None = None
 
     def __post_init__(self) -> None:
-        check_choice("method", self.method, METHODS)
+        check_choice("method", self.method, OPTIMIZERS)
+        if self.method in PEER_METHODS and (self.polish or self.emphasis is not None):
+            raise ParameterError(
+                f"polish and emphasis are options of gwo/egwo, not of {self.method}"
+                + (" (de-polish is DE with its own polish)" if self.polish else "")
+            )
         for name, minimum in (("wolves", 3), ("iterations", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
@@ -231,7 +240,7 @@ class TuneSettings:
         return replace(
             self,
             seed=secrets.randbelow(2**32) if self.seed is None else self.seed,
-            emphasis=self.emphasis or METHODS[self.method],
+            emphasis=self.emphasis or METHODS.get(self.method),
             bounds=tuning_bounds(scn, self.bounds),
         )
 
@@ -381,6 +390,7 @@ class TuneResult:
     executor: dict = field(default_factory=dict)
     evaluations_per_second: float = math.nan
     polish: dict | None = None
+    nfev_history: list[int] | None = None
 
     @property
     def controller(self) -> str:
@@ -435,6 +445,7 @@ class TuneResult:
             "sessions": self.sessions,
             "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
             "at_bounds": self.at_bounds(),
+            **({"nfev_history": self.nfev_history} if self.nfev_history is not None else {}),
             **(
                 {"polish": self.polish, "rollout_equivalents": self.rollout_equivalents}
                 if self.polish is not None
@@ -710,6 +721,10 @@ def tune(
     settings = settings or TuneSettings()
     if not isinstance(settings, TuneSettings):
         raise ParameterError(f"settings must be a TuneSettings; got {type(settings).__name__}")
+    if settings.method in PEER_METHODS:
+        if resume:
+            raise TuneError(f"--resume: {settings.method} runs keep no checkpoint (rerun it)")
+        return _tune_peer(scn, settings.resolve(scn), executor, workers, backend, t_start)
     ckpt_path = None if checkpoint is None else Path(checkpoint)
     if resume and ckpt_path is None:
         raise TuneError("resume needs a checkpoint file")
@@ -837,6 +852,44 @@ def tune(
             ex.close()
 
 
+def _tune_peer(
+    scn: Scenario, settings: TuneSettings, executor, workers, backend, t_start: float
+) -> TuneResult:
+    """One run of a peer optimizer (:mod:`armsmc.peers`) in the same batched objective and
+    budget (``settings.total_budget`` rollouts, ``wolves`` per batch)."""
+    from .peers import minimize_peer
+
+    own = isinstance(executor, str)
+    ex = make_executor(executor, workers, backend=backend) if own else executor
+    try:
+        fun = ArmObjective(scn, ex)
+        t_loop = time.perf_counter()
+        res = minimize_peer(fun, settings.bounds_array, settings.method,
+                            budget=settings.total_budget, seed=settings.seed,
+                            popsize=settings.wolves)  # fmt: skip
+        loop = time.perf_counter() - t_loop
+        hist = np.asarray(res.history, dtype=float)
+        return TuneResult(
+            gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
+            J=float(res.fun),
+            initial_J=float(hist[0]) if hist.size else math.inf,
+            history=hist[1:],
+            nfev=int(res.nfev),
+            nit=int(res.nit),
+            success=bool(res.success),
+            message=str(res.message),
+            settings=settings,
+            scenario=scn,
+            wall_time=time.perf_counter() - t_start,
+            executor=ex.describe(),
+            evaluations_per_second=res.nfev / loop if loop > 0 else math.nan,
+            nfev_history=[int(v) for v in res.nfev_history],
+        )
+    finally:
+        if own:
+            ex.close()
+
+
 # --------------------------------------------------------------------------- CLI
 
 
@@ -872,7 +925,12 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     )
     add_scenario_args(p, gains=False)
     g = p.add_argument_group("optimizer")
-    g.add_argument("--optimizer", default="egwo", help="egwo (default, the paper's) or gwo")
+    g.add_argument(
+        "--optimizer",
+        default="egwo",
+        help="egwo (default, the paper's), gwo, or a peer in the same budget: de, de-polish "
+        "(scipy's differential_evolution without/with its polish), cma (CMA-ES), random",
+    )
     g.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
     g.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
     g.add_argument(
@@ -945,7 +1003,7 @@ def _tune_command(args: argparse.Namespace) -> int:
     from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
 
     scn, _ = scenario_from_args(args)
-    check_choice("--optimizer", args.optimizer, METHODS)
+    check_choice("--optimizer", args.optimizer, OPTIMIZERS)
     check_choice("--executor", args.executor, EXECUTORS)
     settings = TuneSettings(
         method=args.optimizer,
@@ -1018,7 +1076,13 @@ def _tune_command(args: argparse.Namespace) -> int:
     s = result.settings
     print(
         f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
-        f"s): {s.wolves} wolves x {s.optimizer_iterations} iterations, seed {s.seed}, executor "
+        f"s): "
+        + (
+            f"{s.total_budget} rollouts in batches of {s.wolves}"
+            if s.method in PEER_METHODS
+            else f"{s.wolves} wolves x {s.optimizer_iterations} iterations"
+        )
+        + f", seed {s.seed}, executor "
         f"{result.executor.get('executor')} ({result.executor.get('workers')})"
     )
     if math.isfinite(result.J):
