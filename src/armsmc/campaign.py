@@ -589,6 +589,8 @@ _REQUIRED = {
     RUN_FORMAT: ("variant", "optimizer", "seed", "settings", "J", "initial_J", "gains",
                  "history", "nfev", "wall_time"),
     ROBUSTNESS_FORMAT: ("variant", "optimizer", "seed", "settings", "mc", "J", "wall_time"),
+    "armsmc.tuners.run/1": ("tuner", "seed", "J", "gains", "history", "nfev_history",
+                            "wall_time"),
 }  # fmt: skip
 
 
@@ -2232,6 +2234,12 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     r.add_argument(
         "--optimizers", default="gwo,egwo", help="comma list of gwo, egwo (default both)"
     )
+    r.add_argument(
+        "--tuners",
+        help="a tuner comparison instead (armsmc.tuners): comma list of gwo, egwo, "
+        "egwo-polish, de, de-polish, cma, random, each given the budget wolves x "
+        "(iterations + 1); success rates, Friedman and Holm-corrected Wilcoxon tests",
+    )
     r.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
     r.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
     r.add_argument(
@@ -2352,7 +2360,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                 f"--name must be 1-80 letters, digits or ._+- (no '/'); got {shorten(args.name)}"
             )
         folder = Path(args.out_dir) / args.name
-        stale = check_campaign(folder)
+        stale = _check_any(folder)
         if args.json:
             emit_json({"check": "stale" if stale else "fresh", "stale": stale, "folder": folder})
         elif stale:
@@ -2365,6 +2373,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         else:
             print(f"fresh: {folder} records this version's inputs and its statistics match")
         return EXIT_CHECK_FAILED if stale else EXIT_OK
+    if args.tuners is not None:
+        return _cmd_tuners(args)
     check_choice("--executor", args.executor, EXECUTOR_NAMES)
     if args.scheduler is not None and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
@@ -2446,4 +2456,43 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         if "robustness" in t:
             print(f"  robustness ({t['variant']}): {t['robustness']['verdict']}")
     print(f"  report: {folder / 'README.md'}")
+    return EXIT_OK
+
+
+def _check_any(folder: Path) -> list[str]:
+    """:func:`check_campaign`, or :func:`armsmc.tuners.check_tuners` for a comparison."""
+    try:
+        fmt = json.loads((folder / "summary.json").read_text(encoding="utf-8")).get("format")
+    except (OSError, ValueError, AttributeError, RecursionError):
+        fmt = None
+    if fmt == "armsmc.tuners.summary/1":
+        from .tuners import check_tuners
+
+        return check_tuners(folder)
+    return check_campaign(folder)
+
+
+def _cmd_tuners(args: argparse.Namespace) -> int:
+    """``armsmc campaign --tuners ...``: a tuner comparison (:mod:`armsmc.tuners`)."""
+    from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
+    from .tuners import TunerSpec, run_tuners
+
+    if args.executor != "local" or args.scheduler is not None:
+        raise UsageError("--tuners runs on the local process pool (no --executor dask yet)")
+    scn, _ = scenario_from_args(args)
+    seeds = parse_seeds(args.seeds) if args.seeds else tuple(range(args.runs or 30))
+    tuners = tuple(t.strip() for t in args.tuners.split(",") if t.strip())
+    name = args.name or f"tuners-{len(seeds)}"
+    if not _NAME_RE.match(name):
+        raise UsageError(f"--name must be 1-80 letters, digits or ._+- (no '/'); got {name!r}")
+    spec = TunerSpec(name=name, scenario=scn, tuners=tuners, seeds=seeds, wolves=args.wolves,
+                     iterations=args.iterations)  # fmt: skip
+    summary = run_tuners(spec, Path(args.out_dir), workers=args.workers,
+                         progress=not (args.quiet or args.json))  # fmt: skip
+    if args.json:
+        emit_json(summary)
+    elif not args.quiet:
+        for t, d in summary["results"]["stats"]["tuners"].items():
+            print(f"  {t:<12} success {d['successes']}/{d['n']}, median J {d['median']:.6g}")
+        print(f"  report: {Path(args.out_dir) / name / 'README.md'}")
     return EXIT_OK

@@ -1,0 +1,393 @@
+"""A tuner comparison: every tuner × seed at one budget, success rates and rank tests.
+
+``armsmc campaign --tuners gwo,egwo,egwo-polish,de,de-polish,cma,random --name tuners-30``
+runs one tuning of the paper scenario per tuner and seed, each given the same budget of
+rollout equivalents (``wolves × (iterations + 1)``, 2,020 at the paper's 20 × 100), through
+the same batched objective (:class:`armsmc.tune.ArmObjective` via :func:`armsmc.tune.tune`):
+
+- ``gwo``, ``egwo``: the paper's optimizers;
+- ``egwo-polish``: EGWO on 80 % of the budget, then bounded L-BFGS-B on the exact
+  gradient (:mod:`armsmc.polish`) with the rest;
+- ``de``, ``de-polish``, ``cma``, ``random``: the peers of :mod:`armsmc.peers`.
+
+Runs are appended to ``runs.jsonl`` (one line each, a restart skips what is there; the
+store and the process pool are the campaign's). ``summary.json`` holds the statistics of
+:func:`armsmc.stats.compare_tuners` — success rate within 0.1 % of the best J any run
+found, median and quartiles, rollouts to reach that target, a Friedman test and
+Holm-corrected pairwise Wilcoxon signed-rank tests paired by seed — and ``README.md`` and
+``convergence.png`` (median best J against rollouts, log axis) are rendered from it.
+``--check`` recomputes the statistics from ``runs.jsonl`` and the README from the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .errors import ParameterError, check_choice
+from .io import atomic_write_json, atomic_write_text
+from .params import PAPER, Scenario, scenario_from_dict
+
+TUNER_FORMAT = "armsmc.tuners.run/1"
+SUMMARY_FORMAT = "armsmc.tuners.summary/1"
+TUNERS = ("gwo", "egwo", "egwo-polish", "de", "de-polish", "cma", "random")
+#: Success: within this relative distance of the best J any run found.
+RTOL = 1e-3
+
+
+@dataclass(frozen=True)
+class TunerSpec:
+    """What a tuner comparison runs."""
+
+    name: str
+    scenario: Scenario = PAPER
+    tuners: tuple[str, ...] = TUNERS
+    seeds: tuple[int, ...] = tuple(range(30))
+    wolves: int = 20
+    iterations: int = 100
+
+    def __post_init__(self) -> None:
+        if not self.tuners:
+            raise ParameterError(f"--tuners: give at least one of {', '.join(TUNERS)}")
+        for t in self.tuners:
+            check_choice("--tuners", t, TUNERS)
+        if len(set(self.tuners)) != len(self.tuners):
+            raise ParameterError("--tuners: each at most once")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ParameterError("seeds: at least one, each at most once")
+        self.settings(self.tuners[0], self.seeds[0])  # validates wolves and iterations
+
+    @property
+    def budget(self) -> int:
+        return self.wolves * (self.iterations + 1)
+
+    def settings(self, tuner: str, seed: int):
+        from .tune import TuneSettings
+
+        method = "egwo" if tuner == "egwo-polish" else tuner
+        return TuneSettings(
+            method=method,
+            wolves=self.wolves,
+            iterations=self.iterations,
+            seed=seed,
+            polish=tuner == "egwo-polish",
+            budget=self.budget if tuner == "egwo-polish" else None,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "scenario": self.scenario.to_dict(),
+            "tuners": list(self.tuners),
+            "seeds": list(self.seeds),
+            "wolves": self.wolves,
+            "iterations": self.iterations,
+            "budget": self.budget,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TunerSpec:
+        return cls(
+            name=d["name"],
+            scenario=scenario_from_dict(d["scenario"]),
+            tuners=tuple(d["tuners"]),
+            seeds=tuple(d["seeds"]),
+            wolves=d["wolves"],
+            iterations=d["iterations"],
+        )
+
+
+@dataclass(frozen=True)
+class TunerTask:
+    tuner: str
+    seed: int
+    scenario: Scenario = field(repr=False)
+    settings: Any = field(repr=False)
+
+
+def run_tuner(task: TunerTask) -> dict[str, Any]:
+    """One tuning run inside a worker → its line of ``runs.jsonl``."""
+    from .polish import GRAD_COST
+    from .tune import tune
+
+    r = tune(task.scenario, task.settings, executor="serial")
+    s = task.settings
+    # The best J after each batch (or gradient) and the rollout equivalents spent by then.
+    if r.nfev_history is not None:  # a peer: its first entry is the initial population
+        hist = [r.initial_J, *r.history.tolist()]
+        nfev = list(r.nfev_history)
+    else:
+        hist = [r.initial_J, *r.history.tolist()]
+        nfev = [s.wolves * (k + 1) for k in range(len(hist))]
+        if r.polish is not None:
+            for j, v in enumerate(r.polish["history"]):
+                hist.append(min(hist[-1], v))
+                nfev.append(r.nfev + GRAD_COST * (j + 1))
+    return {
+        "format": TUNER_FORMAT,
+        "tuner": task.tuner,
+        "seed": task.seed,
+        "J": _num(r.J),
+        "gains": r.gains.as_dict(),
+        "rollout_equivalents": r.rollout_equivalents,
+        "history": [_num(v) for v in hist],
+        "nfev_history": nfev,
+        "scenario_digest": task.scenario.digest(),
+        "armsmc_version": __version__,
+        "wall_time": r.wall_time,
+    }
+
+
+def _num(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _inf(v: float | None) -> float:
+    return math.inf if v is None else float(v)
+
+
+def summarize(spec: TunerSpec, records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Statistics of the runs (:func:`armsmc.stats.compare_tuners`), in a JSON-safe dict."""
+    from .stats import compare_tuners
+
+    by = {(r["tuner"], r["seed"]): r for r in records}
+    runs = {
+        t: {
+            s: {
+                "J": _inf(by[t, s]["J"]),
+                "history": [_inf(v) for v in by[t, s]["history"]],
+                "nfev_history": by[t, s]["nfev_history"],
+            }
+            for s in spec.seeds
+        }
+        for t in spec.tuners
+    }
+    stats = compare_tuners(runs, rtol=RTOL)
+    curves = {}
+    grid = np.unique(np.concatenate([[spec.wolves], np.linspace(spec.wolves, spec.budget, 60)]))
+    for t in spec.tuners:
+        rows = []
+        for s in spec.seeds:
+            h = np.array(runs[t][s]["history"], float)
+            n = np.array(runs[t][s]["nfev_history"], float)
+            idx = np.searchsorted(n, grid, side="right") - 1
+            rows.append(np.where(idx >= 0, h[np.clip(idx, 0, None)], np.inf))
+        med = np.median(np.array(rows), axis=0)
+        curves[t] = [_num(v) for v in med]
+    return {"stats": stats, "curve_rollouts": grid.tolist(), "median_curves": curves}
+
+
+def _records(folder: Path) -> list[dict[str, Any]]:
+    from .campaign import read_jsonl
+
+    return read_jsonl(folder / "runs.jsonl", TUNER_FORMAT)[0]
+
+
+def inputs(spec: TunerSpec) -> dict[str, Any]:
+    import hashlib
+
+    import casadi
+
+    from .codegen import BuildKey, generate_source
+    from .laws import LawSpec
+
+    law = LawSpec.for_rollout(spec.scenario, "nsmc")
+    code = {
+        name: hashlib.sha256(
+            generate_source(BuildKey(law, sensitivities=sens)).encode()
+        ).hexdigest()[:16]
+        for name, sens in (("rollout", False), ("sensitivities", True))
+    }
+    return {
+        "spec": spec.to_dict(),
+        "armsmc_version": __version__,
+        "casadi_version": casadi.__version__,
+        "code": code,
+    }
+
+
+def run_tuners(
+    spec: TunerSpec, out_dir: Path, *, workers: int | None = None, progress: bool = True
+) -> dict[str, Any]:
+    """Run what is missing, then write ``summary.json``, ``README.md``, ``convergence.png``."""
+    import sys
+
+    from .campaign import CampaignError, _LocalRunner, _Store, check_results_files
+
+    folder = Path(out_dir) / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    check_results_files(folder)
+    manifest = folder / "campaign.json"
+    if manifest.is_file():
+        old = json.loads(manifest.read_text(encoding="utf-8"))
+        if old != spec.to_dict():
+            raise CampaignError(
+                f"{folder} holds another tuner comparison ({manifest} differs); use another "
+                "--name or delete the folder"
+            )
+    else:
+        atomic_write_json(manifest, spec.to_dict())
+    store = _Store(folder / "runs.jsonl", TUNER_FORMAT)
+    t0 = time.perf_counter()
+    try:
+        done = {(r["tuner"], r["seed"]) for r in store.open()}
+        todo = [(t, s) for t in spec.tuners for s in spec.seeds if (t, s) not in done]
+        runner = _LocalRunner(workers)
+        try:
+            for t, s in todo:
+                task = TunerTask(t, s, spec.scenario, spec.settings(t, s))
+                runner.submit((t, s), run_tuner, task)
+            for k, ((t, s), rec) in enumerate(runner.completed(), start=1):
+                store.append(rec)
+                if progress:
+                    print(f"tuners {spec.name}: {k}/{len(todo)}: {t} seed {s} J = "
+                          f"{_inf(rec['J']):.5g} ({rec['wall_time']:.1f} s)",
+                          file=sys.stderr)  # fmt: skip
+        finally:
+            runner.close()
+    finally:
+        store.close()
+    summary = {
+        "format": SUMMARY_FORMAT,
+        "inputs": inputs(spec),
+        "results": summarize(spec, _records(folder)),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+    atomic_write_json(folder / "summary.json", summary)
+    write_figure(summary, folder / "convergence.png")
+    atomic_write_text(folder / "README.md", render_readme(summary))
+    return summary
+
+
+def check_tuners(folder: Path) -> list[str]:
+    """What is stale in a tuner-comparison folder (empty: fresh)."""
+    folder = Path(folder)
+    try:
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        spec = TunerSpec.from_dict(summary["inputs"]["spec"])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        return [f"{folder}/summary.json is unreadable ({exc})"]
+    stale = [f"inputs.{k}" for k, v in inputs(spec).items() if summary["inputs"].get(k) != v]
+    try:
+        res = summarize(spec, _records(folder))
+    except KeyError:
+        stale.append("runs.jsonl lacks runs of the comparison")
+    else:
+        if json.loads(json.dumps(res)) != summary.get("results"):
+            stale.append("summary.json does not match runs.jsonl")
+    readme = folder / "README.md"
+    if not readme.is_file() or readme.read_text(encoding="utf-8") != render_readme(summary):
+        stale.append("README.md")
+    return stale
+
+
+def write_figure(summary: dict[str, Any], path: Path) -> Path:
+    """Median best J against rollout equivalents, one line per tuner, log axis."""
+    import matplotlib
+
+    from .report import save_figure
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = summary["results"]
+    x = res["curve_rollouts"]
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for t, ys in res["median_curves"].items():
+        y = [math.nan if v is None else v for v in ys]
+        ax.plot(x, y, label=t, lw=1.6, ls="--" if "polish" in t else "-")
+    ax.set_yscale("log")
+    ax.set_xlabel("rollout equivalents (a gradient counts its measured cost)")
+    ax.set_ylabel("median over seeds of the best J so far")
+    best = res["stats"].get("best")
+    if best is not None:
+        ax.axhline(best, color="k", lw=0.8, ls=":", label=f"best J of any run ({best:.5g})")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(f"{summary['inputs']['spec']['name']}: convergence at equal budget")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _f(v: Any, digits: int = 5) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def render_readme(summary: dict[str, Any]) -> str:
+    """The comparison's README, from ``summary.json`` alone."""
+    spec = summary["inputs"]["spec"]
+    st = summary["results"]["stats"]
+    per = st["tuners"]
+    lines = [
+        f"# Tuner comparison `{spec['name']}`",
+        "",
+        f"Generated by `armsmc campaign --tuners` (armsmc {summary['inputs']['armsmc_version']}, "
+        f"CasADi {summary['inputs']['casadi_version']}) from `runs.jsonl` beside this file; do "
+        "not edit. Rerun (finished runs are kept and skipped):",
+        "",
+        "```sh",
+        f"armsmc campaign --tuners {','.join(spec['tuners'])} --runs {len(spec['seeds'])} "
+        f"--wolves {spec['wolves']} --iterations {spec['iterations']} --name {spec['name']} "
+        "--out-dir reports/campaign",
+        "```",
+        "",
+        f"Check that it is fresh: `armsmc campaign --check --name {spec['name']}`.",
+        "",
+        f"Every tuner tunes the NSMC gains of the paper scenario ({len(spec['seeds'])} seeds "
+        f"each) with the same budget of **{spec['budget']} rollout equivalents** (a rollout "
+        "counts 1, an exact gradient its measured cost) in batches of "
+        f"{spec['wolves']}. A run *succeeds* when its J is within {RTOL:.1%} of the best J any "
+        f"run found (**{_f(st.get('best'), 6)}**).",
+        "",
+        "| tuner | success | median J | q1 | q3 | worst | rollouts to reach (median) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in spec["tuners"]:
+        d = per[t]
+        reach = d.get("rollouts_to_target") or {}
+        lines.append(
+            f"| `{t}` | {d['successes']}/{d['n']} | {_f(d.get('median'))} | {_f(d.get('q1'))} | "
+            f"{_f(d.get('q3'))} | {_f(d.get('worst'))} | {_f(reach.get('median'))} |"
+        )
+    fr = st.get("friedman") or {}
+    lines += [
+        "",
+        "## Significance",
+        "",
+        f"Friedman test over the tuners, paired by seed: statistic {_f(fr.get('statistic'))}, "
+        f"p = {_f(fr.get('p'), 3)}" + (f" ({fr['note']})" if fr.get("note") else "") + ".",
+        "",
+        "Pairwise Wilcoxon signed-rank tests (paired by seed), Holm-corrected:",
+        "",
+        "| pair a vs b | a better / b better / ties | p | p (Holm) | significant at 0.05 | "
+        "better |",
+        "|---|---|---|---|---|---|",
+    ]
+    for pr in st.get("pairwise", []):
+        lines.append(
+            f"| `{pr['a']}` vs `{pr['b']}` | {pr['wins_a']} / {pr['wins_b']} / {pr['ties']} | "
+            f"{_f(pr.get('p'), 3)} | {_f(pr.get('p_holm'), 3)} | "
+            f"{'yes' if pr.get('significant') else 'no'} | {pr.get('better') or '—'} |"
+        )
+    lines += [
+        "",
+        "![convergence](convergence.png)",
+        "",
+        "Assumptions: the paper scenario (T = 10 s, dt = 1 ms, sign switching, decoupled "
+        "reaching, no disturbance, assumed arm parameters; see "
+        "[docs/assumptions.md](../../../docs/assumptions.md)); the search box of the scenario.",
+        "",
+    ]
+    return "\n".join(lines)
