@@ -71,9 +71,13 @@ def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
         """
     )
 
+    import os
+
+    env = {**os.environ, "ARMSMC_CACHE": str(tmp_path / "cache")}  # its own, warmed here
+
     def peak_mb(horizon: str) -> float:
         out = subprocess.run([sys.executable, "-c", code, horizon], capture_output=True,
-                             text=True, cwd=ROOT, check=True)  # fmt: skip
+                             text=True, cwd=ROOT, check=True, env=env)  # fmt: skip
         return int(out.stdout.split()[-1]) / 1024
 
     peak_mb("0.01")  # fills the cache (model, compiled library)
