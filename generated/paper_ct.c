@@ -1098,6 +1098,18 @@ static int as_inputs_ok(const casadi_real *arm, const casadi_real *plant,
   return 1;
 }
 
+/* J = sum of sqrt(z_i) (inf if diverged), ise = z, diverged, t_div, x_N from the last state. */
+static void as_outputs(const casadi_real *x, casadi_real *out) {
+  int i, div = x[AS_FLAG] > 0;
+  casadi_real J = 0.0;
+  for (i = 0; i < AS_NJ; ++i) J = i == 0 ? sqrt(x[AS_NQ]) : J + sqrt(x[AS_NQ + i]);
+  out[0] = div ? INFINITY : J;
+  for (i = 0; i < AS_NJ; ++i) out[1 + i] = div ? INFINITY : x[AS_NQ + i];
+  out[1 + AS_NJ] = x[AS_FLAG];
+  out[2 + AS_NJ] = x[AS_TDIV];
+  for (i = 0; i < AS_NQ; ++i) out[3 + AS_NJ + i] = x[i];
+}
+
 static int as_run(as_work *ws, casadi_int n, const casadi_real *x0, const casadi_real *p,
                   const casadi_real *arm, const casadi_real *plant, const casadi_real *cfg,
                   const casadi_real *sc, const casadi_real *U, casadi_real *traj,
@@ -1121,14 +1133,7 @@ static int as_run(as_work *ws, casadi_int n, const casadi_real *x0, const casadi
     if (armsmc_step(ws->arg, ws->res, ws->iw, ws->w, 0)) return 1;
     x = y;
   }
-  int div = x[AS_FLAG] > 0;
-  casadi_real J = 0.0;
-  for (i = 0; i < AS_NJ; ++i) J = i == 0 ? sqrt(x[AS_NQ]) : J + sqrt(x[AS_NQ + i]);
-  out[0] = div ? INFINITY : J;
-  for (i = 0; i < AS_NJ; ++i) out[1 + i] = div ? INFINITY : x[AS_NQ + i];
-  out[1 + AS_NJ] = x[AS_FLAG];
-  out[2 + AS_NJ] = x[AS_TDIV];
-  for (i = 0; i < AS_NQ; ++i) out[3 + AS_NJ + i] = x[i];
+  as_outputs(x, out);
   return 0;
 }
 
