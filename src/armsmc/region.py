@@ -1,0 +1,1230 @@
+"""Verification over a region: counterexamples and certificates for the reaching condition.
+
+``armsmc audit --region FILE`` checks Slotine's componentwise sliding condition
+
+    s_i ṡ_i ≤ −η |s_i|     for every joint i, wherever |s_i| ≥ ε,
+
+over a whole *region*, not along one trajectory: a box of tracking errors ``e`` and rates
+``ė`` per joint, of the reference (a time window ``t``, or boxes for ``q_d, q̇_d, q̈_d``), of
+the plant parameters that may differ from the nominal model, and of the disturbance
+``|d_i| ≤ D``. ``ṡ`` is the exact closed-loop derivative (the same expression as
+:func:`armsmc.audit.sdot_function`, rebuilt here in the region's coordinates
+``q = q_d + e``, ``q̇ = q̇_d + ė``; the tests check that the two agree).
+
+The discontinuous term is taken on each side of ``s_i = 0``: the switching value ``w`` is an
+input of the function, and for joint ``i`` the *branch* ``σ = ±1`` sets ``w_i = σ`` on the
+part of the region where ``σ s_i ≥ ε``; there the condition reads ``g = σ ṡ_i + η ≤ 0``.
+Where ``s_j`` (j ≠ i) may have either sign, ``w_j`` ranges over ``[−1, 1]``.
+
+Three tools, each usable alone:
+
+- :func:`falsify` — multistart IPOPT (``casadi.nlpsol``) from the worst points of a scrambled
+  Sobol sample, maximising the margin ``s_i ṡ_i + η |s_i|`` with ``σ s_i ≥ ε``; every
+  counterexample carries ``q, q̇, t`` (or the reference values), the plant parameters, ``d``,
+  the joint (1-based) and the margin, and :func:`replay` re-evaluates one with
+  :func:`armsmc.audit.sdot_function`.
+- :func:`certify` — branch and bound with the interval evaluator of :mod:`armsmc.interval`
+  (natural extension intersected with the mean-value form when the graph is smooth in the
+  region's variables), splitting the widest scaled dimension; a box is *certified* when
+  ``sup g ≤ 0`` for every joint and relevant branch, *refuted* when it holds a point with a
+  rigorously positive margin, *unknown* when the budget is spent. Volume fractions are
+  taken in coordinates scaled by the region's widths.
+- :func:`min_ks` and :func:`max_disturbance` — bisection, each step a falsification and then
+  a certification; :func:`analytic_ks` — the Lyapunov bound for ``decoupled`` reaching:
+  with ``ṡ = −K_s (I + E) w + δ``, ``K_s (1 + E_ii − Σ_{j≠i} |E_ij|) ≥ |δ_i| + η``,
+  maximised over the region (sample + IPOPT: a lower estimate of its supremum).
+
+The region ignores the torque limit (none is applied).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import __version__, laws
+from .errors import ParameterError
+from .interval import IntervalFunction
+from .io import atomic_write_text
+from .io import jsonable as _jsonable
+from .params import GAIN_NAMES, ArmParams, Gains, Scenario
+
+VERDICTS = ("certified", "refuted", "unknown")
+#: Operations after which the graph is not Lipschitz in its inputs (no mean-value form).
+_DISCONTINUOUS = {"sign", "floor", "ceil", "lt", "le", "eq", "ne", "not", "and", "or",
+                  "if_else_zero"}  # fmt: skip
+
+# =========================================================================== the region
+
+
+def _pair(where: str, v) -> tuple[float, float]:
+    try:
+        lo, hi = (float(_num(x, where)) for x in v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"region.{where} must be a pair [lo, hi]; got {v!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ParameterError(f"region.{where} needs finite lo <= hi; got [{lo}, {hi}]")
+    return lo, hi
+
+
+def _num(x, where: str) -> float:
+    if isinstance(x, bool):
+        raise ParameterError(f"region.{where}: expected a number; got {x!r}")
+    if isinstance(x, (int, float)):
+        return float(x)
+    if isinstance(x, str):
+        t = x.strip().replace(" ", "")
+        sign = -1.0 if t.startswith("-") else 1.0
+        t = t.lstrip("+-")
+        k = 1.0
+        if t.endswith("*pi") or t == "pi":
+            k = float(t[:-3]) if t.endswith("*pi") else 1.0
+            return sign * k * math.pi
+    raise ParameterError(f"region.{where}: expected a number (or 'pi', 'k*pi'); got {x!r}")
+
+
+def _boxes(where: str, v, n: int) -> tuple[tuple[float, float], ...]:
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise ParameterError(f"region.{where} needs {n} pairs [lo, hi] (one per joint); got {v!r}")
+    return tuple(_pair(f"{where}[{i}]", x) for i, x in enumerate(v))
+
+
+@dataclass(frozen=True)
+class Region:
+    """The region a condition is checked over.
+
+    Attributes
+    ----------
+    e, de : tuple of (lo, hi)
+        Per joint, tracking error ``e = q − q_d`` [rad] and its rate [rad/s].
+    t : (lo, hi) or None
+        Time window of the scenario's reference; ``None`` when the reference is given by
+        the boxes ``qd, dqd, ddqd`` instead.
+    qd, dqd, ddqd : tuple of (lo, hi) or None
+        Boxes of the reference and its derivatives (with ``t = None``).
+    plant : dict
+        Plant parameter name → (lo, hi) (absolute; ``±p %`` is resolved against the nominal
+        arm by :func:`region_from_dict`). Names not given equal the nominal.
+    D : float
+        Disturbance bound ``|d_i| ≤ D`` on the acceleration (``q̈ = … + d``), >= 0.
+    eta, eps : float
+        η of the condition and the band ``|s_i| ≥ ε`` outside which it is checked.
+    """
+
+    e: tuple
+    de: tuple
+    t: tuple | None = (0.0, 10.0)
+    qd: tuple | None = None
+    dqd: tuple | None = None
+    ddqd: tuple | None = None
+    plant: dict = field(default_factory=dict)
+    D: float = 0.0
+    eta: float = 0.1
+    eps: float = 1e-3
+
+    def __post_init__(self) -> None:
+        n = len(self.e)
+        if len(self.de) != n:
+            raise ParameterError("region.e and region.de need one pair per joint each")
+        refs = (self.qd, self.dqd, self.ddqd)
+        if self.t is None and any(r is None for r in refs):
+            raise ParameterError("region: give either t = [t0, t1] or all of qd, dqd, ddqd")
+        if self.t is not None and any(r is not None for r in refs):
+            raise ParameterError("region: give either t or the boxes qd, dqd, ddqd, not both")
+        for r in refs:
+            if r is not None and len(r) != n:
+                raise ParameterError("region.qd, dqd, ddqd need one pair per joint")
+        for k in self.plant:
+            if k not in ArmParams.names():
+                raise ParameterError(
+                    f"region.plant: {k!r} is not a parameter; allowed: "
+                    f"{', '.join(ArmParams.names())}"
+                )
+        if not (math.isfinite(self.D) and self.D >= 0):
+            raise ParameterError(f"region.D must be a finite number >= 0; got {self.D!r}")
+        if not (math.isfinite(self.eta) and self.eta >= 0):
+            raise ParameterError(f"region.eta must be >= 0; got {self.eta!r}")
+        if not (math.isfinite(self.eps) and self.eps > 0):
+            raise ParameterError(f"region.eps must be > 0; got {self.eps!r}")
+
+    @property
+    def n(self) -> int:
+        return len(self.e)
+
+    def to_dict(self) -> dict:
+        out = {"e": [list(b) for b in self.e], "de": [list(b) for b in self.de]}
+        if self.t is not None:
+            out["t"] = list(self.t)
+        else:
+            out.update(qd=[list(b) for b in self.qd], dqd=[list(b) for b in self.dqd],
+                       ddqd=[list(b) for b in self.ddqd])  # fmt: skip
+        out["plant"] = {k: list(v) for k, v in self.plant.items()}
+        out.update(D=self.D, eta=self.eta, eps=self.eps)
+        return out
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Search and proof effort (``[region.search]``)."""
+
+    samples: int = 4096
+    starts: int = 8
+    seed: int = 0
+    budget: int = 20000
+    batch: int = 1024
+    ks_rtol: float = 0.02
+    max_counterexamples: int = 10
+
+    def __post_init__(self) -> None:
+        for k in ("samples", "starts", "budget", "batch", "max_counterexamples"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ParameterError(f"region.search.{k} must be an integer >= 1; got {v!r}")
+        if not (0 < self.ks_rtol < 1):
+            raise ParameterError(f"region.search.ks_rtol must lie in (0, 1); got {self.ks_rtol}")
+
+
+def region_from_dict(data: dict, arm: ArmParams, n: int = 2) -> tuple[Region, Settings]:
+    """``(Region, Settings)`` from the ``[region]`` table of a TOML file.
+
+    ``plant`` entries are a number (fixed), ``[lo, hi]`` (absolute) or ``"±p%"``/``"p%"``
+    (relative to the nominal ``arm``).
+    """
+    if not isinstance(data, dict):
+        raise ParameterError("region: expected a table [region]")
+    allowed = {"e", "de", "t", "qd", "dqd", "ddqd", "plant", "D", "eta", "eps", "search"}
+    for k in data:
+        if k not in allowed:
+            raise ParameterError(f"region: unknown key {k!r}; allowed: {', '.join(sorted(allowed))}")
+    kw: dict = {}
+    for k in ("e", "de"):
+        if k not in data:
+            raise ParameterError(f"region.{k} is missing (one [lo, hi] per joint)")
+        kw[k] = _boxes(k, data[k], n)
+    kw["t"] = _pair("t", data["t"]) if "t" in data else None
+    for k in ("qd", "dqd", "ddqd"):
+        if k in data:
+            kw[k] = _boxes(k, data[k], n)
+    if kw["t"] is None and not any(k in data for k in ("qd", "dqd", "ddqd")):
+        kw["t"] = (0.0, 10.0)
+    nominal = arm.as_dict()
+    plant = {}
+    for k, v in (data.get("plant") or {}).items():
+        if k not in nominal:
+            raise ParameterError(
+                f"region.plant: {k!r} is not a parameter; allowed: {', '.join(nominal)}"
+            )
+        if isinstance(v, str) and v.strip().endswith("%"):
+            try:
+                p = float(v.strip().rstrip("%").lstrip("±+").strip()) / 100.0
+            except ValueError:
+                raise ParameterError(f"region.plant.{k}: expected '±p%'; got {v!r}") from None
+            if not (0 <= p < 1):
+                raise ParameterError(f"region.plant.{k}: p must lie in [0, 100) %; got {v!r}")
+            plant[k] = (nominal[k] * (1 - p), nominal[k] * (1 + p))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            plant[k] = (float(v), float(v))
+        else:
+            plant[k] = _pair(f"plant.{k}", v)
+        if plant[k][0] <= 0 and k != "g":
+            raise ParameterError(f"region.plant.{k} must stay > 0; got {plant[k]}")
+    kw["plant"] = plant
+    for k in ("D", "eta", "eps"):
+        if k in data:
+            kw[k] = _num(data[k], k)
+    search = data.get("search") or {}
+    if not isinstance(search, dict):
+        raise ParameterError("region.search must be a table")
+    try:
+        settings = Settings(**search)
+    except TypeError as exc:
+        raise ParameterError(f"region.search: {exc}") from None
+    return Region(**kw), settings
+
+
+def load_region(path: str | Path, arm: ArmParams | None = None) -> tuple[Region, Settings]:
+    """Read the ``[region]`` table of a TOML file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ParameterError(f"--region: cannot read {path}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"--region: {path} is not valid TOML ({exc})") from None
+    if "region" not in data:
+        raise ParameterError(f"--region: {path} has no [region] table")
+    return region_from_dict(data["region"], arm or ArmParams())
+
+
+# =========================================================================== the problem
+
+
+@dataclass
+class Problem:
+    """ṡ over the region's variables: ``F(z, w, p) → (s, ṡ)``.
+
+    ``z`` stacks the region's varying coordinates (names in :attr:`names`, bounds
+    :attr:`lo`, :attr:`hi`), ``w`` the switching values per joint and ``p`` the gain vector.
+    ``switching`` is ``sign`` (``w`` set by the branch) or ``sat``/``tanh`` (``w = W(s)``,
+    continuous). ``decode(z)`` gives the replay record of a point.
+    """
+
+    F: ca.Function
+    names: list[str]
+    lo: np.ndarray
+    hi: np.ndarray
+    switching: str = "sign"
+    phi: float = 0.05
+    decode: object = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.n = self.F.size1_out(0)
+        self.nz = self.F.size1_in(0)
+        z, w, p = (ca.SX.sym(k, self.F.size1_in(i)) for i, k in enumerate(("z", "w", "p")))
+        s, sdot = self.F(z, w, p)
+        self.Fs = ca.Function("s", [z, p], [ca.substitute(s, w, ca.DM.zeros(self.n))])
+        self.I = IntervalFunction(self.F)
+        self.Is = IntervalFunction(self.Fs)
+        self.smooth = not (self.I.ops() & _DISCONTINUOUS)
+        if self.smooth:
+            J = ca.densify(ca.jacobian(sdot, z))
+            self.IJ = IntervalFunction(ca.Function("J", [z, w, p], [J]))
+        self._z, self._w, self._p, self._s, self._sdot = z, w, p, s, sdot
+
+    def w_of(self, s):
+        """Switching value(s) of ``s`` (numbers)."""
+        if self.switching == "sign":
+            return np.sign(s)
+        if self.switching == "sat":
+            return np.clip(s / self.phi, -1.0, 1.0)
+        return np.tanh(s / self.phi)
+
+    def w_box(self, slo, shi):
+        """Interval of ``w`` over an interval of ``s`` (monotone)."""
+        if self.switching == "tanh":
+            return np.nextafter(np.tanh(slo / self.phi), -2), np.nextafter(
+                np.tanh(shi / self.phi), 2
+            )
+        return self.w_of(slo), self.w_of(shi)
+
+    def eval(self, Z, p):
+        """Exact (floating-point) ``s, ṡ`` at points ``Z`` (nz × N) with ``w = w(s)``."""
+        Z = np.atleast_2d(np.asarray(Z, float).T).T
+        s = np.array(self.Fs.map(Z.shape[1])(Z, p), float)
+        w = self.w_of(s)
+        _, sdot = self.F.map(Z.shape[1])(Z, w, p)
+        return s, np.array(sdot, float)
+
+
+def _ref_from_t(spec: laws.LawSpec):
+    ref = laws.reference(tuple(spec.reference))
+    return ref.t, ref.qd, ref.dqd, ref.ddqd
+
+
+def sliding_sdot(e, de, qd, dqd, ddqd, p, arm, plant, d, w, reaching: str):
+    """``(s, ṡ)`` of the sliding law with switching value ``w`` (2-joint arm).
+
+    The same closed loop as :func:`armsmc.laws.control` + :func:`armsmc.laws.plant_accel`
+    (no torque limit), with ``q = q_d + e``, ``q̇ = q̇_d + ė`` and the switching term's
+    ``w(s)`` replaced by the input ``w``; ``ṡ = K_e ė + K_v (q̈ − q̈_d) + φ'(e) ė``.
+    """
+    x = ca.vertcat(qd + e, dqd + de)
+    Ke, Kv, Ks, _, _ = laws.unpack_gains(p)
+    nom = laws.arm_sx(x, arm)
+    dphi = laws.dphi_de(e, p)
+    tau_eq = nom.Cq + nom.G + ca.mtimes(nom.B, ddqd - (Ke * de + dphi * de) / Kv)
+    if reaching == "decoupled":
+        tau_s = -ca.mtimes(nom.B, Ks * w / Kv)
+    elif reaching == "torque":
+        tau_s = -Ks * w
+    else:  # "paper": eq. 22 as printed, +K_s sign(s)
+        tau_s = Ks * w
+    ddq = laws.plant_accel(x, tau_eq + tau_s, plant, d)
+    s = laws.surface(e, de, p)
+    sdot = Ke * de + Kv * (ddq - ddqd) + dphi * de
+    return s, sdot
+
+
+@lru_cache(maxsize=8)
+def _model_differences(arm: ArmParams, varying: tuple[str, ...]):
+    """SymPy: ``(ΔB, ΔCq̇, ΔG, adj B_p, det B_p)`` with ``Δ = nominal − plant`` written in
+    the parameter offsets ``δ = plant − nominal`` (expanded and collected in ``δ``, so each
+    offset appears once per trigonometric coefficient) and ``det B_p`` factored (for the
+    2-joint arm ``L1² L2² M2 (M1 + M2 sin² q2)``, never 0). Interval arithmetic on these
+    forms sees the cancellations (``B_p⁻¹ B = I`` when ``δ = 0``) that it cannot see in
+    ``B_p⁻¹ (τ − C_p q̇ − G_p)``."""
+    import sympy as sp
+
+    from . import model as mdl
+
+    m = mdl.derive()
+    P = [m.syms[k] for k in mdl.PARAM_NAMES]
+    nominal = [sp.nsimplify(v, rational=True) for v in arm.as_vector()]
+    dl = {k: sp.Symbol(f"delta_{k}", real=True) for k in varying}
+    sub_p = {P[j]: nominal[j] + dl.get(k, 0) for j, k in enumerate(mdl.PARAM_NAMES)}
+    sub_n = {P[j]: nominal[j] for j in range(len(P))}
+    syms = list(dl.values())
+
+    def diff(M):
+        return (M.subs(sub_n) - M.subs(sub_p)).applyfunc(
+            lambda x: sp.collect(sp.expand(x), syms) if syms else sp.expand(x)
+        )
+
+    Bp = m.B.subs(sub_p)
+    det = sp.factor(sp.trigsimp(sp.expand(Bp.det())))
+    adj = Bp.adjugate().applyfunc(sp.expand)
+    return m, dl, diff(m.B), diff(m.Cqdot), diff(m.G), adj, det
+
+
+def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, w,
+                    reaching: str):  # fmt: skip
+    """``(s, ṡ)`` of the sliding law in *error form* (the same function as
+    :func:`sliding_sdot`, rearranged exactly):
+
+    with ``a₀ = q̈_d − (K_e + φ'(e)) ė / K_v`` and ``Δ· = nominal − plant``,
+
+    - ``decoupled``: ``ṡ = −K_s w + K_v B_p⁻¹ (ΔB (a₀ − K_s w / K_v) + ΔCq̇ + ΔG) + K_v d``;
+    - ``torque``/``paper``: ``ṡ = K_v B_p⁻¹ (ΔB a₀ + ΔCq̇ + ΔG + τ_s) + K_v d`` with
+      ``τ_s = −K_s w`` / ``+K_s w``.
+
+    ``plant_sx`` maps each varying parameter name to its SX symbol (the others are
+    nominal).
+    """
+    from . import model as mdl
+    from .symcas import matrix_to_casadi, to_casadi
+
+    varying = [k for k in mdl.PARAM_NAMES if k in plant_sx]
+    m, dl, dB, dC, dG, adj, det = _model_differences(arm, tuple(varying))
+    nominal = arm.as_dict()
+    x = ca.vertcat(qd + e, dqd + de)
+    env = {m.syms[k]: x[j] for j, k in enumerate(mdl.STATE_NAMES)}
+    env.update({dl[k]: plant_sx[k] - nominal[k] for k in varying})
+    Ke, Kv, Ks, _, _ = laws.unpack_gains(p)
+    dphi = laws.dphi_de(e, p)
+    a0 = ddqd - (Ke + dphi) * de / Kv
+    dBm, dCv, dGv = (matrix_to_casadi(M, env) for M in (dB, dC, dG))
+    Minv = matrix_to_casadi(adj, env) / to_casadi(det, env)
+    if reaching == "decoupled":
+        a = a0 - Ks * w / Kv
+        sdot = -Ks * w + Kv * ca.mtimes(Minv, ca.mtimes(dBm, a) + dCv + dGv) + Kv * d
+    else:
+        tau_s = -Ks * w if reaching == "torque" else Ks * w
+        sdot = Kv * ca.mtimes(Minv, ca.mtimes(dBm, a0) + dCv + dGv + tau_s) + Kv * d
+    return laws.surface(e, de, p), sdot
+
+
+def build_problem(region: Region, scn: Scenario, spec: laws.LawSpec | None = None, *,
+                  form: str = "error") -> Problem:  # fmt: skip
+    """The :class:`Problem` of the scenario's sliding law over ``region`` (2-joint arm).
+
+    ``form="error"`` (default) uses :func:`error_form_sdot`, ``"direct"``
+    :func:`sliding_sdot` (the closed loop as simulated; the same function, much looser
+    intervals).
+    """
+    spec = spec or laws.LawSpec.for_scenario(scn)
+    if spec.law != "sliding":
+        raise ParameterError(
+            f"the region check needs a sliding-mode controller; got law {spec.law!r}"
+        )
+    n = region.n
+    if n != 2:
+        raise ParameterError(f"the region check supports the 2-joint arm; got {n} joints")
+    names: list[str] = []
+    lo: list[float] = []
+    hi: list[float] = []
+    syms: dict[str, ca.SX] = {}
+
+    def var(name, box):
+        names.append(name)
+        lo.append(box[0])
+        hi.append(box[1])
+        syms[name] = ca.SX.sym(name)
+        return syms[name]
+
+    e = ca.vertcat(*(var(f"e{i + 1}", b) for i, b in enumerate(region.e)))
+    de = ca.vertcat(*(var(f"de{i + 1}", b) for i, b in enumerate(region.de)))
+    if region.t is not None:
+        tsym, qd_t, dqd_t, ddqd_t = _ref_from_t(spec)
+        t = var("t", region.t)
+        qd, dqd, ddqd = (ca.substitute(v, tsym, t) for v in (qd_t, dqd_t, ddqd_t))
+    else:
+        qd = ca.vertcat(*(var(f"qd{i + 1}", b) for i, b in enumerate(region.qd)))
+        dqd = ca.vertcat(*(var(f"dqd{i + 1}", b) for i, b in enumerate(region.dqd)))
+        ddqd = ca.vertcat(*(var(f"ddqd{i + 1}", b) for i, b in enumerate(region.ddqd)))
+    nominal = scn.arm.as_dict()
+    plant_vals = []
+    plant_sx = {}
+    for k in ArmParams.names():
+        box = region.plant.get(k, (nominal[k], nominal[k]))
+        if box[0] < box[1] or box[0] != nominal[k]:
+            plant_sx[k] = var(f"plant.{k}", box) if box[0] < box[1] else ca.SX(box[0])
+            plant_vals.append(plant_sx[k])
+        else:
+            plant_vals.append(ca.SX(box[0]))
+    plant = ca.vertcat(*plant_vals)
+    if region.D > 0:
+        d = ca.vertcat(*(var(f"d{i + 1}", (-region.D, region.D)) for i in range(n)))
+    else:
+        d = ca.SX.zeros(n)
+    arm = ca.DM(scn.arm.as_vector())
+    w = ca.SX.sym("w", n)
+    p = ca.SX.sym("p", len(GAIN_NAMES))
+    if form == "error":
+        s, sdot = error_form_sdot(e, de, qd, dqd, ddqd, p, scn.arm, plant_sx, d, w,
+                                  spec.reaching)  # fmt: skip
+    elif form == "direct":
+        s, sdot = sliding_sdot(e, de, qd, dqd, ddqd, p, arm, plant, d, w, spec.reaching)
+    else:
+        raise ParameterError(f"form must be 'error' or 'direct'; got {form!r}")
+    z = ca.vertcat(*(syms[k] for k in names))
+    F = ca.Function("region_sdot", [z, w, p], [s, sdot], ["z", "w", "p"], ["s", "sdot"])
+    fref = ca.Function("ref", [z], [qd, dqd, ddqd, ca.vertcat(qd + e, dqd + de), plant, d])
+    switching = "sign" if spec.reaching == "paper" else spec.switching
+
+    def decode(zv):
+        qd_, dqd_, ddqd_, x_, pl_, d_ = (np.array(v, float).ravel() for v in fref(zv))
+        rec = {"q": x_[:n].tolist(), "dq": x_[n:].tolist()}
+        if region.t is not None:
+            rec["t"] = float(zv[names.index("t")])
+        else:
+            rec["t"] = None
+        rec["reference"] = {"qd": qd_.tolist(), "dqd": dqd_.tolist(), "ddqd": ddqd_.tolist()}
+        rec["plant"] = dict(zip(ArmParams.names(), pl_.tolist(), strict=True))
+        rec["d"] = d_.tolist()
+        return rec
+
+    return Problem(
+        F, names, np.array(lo), np.array(hi), switching, scn.phi, decode,
+        meta={"reaching": spec.reaching, "switching": switching, "reference": list(spec.reference)},
+    )  # fmt: skip
+
+
+# =========================================================================== falsification
+
+
+def _branches(problem: Problem):
+    return [(i, sg) for i in range(problem.n) for sg in (1.0, -1.0)]
+
+
+def margins(problem: Problem, Z, p, eta: float, eps: float):
+    """``(margin (n × N), s, ṡ)``: ``s_i ṡ_i + η |s_i|`` where ``|s_i| ≥ ε``, else −inf."""
+    s, sdot = problem.eval(Z, p)
+    m = s * sdot + eta * np.abs(s)
+    m = np.where(np.abs(s) >= eps, m, -np.inf)
+    return np.where(np.isnan(m), np.inf, m), s, sdot
+
+
+def sobol(problem: Problem, n: int, seed: int) -> np.ndarray:
+    """A scrambled Sobol sample of the region (nz × n)."""
+    from scipy.stats import qmc
+
+    m = max(1, int(math.ceil(math.log2(max(n, 2)))))
+    u = qmc.Sobol(problem.nz, scramble=True, seed=seed).random_base2(m).T
+    return problem.lo[:, None] + u * (problem.hi - problem.lo)[:, None]
+
+
+def _nlp(problem: Problem, i: int):
+    key = ("nlp", i)
+    if key in problem.meta:
+        return problem.meta[key]
+    z, w, p = problem._z, problem._w, problem._p
+    eta = ca.SX.sym("eta")
+    s, sdot = problem._s, problem._sdot
+    if problem.switching != "sign":
+        wexpr = (ca.fmin(ca.fmax(s / problem.phi, -1), 1) if problem.switching == "sat"
+                 else ca.tanh(s / problem.phi))  # fmt: skip
+        s0 = ca.substitute(s, w, ca.DM.zeros(problem.n))
+        sdot = ca.substitute(sdot, w, ca.substitute(wexpr, w, ca.DM.zeros(problem.n)))
+        s = s0
+    # maximise w_i s_i (w_i ṡ_i + η) on the branch w_i = σ, w_j s_j >= 0 fixed signs
+    obj = -(w[i] * s[i]) * (w[i] * sdot[i] + eta)
+    g = w * s
+    solver = ca.nlpsol(
+        f"region_falsify_{i}", "ipopt",
+        {"x": z, "p": ca.vertcat(w, p, eta), "f": obj, "g": g},
+        {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 300,
+         "ipopt.tol": 1e-9, "error_on_fail": False},
+    )  # fmt: skip
+    problem.meta[key] = solver
+    return solver
+
+
+@dataclass
+class Counterexample:
+    z: np.ndarray
+    joint: int  # 0-based
+    margin: float
+    record: dict
+
+    def to_dict(self) -> dict:
+        return {**self.record, "joint": self.joint + 1, "margin": self.margin}
+
+
+def _counterexample(problem, z, i, margin, gains, region, p):
+    rec = problem.decode(z) if problem.decode else {}
+    s, sdot = problem.eval(z[:, None], p)
+    rec = {**rec, "s": s[:, 0].tolist(), "sdot": sdot[:, 0].tolist(),
+           "z": dict(zip(problem.names, z.tolist(), strict=True))}  # fmt: skip
+    return Counterexample(z, i, float(margin), rec)
+
+
+def falsify(problem: Problem, p, region: Region, settings: Settings = Settings()) -> list:
+    """Counterexamples (margin > 0), best first: Sobol sample, then IPOPT from the worst.
+
+    Parameters
+    ----------
+    problem : Problem
+    p : array (7)
+        Gains.
+    region, settings : Region, Settings
+    """
+    p = np.asarray(p, float)
+    eta, eps = region.eta, region.eps
+    Z = sobol(problem, settings.samples, settings.seed)
+    m, s, _ = margins(problem, Z, p, eta, eps)
+    found: list[Counterexample] = []
+    for i in range(problem.n):
+        order = np.argsort(-m[i])
+        starts = [k for k in order[: settings.starts] if np.isfinite(m[i, k]) or m[i, k] > 0]
+        solver = _nlp(problem, i)
+        best_z, best_m = None, -np.inf
+        for k in starts:
+            z0 = Z[:, k]
+            w0 = problem.w_of(s[:, k])
+            w0 = np.where(w0 == 0, 1.0, np.sign(w0))
+            lbg = np.zeros(problem.n)
+            lbg[i] = eps
+            try:
+                sol = solver(x0=z0, lbx=problem.lo, ubx=problem.hi, lbg=lbg, ubg=np.inf,
+                             p=np.concatenate([w0, p, [eta]]))  # fmt: skip
+                zs = np.clip(np.array(sol["x"], float).ravel(), problem.lo, problem.hi)
+            except RuntimeError:
+                zs = z0
+            for cand in (zs, z0):
+                mm, _, _ = margins(problem, cand[:, None], p, eta, eps)
+                if mm[i, 0] > best_m and np.isfinite(mm[i, 0]):
+                    best_z, best_m = cand, float(mm[i, 0])
+        if best_z is not None and best_m > 0:
+            found.append(_counterexample(problem, best_z, i, best_m, None, region, p))
+        # further distinct sample points with a positive margin
+        for k in order[: settings.max_counterexamples]:
+            if m[i, k] > 0 and np.isfinite(m[i, k]) and len(found) < settings.max_counterexamples:
+                found.append(_counterexample(problem, Z[:, k], i, m[i, k], None, region, p))
+    found.sort(key=lambda c: -c.margin)
+    return found[: settings.max_counterexamples]
+
+
+# =========================================================================== certification
+
+
+@dataclass
+class CertResult:
+    verdict: str
+    fractions: dict
+    leaves: list  # (lo, hi, status)
+    n_boxes: int
+    seconds: float
+    counterexample: Counterexample | None = None
+
+    @property
+    def certified_fraction(self) -> float:
+        return self.fractions["certified"]
+
+
+def _interval_g(problem: Problem, lo, hi, p, eta):
+    """Upper bounds of ``g = σ ṡ_i + η`` per (joint, branch) over boxes, ``-inf`` where the
+    branch cannot occur (``σ s_i < ε`` on the whole box); also the smear of each dim."""
+    N = lo.shape[1]
+    P = (p[:, None], p[:, None])
+    (slo, shi), = problem.Is([(lo, hi), P])
+    mid = 0.5 * (lo + hi)
+    if problem.switching == "sign":
+        wlo, whi = np.sign(slo), np.sign(shi)
+    else:
+        wlo, whi = problem.w_box(slo, shi)
+    ub = np.full((problem.n, 2, N), -np.inf)
+    smear = np.zeros((problem.nz, N))
+    for i in range(problem.n):
+        for b, sg in enumerate((1.0, -1.0)):
+            rel = (shi >= problem.meta["eps"]) if sg > 0 else (slo <= -problem.meta["eps"])
+            rel = rel[i]
+            if not np.any(rel):
+                continue
+            Wl, Wh = wlo.copy(), whi.copy()
+            if problem.switching == "sign":
+                Wl[i], Wh[i] = sg, sg
+            _, (dlo, dhi) = problem.I([(lo, hi), (Wl, Wh), P])
+            g_hi = (dhi[i] * sg if sg > 0 else -dlo[i]) + eta
+            if problem.smooth:
+                _, (clo, chi) = problem.I([(mid, mid), (Wl, Wh), P])
+                (Jl, Jh), = problem.IJ([(lo, hi), (Wl, Wh), P])
+                Jl = Jl.reshape(problem.n, problem.nz, N, order="F")[i]
+                Jh = Jh.reshape(problem.n, problem.nz, N, order="F")[i]
+                rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
+                amax = np.maximum(np.abs(Jl), np.abs(Jh))
+                with np.errstate(invalid="ignore"):
+                    spread = np.nextafter(np.sum(np.where(rad > 0, amax * rad, 0.0), axis=0), np.inf)
+                spread = np.nextafter(spread * (1 + 1e-12), np.inf)
+                c_hi = chi[i] if sg > 0 else -clo[i]
+                mv = np.nextafter(c_hi + spread + eta, np.inf)
+                mv = np.where(np.isnan(mv), np.inf, mv)
+                g_hi = np.minimum(g_hi, mv)
+                sm = np.where(rad > 0, amax * rad, 0.0)
+                sm = np.where(np.isfinite(sm), sm, np.nan)
+                smear = np.where(rel & (g_hi > 0), np.fmax(smear, sm), smear)
+            g_hi = np.nextafter(g_hi, np.inf)
+            ub[i, b] = np.where(rel, np.where(np.isnan(g_hi), np.inf, g_hi), -np.inf)
+    return ub, smear
+
+
+def _point_refutes(problem, z, p, eta, eps):
+    """A joint ``i`` whose margin at point ``z`` is rigorously positive, else None."""
+    m, s, sdot = margins(problem, z[:, None], p, eta, eps)
+    i = int(np.argmax(m[:, 0]))
+    if not (m[i, 0] > 0 and np.isfinite(m[i, 0])):
+        return None
+    P = (p[:, None], p[:, None])
+    w = problem.w_of(s[:, :1])
+    (slo, shi), (dlo, dhi) = problem.I([(z[:, None], z[:, None]), (w, w), P])
+    sg = np.sign(s[i, 0])
+    s_ok = (slo[i, 0] >= eps) if sg > 0 else (shi[i, 0] <= -eps)
+    if problem.switching == "sign":
+        w_ok = np.all((slo[:, 0] > 0) | (shi[:, 0] < 0) | (w[:, 0] == 0))
+    else:
+        w_ok = True
+    g_lo = (dlo[i, 0] if sg > 0 else -dhi[i, 0]) + eta
+    if s_ok and w_ok and np.nextafter(g_lo, -np.inf) > 0:
+        return i, float(m[i, 0])
+    return None
+
+
+def certify(problem: Problem, p, region: Region, settings: Settings = Settings(),
+            *, budget: int | None = None) -> CertResult:  # fmt: skip
+    """Branch and bound: certified / refuted / unknown volume of the region."""
+    t0 = time.perf_counter()
+    p = np.asarray(p, float)
+    budget = settings.budget if budget is None else budget
+    eta = region.eta
+    problem.meta["eps"] = region.eps
+    W = problem.hi - problem.lo
+    scale = np.where(W > 0, W, 1.0)
+    queue_lo, queue_hi = problem.lo[:, None].copy(), problem.hi[:, None].copy()
+    leaves: list = []
+    vol = {"certified": 0.0, "refuted": 0.0, "unknown": 0.0}
+    n_boxes = 0
+    cex = None
+
+    def volume(lo, hi):
+        return np.prod(np.where(W[:, None] > 0, (hi - lo) / scale[:, None], 1.0), axis=0)
+
+    while queue_lo.shape[1] and n_boxes < budget:
+        k = min(settings.batch, queue_lo.shape[1], budget - n_boxes)
+        lo, hi = queue_lo[:, :k], queue_hi[:, :k]
+        queue_lo, queue_hi = queue_lo[:, k:], queue_hi[:, k:]
+        n_boxes += k
+        ub, smear = _interval_g(problem, lo, hi, p, eta)
+        worst = ub.reshape(-1, k).max(axis=0)
+        ok = worst <= 0
+        v = volume(lo, hi)
+        vol["certified"] += float(v[ok].sum())
+        for j in np.flatnonzero(ok):
+            leaves.append((lo[:, j], hi[:, j], "certified"))
+        rest = np.flatnonzero(~ok)
+        mids = 0.5 * (lo + hi)
+        if len(rest):
+            m, _, _ = margins(problem, mids[:, rest], p, eta, region.eps)
+            refuted = []
+            for jj, j in enumerate(rest):
+                if np.max(m[:, jj]) > 0:
+                    r = _point_refutes(problem, mids[:, j], p, eta, region.eps)
+                    if r is not None:
+                        refuted.append(j)
+                        if cex is None or r[1] > cex.margin:
+                            cex = _counterexample(problem, mids[:, j], r[0], r[1], None, region, p)
+            refuted = np.array(refuted, int)
+            vol["refuted"] += float(v[refuted].sum()) if len(refuted) else 0.0
+            for j in refuted:
+                leaves.append((lo[:, j], hi[:, j], "refuted"))
+            split = np.setdiff1d(rest, refuted)
+            if len(split):
+                sl, sh = lo[:, split], hi[:, split]
+                sw = (sh - sl) / scale[:, None]
+                sm = smear[:, split]
+                use_smear = problem.smooth & np.all(np.isfinite(sm), axis=0) & (sm.max(axis=0) > 0)
+                dim = np.where(use_smear, np.argmax(np.nan_to_num(sm), axis=0),
+                               np.argmax(sw, axis=0))  # fmt: skip
+                cols = np.arange(len(split))
+                cut = 0.5 * (sl[dim, cols] + sh[dim, cols])
+                l2, h1 = sl.copy(), sh.copy()
+                h1[dim, cols] = cut
+                l2[dim, cols] = cut
+                queue_lo = np.hstack([queue_lo, sl, l2])
+                queue_hi = np.hstack([queue_hi, h1, sh])
+    if queue_lo.shape[1]:
+        v = volume(queue_lo, queue_hi)
+        vol["unknown"] += float(v.sum())
+        for j in range(queue_lo.shape[1]):
+            leaves.append((queue_lo[:, j], queue_hi[:, j], "unknown"))
+    total = sum(vol.values()) or 1.0
+    fr = {k: v / total for k, v in vol.items()}
+    if fr["refuted"] > 0 or cex is not None:
+        verdict = "refuted"
+    elif fr["unknown"] == 0:
+        verdict = "certified"
+    else:
+        verdict = "unknown"
+    return CertResult(verdict, fr, leaves, n_boxes, time.perf_counter() - t0, cex)
+
+
+# =========================================================================== answers
+
+
+def _with_ks(p, ks):
+    p = np.array(p, float)
+    p[GAIN_NAMES.index("Ks")] = ks
+    return p
+
+
+def check(problem: Problem, p, region: Region, settings: Settings = Settings()) -> tuple:
+    """``(verdict, counterexamples, CertResult or None)``: falsify, then certify."""
+    cex = falsify(problem, p, region, settings)
+    if cex:
+        return "refuted", cex, None
+    res = certify(problem, p, region, settings)
+    return res.verdict, ([res.counterexample] if res.counterexample else []), res
+
+
+def min_ks(problem: Problem, p, region: Region, settings: Settings = Settings(),
+           *, hi: float | None = None, max_doublings: int = 12) -> dict:  # fmt: skip
+    """The smallest ``K_s`` certified over the region (bisection to ``settings.ks_rtol``).
+
+    Returns ``{"Ks": certified value or None, "bracket": [lo, hi], "steps": [...]}``;
+    ``lo`` is the largest value not certified (refuted or unknown).
+    """
+    t0 = time.perf_counter()
+    steps = []
+    p = np.asarray(p, float)
+    lo = 0.0
+    hi = float(hi if hi is not None else max(p[GAIN_NAMES.index("Ks")], 1.0))
+
+    def ok(ks):
+        verdict, _, res = check(problem, _with_ks(p, ks), region, settings)
+        steps.append({"Ks": ks, "verdict": verdict,
+                      "certified_fraction": None if res is None else res.certified_fraction})  # fmt: skip
+        return verdict == "certified"
+
+    for _ in range(max_doublings):
+        if ok(hi):
+            break
+        lo, hi = hi, 2 * hi
+    else:
+        return {"Ks": None, "bracket": [lo, None], "steps": steps,
+                "seconds": time.perf_counter() - t0}  # fmt: skip
+    while hi - lo > settings.ks_rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return {"Ks": hi, "bracket": [lo, hi], "steps": steps, "seconds": time.perf_counter() - t0}
+
+
+def max_disturbance(problem_of_D, p, region: Region, settings: Settings = Settings(),
+                    *, d_hi: float = 100.0) -> dict:  # fmt: skip
+    """The largest ``D`` certified for gains ``p`` (bisection; ``problem_of_D(region)``
+    builds the problem for a region with another ``D``)."""
+    t0 = time.perf_counter()
+    steps = []
+
+    def ok(D):
+        r = replace(region, D=D)
+        verdict, _, res = check(problem_of_D(r), p, r, settings)
+        steps.append({"D": D, "verdict": verdict})
+        return verdict == "certified"
+
+    if not ok(0.0):
+        return {"D": None, "bracket": [None, 0.0], "steps": steps,
+                "seconds": time.perf_counter() - t0}  # fmt: skip
+    lo, hi = 0.0, d_hi
+    if ok(hi):
+        return {"D": hi, "bracket": [hi, None], "steps": steps,
+                "seconds": time.perf_counter() - t0}  # fmt: skip
+    while hi - lo > settings.ks_rtol * max(hi, 1e-9):
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return {"D": lo, "bracket": [lo, hi], "steps": steps, "seconds": time.perf_counter() - t0}
+
+
+def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settings()) -> dict:
+    """The Lyapunov bound for ``decoupled`` reaching with ``sign``.
+
+    With ``ṡ = −K_s (I + E) w + δ`` (``δ = ṡ`` at ``K_s = 0``; column ``j`` of ``I + E`` from
+    ``w = e_j``), joint ``i`` reaches with margin η when
+    ``K_s (1 + E_ii − Σ_{j≠i} |E_ij|) ≥ |δ_i| + η``. Returns the maximum over the region of
+    the required ``K_s`` (a Sobol sample, then IPOPT from its worst points: a lower
+    estimate of the supremum), or ``None`` if the denominator is not positive somewhere.
+    """
+    if problem.meta.get("reaching") != "decoupled" or problem.switching != "sign":
+        return {"Ks": None, "why": "defined for decoupled reaching with sign switching"}
+    z, w, pp = problem._z, problem._w, problem._p
+    n = problem.n
+    ks = GAIN_NAMES.index("Ks")
+    p0 = ca.vertcat(pp[:ks], 0, pp[ks + 1 :])
+    p1 = ca.vertcat(pp[:ks], 1, pp[ks + 1 :])
+    _, delta = problem.F(z, ca.DM.zeros(n), p0)
+    cols = [delta - problem.F(z, ca.DM.eye(n)[:, j], p1)[1] for j in range(n)]
+    IE = ca.horzcat(*cols)
+    eta = region.eta
+    req, den = [], []
+    for i in range(n):
+        off = sum(ca.fabs(IE[i, j]) for j in range(n) if j != i)
+        den.append(IE[i, i] - off)
+        req.append((ca.fabs(delta[i]) + eta) / (IE[i, i] - off))
+    f = ca.Function("req", [z, pp], [ca.vertcat(*req), ca.vertcat(*den)])
+    Z = sobol(problem, settings.samples, settings.seed + 1)
+    R, Dn = (np.array(v, float) for v in f.map(Z.shape[1])(Z, p))
+    if np.any(Dn <= 0):
+        return {"Ks": None, "why": "1 + E_ii − Σ|E_ij| <= 0 somewhere in the region"}
+    best = float(R.max())
+    where = Z[:, int(np.argmax(R.max(axis=0)))]
+    for i in range(n):
+        sol = ca.nlpsol(f"ks_{i}", "ipopt", {"x": z, "p": pp, "f": -req[i]},
+                        {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
+                         "ipopt.max_iter": 200, "error_on_fail": False})  # fmt: skip
+        for k in np.argsort(-R[i])[: settings.starts]:
+            r = sol(x0=Z[:, k], lbx=problem.lo, ubx=problem.hi, p=p)
+            zs = np.clip(np.array(r["x"], float).ravel(), problem.lo, problem.hi)
+            v = float(np.array(f(zs, p)[0], float).ravel()[i])
+            if v > best:
+                best, where = v, zs
+    return {"Ks": best, "at": dict(zip(problem.names, where.tolist(), strict=True))}
+
+
+# =========================================================================== replay
+
+
+def replay(cex: dict, *, eta: float | None = None) -> dict:
+    """Re-evaluate one counterexample with :func:`armsmc.audit.sdot_function`.
+
+    ``cex`` is a counterexample record of a region report (it carries ``q, dq, t, plant,
+    d, joint`` and the scenario keys ``gains, arm, reaching, switching, phi, reference,
+    eta``). Returns ``s, sdot, margin`` (the margin of the record's joint) and whether it is
+    still positive.
+    """
+    from .audit import sdot_function
+
+    try:
+        gains = [float(cex["gains"][k]) for k in GAIN_NAMES]
+        arm = [float(cex["arm"][k]) for k in ArmParams.names()]
+        plant = [float(cex["plant"][k]) for k in ArmParams.names()]
+        q, dq, d = (np.asarray(cex[k], float) for k in ("q", "dq", "d"))
+        i = int(cex["joint"]) - 1
+        eta = float(cex["eta"] if eta is None else eta)
+        reaching = str(cex["reaching"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(f"replay: the counterexample lacks or mangles {exc}") from None
+    if cex.get("t") is None:
+        raise ParameterError("replay: this counterexample has reference boxes, not a time t; "
+                             "replay needs the scenario's reference at a time")  # fmt: skip
+    spec = laws.LawSpec("sliding", reaching, str(cex.get("switching", "sign")),
+                        tuple(cex["reference_expr"]))  # fmt: skip
+    f = sdot_function(spec)
+    cfg = [float(cex.get("phi", 0.05)), math.inf, math.inf]
+    s, sdot, _ = (np.array(v, float).ravel()
+                  for v in f(np.concatenate([q, dq]), float(cex["t"]), gains, arm, plant, cfg, d))  # fmt: skip
+    margin = float(s[i] * sdot[i] + eta * abs(s[i]))
+    return {"joint": i + 1, "s": s.tolist(), "sdot": sdot.tolist(), "margin": margin,
+            "violates": bool(margin > 0 and abs(s[i]) >= float(cex.get("eps", 0.0)))}  # fmt: skip
+
+
+# =========================================================================== report
+
+
+@dataclass
+class RegionReport:
+    name: str
+    scenario: Scenario
+    gains: Gains
+    region: Region
+    settings: Settings
+    verdict: str
+    cert: CertResult | None
+    counterexamples: list
+    problem: Problem
+    min_ks: dict | None = None
+    analytic: dict | None = None
+    max_d: dict | None = None
+    seconds: dict = field(default_factory=dict)
+
+    def cex_dicts(self) -> list[dict]:
+        base = {
+            "gains": self.gains.as_dict(),
+            "arm": self.scenario.arm.as_dict(),
+            "reaching": self.problem.meta["reaching"],
+            "switching": self.problem.meta["switching"],
+            "phi": self.scenario.phi,
+            "reference_expr": list(self.scenario.reference),
+            "eta": self.region.eta,
+            "eps": self.region.eps,
+        }
+        return [{**c.to_dict(), **base} for c in self.counterexamples]
+
+    def to_dict(self) -> dict:
+        fr = self.cert.fractions if self.cert else {"certified": 0.0, "refuted": None,
+                                                    "unknown": None}  # fmt: skip
+        boxes = {k: [float(a), float(b)] for k, a, b in
+                 zip(self.problem.names, self.problem.lo, self.problem.hi, strict=True)}  # fmt: skip
+        return {
+            "armsmc_version": __version__,
+            "name": self.name,
+            "region": {
+                "verdict": self.verdict,
+                "certified_fraction": fr["certified"],
+                "refuted_fraction": fr["refuted"],
+                "unknown_fraction": fr["unknown"],
+                "eta": self.region.eta,
+                "eps": self.region.eps,
+                "D": self.region.D,
+                "boxes": boxes,
+                "definition": self.region.to_dict(),
+                "counterexamples": self.cex_dicts(),
+                "n_boxes": self.cert.n_boxes if self.cert else 0,
+                "budget": self.settings.budget,
+                "min_Ks": self.min_ks,
+                "analytic_Ks": self.analytic,
+                "max_D": self.max_d,
+            },
+            "gains": self.gains.as_dict(),
+            "reaching": self.problem.meta["reaching"],
+            "switching": self.problem.meta["switching"],
+            "seconds": self.seconds,
+        }
+
+    def to_markdown(self) -> str:
+        d = self.to_dict()["region"]
+        L = [f"# Region check: {self.name}", "",
+             f"Generated by `armsmc audit --region` ({__version__}).", "",
+             f"**Verdict: {self.verdict}** — condition `s_i ṡ_i ≤ −η|s_i|` for every joint "
+             f"where `|s_i| ≥ ε`, η = {self.region.eta:g}, ε = {self.region.eps:g}, "
+             f"reaching `{d and self.problem.meta['reaching']}`, switching "
+             f"`{self.problem.meta['switching']}`, no torque limit.", ""]  # fmt: skip
+        L += ["## Region", "", "| variable | lo | hi |", "|---|---|---|"]
+        for k, (a, b) in d["boxes"].items():
+            L.append(f"| `{k}` | {a:.6g} | {b:.6g} |")
+        L += ["", "Gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in self.gains.as_dict().items()),
+              ""]  # fmt: skip
+        if self.cert:
+            c = self.cert
+            L += ["## Certification (branch and bound, interval arithmetic)", "",
+                  f"{c.n_boxes} boxes (budget {self.settings.budget}), {c.seconds:.3g} s. "
+                  f"Volume fractions (scaled coordinates): certified "
+                  f"{100 * c.fractions['certified']:.4g} %, refuted "
+                  f"{100 * c.fractions['refuted']:.4g} %, unknown "
+                  f"{100 * c.fractions['unknown']:.4g} %.", ""]  # fmt: skip
+        else:
+            L += ["Certification was not run: falsification found counterexamples.", ""]
+        L += ["## Counterexamples", ""]
+        if not self.counterexamples:
+            L.append("None found.")
+        else:
+            L += ["| joint | margin | q | q̇ | t | plant M1, M2 | d |", "|---|---|---|---|---|---|---|"]
+            for c in self.cex_dicts():
+                t = "—" if c["t"] is None else f"{c['t']:.6g}"
+                L.append(
+                    f"| {c['joint']} | {c['margin']:.6g} | {_v(c['q'])} | {_v(c['dq'])} | {t} | "
+                    f"{c['plant']['M1']:.6g}, {c['plant']['M2']:.6g} | {_v(c['d'])} |"
+                )
+            L += ["", "Replay one: `armsmc audit --replay <this>.json --index k` (exact ṡ)."]
+        L.append("")
+        if self.min_ks is not None or self.analytic is not None:
+            L += ["## Smallest K_s", ""]
+            if self.min_ks is not None:
+                m = self.min_ks
+                L.append(f"- certified by bisection: K_s = {_f(m['Ks'])} (bracket "
+                         f"{_f(m['bracket'][0])} … {_f(m['bracket'][1])}, "
+                         f"{len(m['steps'])} steps, {m['seconds']:.3g} s)")  # fmt: skip
+            if self.analytic is not None:
+                a = self.analytic
+                L.append(f"- Lyapunov bound K_s (1 + E_ii − Σ|E_ij|) ≥ |δ_i| + η, maximised "
+                         f"over the region (sample + IPOPT): {_f(a.get('Ks'))}"
+                         + (f" ({a['why']})" if a.get("why") else ""))  # fmt: skip
+            L.append("")
+        if self.max_d is not None:
+            m = self.max_d
+            L += ["## Largest disturbance", "",
+                  f"D = {_f(m['D'])} certified for these gains (bracket {_f(m['bracket'][0])} "
+                  f"… {_f(m['bracket'][1])}).", ""]  # fmt: skip
+        L += ["## Figures", ""]
+        for i in range(self.problem.n):
+            L.append(f"![slice joint {i + 1}]({self.name}-slice{i + 1}.png)")
+        L.append("")
+        return "\n".join(L)
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = [atomic_write_text(out / f"{self.name}.json",
+                                   json.dumps(_jsonable(self.to_dict()), indent=2) + "\n"),
+                 atomic_write_text(out / f"{self.name}.md", self.to_markdown())]  # fmt: skip
+        if self.cert:
+            paths += plot_slices(self, out)
+        return paths
+
+
+def _f(x) -> str:
+    return "—" if x is None else f"{x:.5g}"
+
+
+def _v(x) -> str:
+    return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
+
+
+def plot_slices(rep: RegionReport, out: Path) -> list[Path]:
+    """Per joint, the leaf boxes meeting the plane ``(e_i, ė_i)`` through the region's
+    centre, coloured certified / refuted / unknown."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    pr = rep.problem
+    centre = 0.5 * (pr.lo + pr.hi)
+    colours = {"certified": "#4caf50", "refuted": "#e53935", "unknown": "#bdbdbd"}
+    paths = []
+    for i in range(pr.n):
+        a, b = pr.names.index(f"e{i + 1}"), pr.names.index(f"de{i + 1}")
+        others = [k for k in range(pr.nz) if k not in (a, b)]
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for lo, hi, st in rep.cert.leaves:
+            if all(lo[k] <= centre[k] <= hi[k] for k in others):
+                ax.add_patch(Rectangle((lo[a], lo[b]), hi[a] - lo[a], hi[b] - lo[b],
+                                       facecolor=colours[st], edgecolor="k", lw=0.2))  # fmt: skip
+        ax.set_xlim(pr.lo[a], pr.hi[a])
+        ax.set_ylim(pr.lo[b], pr.hi[b])
+        ax.set_xlabel(f"e{i + 1} [rad]")
+        ax.set_ylabel(f"ė{i + 1} [rad/s]")
+        ax.set_title(f"{rep.name}: joint {i + 1} slice through the centre", fontsize=8)
+        for st, c in colours.items():
+            ax.plot([], [], "s", color=c, label=st)
+        ax.legend(fontsize=7, loc="upper right")
+        path = out / f"{rep.name}-slice{i + 1}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def run(scn: Scenario, gains: Gains, region: Region, settings: Settings = Settings(), *,
+        name: str | None = None, answers: bool = True) -> RegionReport:  # fmt: skip
+    """Falsify, certify, and (``answers``) the smallest K_s and the analytic bound."""
+    spec = laws.LawSpec.for_scenario(scn, gains.controller)
+    problem = build_problem(region, scn, spec)
+    p = np.array(gains.as_vector(), float)
+    sec = {}
+    t0 = time.perf_counter()
+    cex = falsify(problem, p, region, settings)
+    sec["falsify"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cert = certify(problem, p, region, settings)
+    sec["certify"] = time.perf_counter() - t0
+    if cert.counterexample is not None and not cex:
+        cex = [cert.counterexample]
+    verdict = "refuted" if cex else cert.verdict
+    mk = an = None
+    if answers and problem.meta["reaching"] != "paper":
+        t0 = time.perf_counter()
+        an = analytic_ks(problem, p, region, settings)
+        sec["analytic_Ks"] = time.perf_counter() - t0
+        hi = an.get("Ks") or float(p[GAIN_NAMES.index("Ks")])
+        mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3))
+        sec["min_Ks"] = mk["seconds"]
+    name = name or f"region-{scn.name}-{problem.meta['reaching']}"
+    return RegionReport(name, scn, gains, region, settings, verdict, cert, cex, problem,
+                        mk, an, None, sec)  # fmt: skip
+
+
+# =========================================================================== CLI hook
+
+
+def add_cli_args(g) -> None:
+    """Options of ``armsmc audit`` for the region check (called by ``audit.register_cli``)."""
+    g.add_argument("--region", type=Path, metavar="FILE",
+                   help="check s_i ṡ_i <= -η|s_i| over the region of FILE's [region] table "
+                   "(falsify, certify, smallest K_s); writes region-*.{md,json,png}")  # fmt: skip
+    g.add_argument("--budget", type=int, help="boxes the region certification may evaluate")
+    g.add_argument("--no-answers", action="store_true",
+                   help="with --region: skip the K_s bisection and the analytic bound")  # fmt: skip
+    g.add_argument("--replay", type=Path, metavar="FILE",
+                   help="re-evaluate a counterexample of a region report (FILE.json) exactly")  # fmt: skip
+    g.add_argument("--index", type=int, default=1, help="with --replay: which one (1-based)")
+
+
+def cmd(args) -> int | None:
+    """Run ``--region`` / ``--replay`` if given (else ``None``: the plain audit runs)."""
+    from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
+
+    if getattr(args, "replay", None) is not None:
+        try:
+            data = json.loads(Path(args.replay).read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise UsageError(f"--replay: cannot read {args.replay}: {exc.strerror or exc}") from None
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"--replay: {args.replay} is not JSON ({exc.msg})") from None
+        cexs = data.get("region", {}).get("counterexamples") if isinstance(data, dict) else None
+        if cexs is None and isinstance(data, dict) and "joint" in data:
+            cexs = [data]
+        if not cexs:
+            raise UsageError(f"--replay: {args.replay} holds no counterexamples")
+        if not (1 <= args.index <= len(cexs)):
+            raise UsageError(f"--index must lie in 1..{len(cexs)}; got {args.index}")
+        try:
+            out = replay(cexs[args.index - 1])
+        except ParameterError as exc:
+            raise UsageError(str(exc)) from None
+        if args.json:
+            emit_json({"replay": out, "recorded_margin": cexs[args.index - 1].get("margin")})
+        else:
+            print(f"joint {out['joint']}: margin {out['margin']:.6g} (recorded "
+                  f"{cexs[args.index - 1].get('margin')}); "
+                  f"{'violates' if out['violates'] else 'does not violate'} the condition")  # fmt: skip
+        return EXIT_OK if out["violates"] else EXIT_CHECK_FAILED
+    if getattr(args, "region", None) is None:
+        return None
+    scn, gains = scenario_from_args(args)
+    try:
+        region, settings = load_region(args.region, scn.arm)
+        if args.budget is not None:
+            if args.budget < 1:
+                raise ParameterError(f"--budget must be >= 1; got {args.budget}")
+            settings = replace(settings, budget=args.budget)
+        name = args.name or f"region-{args.preset or gains.controller}-{scn.reaching}"
+        rep = run(scn, gains, region, settings, name=name, answers=not args.no_answers)
+    except ParameterError as exc:
+        raise UsageError(str(exc)) from None
+    paths = rep.write(args.out_dir)
+    if args.json:
+        emit_json({**rep.to_dict(), "written": [str(x) for x in paths]})
+    else:
+        d = rep.to_dict()["region"]
+        print(f"{rep.name}: {rep.verdict.upper()}; certified {100 * d['certified_fraction']:.4g} %"
+              f", {len(rep.counterexamples)} counterexample(s)")  # fmt: skip
+        if rep.min_ks:
+            print(f"  smallest certified K_s {_f(rep.min_ks['Ks'])}; analytic bound "
+                  f"{_f((rep.analytic or {}).get('Ks'))}")  # fmt: skip
+        for x in paths:
+            print(f"  wrote {x}")
+    failed = args.strict and rep.verdict != "certified"
+    return EXIT_CHECK_FAILED if failed else EXIT_OK
