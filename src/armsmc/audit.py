@@ -1641,6 +1641,9 @@ def register_cli(sub) -> None:
     g.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 if the reports in --out-dir differ from a "
                    "fresh run (numbers within tolerance, timings and PNGs ignored)")  # fmt: skip
+    from . import region
+
+    region.add_cli_args(p.add_argument_group("region"))
     p.set_defaults(func=_cmd_audit)
 
 
@@ -1650,8 +1653,12 @@ _SCENARIO_OPTS = ("config", "preset", "controller", "gains", "gains_file", "reac
 
 
 def _cmd_audit(args) -> int:
+    from . import region
     from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
 
+    rc = region.cmd(args)
+    if rc is not None:
+        return rc
     if args.band is not None and not (math.isfinite(args.band) and args.band > 0):
         raise UsageError(f"--band must be a positive number; got {args.band!r}")
     if args.name is not None:

@@ -438,9 +438,7 @@ class IntervalFunction:
             ins.append((lo, hi))
         if len(ins) != len(self.n_in):
             raise ParameterError(f"interval evaluation needs {len(self.n_in)} inputs")
-        outs = [
-            (np.full((n, *shape), np.nan), np.full((n, *shape), np.nan)) for n in self.n_out
-        ]
+        outs = [(np.full((n, *shape), np.nan), np.full((n, *shape), np.nan)) for n in self.n_out]
         w: dict[int, tuple] = {}
         full = np.zeros(shape)
         for instr in self.prog:

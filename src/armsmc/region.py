@@ -203,7 +203,9 @@ def region_from_dict(data: dict, arm: ArmParams, n: int = 2) -> tuple[Region, Se
     allowed = {"e", "de", "t", "qd", "dqd", "ddqd", "plant", "D", "eta", "eps", "search"}
     for k in data:
         if k not in allowed:
-            raise ParameterError(f"region: unknown key {k!r}; allowed: {', '.join(sorted(allowed))}")
+            raise ParameterError(
+                f"region: unknown key {k!r}; allowed: {', '.join(sorted(allowed))}"
+            )
     kw: dict = {}
     for k in ("e", "de"):
         if k not in data:
@@ -645,7 +647,7 @@ def _interval_g(problem: Problem, lo, hi, p, eta):
     branch cannot occur (``σ s_i < ε`` on the whole box); also the smear of each dim."""
     N = lo.shape[1]
     P = (p[:, None], p[:, None])
-    (slo, shi), = problem.Is([(lo, hi), P])
+    ((slo, shi),) = problem.Is([(lo, hi), P])
     mid = 0.5 * (lo + hi)
     if problem.switching == "sign":
         wlo, whi = np.sign(slo), np.sign(shi)
@@ -666,13 +668,15 @@ def _interval_g(problem: Problem, lo, hi, p, eta):
             g_hi = (dhi[i] * sg if sg > 0 else -dlo[i]) + eta
             if problem.smooth:
                 _, (clo, chi) = problem.I([(mid, mid), (Wl, Wh), P])
-                (Jl, Jh), = problem.IJ([(lo, hi), (Wl, Wh), P])
+                ((Jl, Jh),) = problem.IJ([(lo, hi), (Wl, Wh), P])
                 Jl = Jl.reshape(problem.n, problem.nz, N, order="F")[i]
                 Jh = Jh.reshape(problem.n, problem.nz, N, order="F")[i]
                 rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
                 amax = np.maximum(np.abs(Jl), np.abs(Jh))
                 with np.errstate(invalid="ignore"):
-                    spread = np.nextafter(np.sum(np.where(rad > 0, amax * rad, 0.0), axis=0), np.inf)
+                    spread = np.nextafter(
+                        np.sum(np.where(rad > 0, amax * rad, 0.0), axis=0), np.inf
+                    )
                 spread = np.nextafter(spread * (1 + 1e-12), np.inf)
                 c_hi = chi[i] if sg > 0 else -clo[i]
                 mv = np.nextafter(c_hi + spread + eta, np.inf)
@@ -893,16 +897,26 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
         den.append(IE[i, i] - off)
         req.append((ca.fabs(delta[i]) + eta) / (IE[i, i] - off))
     f = ca.Function("req", [z, pp], [ca.vertcat(*req), ca.vertcat(*den)])
+    opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 200,
+            "error_on_fail": False}  # fmt: skip
     Z = sobol(problem, settings.samples, settings.seed + 1)
     R, Dn = (np.array(v, float) for v in f.map(Z.shape[1])(Z, p))
-    if np.any(Dn <= 0):
-        return {"Ks": None, "why": "1 + E_ii − Σ|E_ij| <= 0 somewhere in the region"}
+    # the denominator first: where it is <= 0 no K_s makes joint i reach
+    for i in range(n):
+        sol = ca.nlpsol(f"den_{i}", "ipopt", {"x": z, "p": pp, "f": den[i]}, opts)
+        for k in np.argsort(Dn[i])[: settings.starts]:
+            r = sol(x0=Z[:, k], lbx=problem.lo, ubx=problem.hi, p=p)
+            zs = np.clip(np.array(r["x"], float).ravel(), problem.lo, problem.hi)
+            v = float(np.array(f(zs, p)[1], float).ravel()[i])
+            if v <= 0:
+                return {"Ks": None, "joint": i + 1, "denominator": v,
+                        "why": f"no K_s: 1 + E_ii − Σ|E_ij| = {v:.4g} <= 0 for joint {i + 1} "
+                        "(the other joints' switching terms outweigh its own)",
+                        "at": dict(zip(problem.names, zs.tolist(), strict=True))}  # fmt: skip
     best = float(R.max())
     where = Z[:, int(np.argmax(R.max(axis=0)))]
     for i in range(n):
-        sol = ca.nlpsol(f"ks_{i}", "ipopt", {"x": z, "p": pp, "f": -req[i]},
-                        {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
-                         "ipopt.max_iter": 200, "error_on_fail": False})  # fmt: skip
+        sol = ca.nlpsol(f"ks_{i}", "ipopt", {"x": z, "p": pp, "f": -req[i]}, opts)
         for k in np.argsort(-R[i])[: settings.starts]:
             r = sol(x0=Z[:, k], lbx=problem.lo, ubx=problem.hi, p=p)
             zs = np.clip(np.array(r["x"], float).ravel(), problem.lo, problem.hi)
@@ -1039,7 +1053,10 @@ class RegionReport:
         if not self.counterexamples:
             L.append("None found.")
         else:
-            L += ["| joint | margin | q | q̇ | t | plant M1, M2 | d |", "|---|---|---|---|---|---|---|"]
+            L += [
+                "| joint | margin | q | q̇ | t | plant M1, M2 | d |",
+                "|---|---|---|---|---|---|---|",
+            ]
             for c in self.cex_dicts():
                 t = "—" if c["t"] is None else f"{c['t']:.6g}"
                 L.append(
@@ -1148,8 +1165,17 @@ def run(scn: Scenario, gains: Gains, region: Region, settings: Settings = Settin
         t0 = time.perf_counter()
         an = analytic_ks(problem, p, region, settings)
         sec["analytic_Ks"] = time.perf_counter() - t0
-        hi = an.get("Ks") or float(p[GAIN_NAMES.index("Ks")])
-        mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3))
+        if an.get("denominator") is not None:
+            # no K_s can work; confirm with a counterexample at a very large K_s
+            t0 = time.perf_counter()
+            big = 1e6 * max(float(p[GAIN_NAMES.index("Ks")]), 1.0)
+            cx = falsify(problem, _with_ks(p, big), region, settings)
+            mk = {"Ks": None, "bracket": [big if cx else None, None], "steps": [
+                {"Ks": big, "verdict": "refuted" if cx else "not refuted"}],
+                "why": an["why"], "seconds": time.perf_counter() - t0}  # fmt: skip
+        else:
+            hi = an.get("Ks") or float(p[GAIN_NAMES.index("Ks")])
+            mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3))
         sec["min_Ks"] = mk["seconds"]
     name = name or f"region-{scn.name}-{problem.meta['reaching']}"
     return RegionReport(name, scn, gains, region, settings, verdict, cert, cex, problem,
@@ -1180,7 +1206,9 @@ def cmd(args) -> int | None:
         try:
             data = json.loads(Path(args.replay).read_text(encoding="utf-8"))
         except OSError as exc:
-            raise UsageError(f"--replay: cannot read {args.replay}: {exc.strerror or exc}") from None
+            raise UsageError(
+                f"--replay: cannot read {args.replay}: {exc.strerror or exc}"
+            ) from None
         except json.JSONDecodeError as exc:
             raise UsageError(f"--replay: {args.replay} is not JSON ({exc.msg})") from None
         cexs = data.get("region", {}).get("counterexamples") if isinstance(data, dict) else None
