@@ -29,15 +29,32 @@ def _random_expr(rng, xs, depth):
     a = _random_expr(rng, xs, depth - 1)
     b = _random_expr(rng, xs, depth - 1)
     ops = [
-        lambda: a + b, lambda: a - b, lambda: a * b, lambda: a / b, lambda: -a,
-        lambda: a * a, lambda: ca.sqrt(ca.fabs(a)), lambda: ca.fabs(a) ** b,
-        lambda: ca.fabs(a) ** 2.5, lambda: a ** 3, lambda: ca.sin(a), lambda: ca.cos(a),
-        lambda: ca.tanh(a), lambda: ca.exp(ca.sin(a)), lambda: ca.log(ca.fabs(a) + 1),
-        lambda: ca.fabs(a), lambda: ca.sign(a), lambda: ca.fmin(a, b), lambda: ca.fmax(a, b),
-        lambda: ca.if_else(a < b, a, b), lambda: ca.if_else(a <= b, b, 2 * a),
-        lambda: 1 / a, lambda: ca.atan(a), lambda: ca.logic_and(a > 0, b > 0) * a,
+        lambda: a + b,
+        lambda: a - b,
+        lambda: a * b,
+        lambda: a / b,
+        lambda: -a,
+        lambda: a * a,
+        lambda: ca.sqrt(ca.fabs(a)),
+        lambda: ca.fabs(a) ** b,
+        lambda: ca.fabs(a) ** 2.5,
+        lambda: a**3,
+        lambda: ca.sin(a),
+        lambda: ca.cos(a),
+        lambda: ca.tanh(a),
+        lambda: ca.exp(ca.sin(a)),
+        lambda: ca.log(ca.fabs(a) + 1),
+        lambda: ca.fabs(a),
+        lambda: ca.sign(a),
+        lambda: ca.fmin(a, b),
+        lambda: ca.fmax(a, b),
+        lambda: ca.if_else(a < b, a, b),
+        lambda: ca.if_else(a <= b, b, 2 * a),
+        lambda: 1 / a,
+        lambda: ca.atan(a),
+        lambda: ca.logic_and(a > 0, b > 0) * a,
         lambda: ca.logic_not(a > b) + (a == b),
-    ]  # fmt: skip
+    ]
     return ops[rng.integers(len(ops))]()
 
 
@@ -68,8 +85,25 @@ def test_interval_encloses_random_expressions():
         (plo,), (phi_,) = (v[:, :] for v in F([(pts, pts)])[0])
         ok = ~np.isfinite(vals) | ((plo <= vals) & (vals <= phi_))
         assert ok.all(), (str(expr), vals[~ok])
-    for op in ("pow", "constpow", "sin", "cos", "fabs", "sign", "fmin", "fmax", "div", "sq",
-               "tanh", "exp", "log", "sqrt", "lt", "le", "if_else_zero"):  # fmt: skip
+    for op in (
+        "pow",
+        "constpow",
+        "sin",
+        "cos",
+        "fabs",
+        "sign",
+        "fmin",
+        "fmax",
+        "div",
+        "sq",
+        "tanh",
+        "exp",
+        "log",
+        "sqrt",
+        "lt",
+        "le",
+        "if_else_zero",
+    ):
         assert op in seen, op
 
 
@@ -110,8 +144,15 @@ def test_error_form_equals_audit_sdot(reaching):
         s, sd = pr.eval(Z, P_EGWO)
         for k in range(Z.shape[1]):
             rec = pr.decode(Z[:, k])
-            out = f(np.r_[rec["q"], rec["dq"]], rec["t"], P_EGWO, PAPER.arm.as_vector(),
-                    list(rec["plant"].values()), [0.05, math.inf, math.inf], rec["d"])  # fmt: skip
+            out = f(
+                np.r_[rec["q"], rec["dq"]],
+                rec["t"],
+                P_EGWO,
+                PAPER.arm.as_vector(),
+                list(rec["plant"].values()),
+                [0.05, math.inf, math.inf],
+                rec["d"],
+            )
             ref = np.array(out[1], float).ravel()
             np.testing.assert_allclose(sd[:, k], ref, rtol=1e-9, atol=1e-9 * (1 + abs(ref).max()))
             np.testing.assert_allclose(s[:, k], np.array(out[0], float).ravel(), rtol=1e-12)
@@ -134,8 +175,7 @@ def test_nominal_decoupled_is_certified():
 def test_paper_reaching_refuted_and_replays(tmp_path):
     scn = PAPER.replace(reaching="paper")
     reg = _paper_region()
-    rep = R.run(scn, preset("nsmc-egwo"), reg, R.Settings(samples=512, budget=100),
-                answers=False)  # fmt: skip
+    rep = R.run(scn, preset("nsmc-egwo"), reg, R.Settings(samples=512, budget=100), answers=False)
     assert rep.verdict == "refuted" and rep.counterexamples
     for c in rep.cex_dicts()[:3]:
         assert c["margin"] > 0
@@ -167,8 +207,10 @@ def test_mutated_equivalent_control_is_refuted():
     cex = R.falsify(pr, P_EGWO, reg, R.Settings(samples=256))
     assert cex and cex[0].margin > 0
     # the unmutated law passes the same search
-    assert R.falsify(R.build_problem(reg, PAPER, form="direct"), P_EGWO, reg,
-                     R.Settings(samples=256)) == []  # fmt: skip
+    assert (
+        R.falsify(R.build_problem(reg, PAPER, form="direct"), P_EGWO, reg, R.Settings(samples=256))
+        == []
+    )
 
 
 # --------------------------------------------------------------------------- known answer
@@ -200,8 +242,16 @@ def test_one_joint_known_minimum_ks():
     pr = _pendulum_problem(p_mass=pmass, D=D)
     A = 2.0 + Ke / Kv * 1.0 + 9.81  # sup |q̈_d − K_e ė / K_v − g sin q / L|
     exact = Kv * pmass * A + (1 + pmass) * (Kv * D + eta)
-    reg = R.Region(e=((-1, 1),), de=((-1, 1),), t=None, qd=((-math.pi, math.pi),),
-                   dqd=((0, 0),), ddqd=((-2, 2),), D=D, eta=eta)  # fmt: skip
+    reg = R.Region(
+        e=((-1, 1),),
+        de=((-1, 1),),
+        t=None,
+        qd=((-math.pi, math.pi),),
+        dqd=((0, 0),),
+        ddqd=((-2, 2),),
+        D=D,
+        eta=eta,
+    )
     p = np.array([Ke, Kv, 1.0, 1.0, 1.0, 0.0, 1.0])
     st = R.Settings(budget=20000, ks_rtol=0.02, samples=1024)
     an = R.analytic_ks(pr, p, reg, st)
@@ -213,8 +263,14 @@ def test_one_joint_known_minimum_ks():
 
 
 def test_certified_boxes_contain_no_violation():
-    reg = R.Region(e=((-0.5, 0.5),) * 2, de=((-1.0, 1.0),) * 2, t=(0.0, 1.0),
-                   plant={"M2": (0.95, 1.05)}, D=1.0, eta=0.1)  # fmt: skip
+    reg = R.Region(
+        e=((-0.5, 0.5),) * 2,
+        de=((-1.0, 1.0),) * 2,
+        t=(0.0, 1.0),
+        plant={"M2": (0.95, 1.05)},
+        D=1.0,
+        eta=0.1,
+    )
     pr = R.build_problem(reg, PAPER)
     p = R._with_ks(P_EGWO, 60.0)
     res = R.certify(pr, p, reg, R.Settings(budget=3000))
@@ -246,11 +302,29 @@ def test_cli_region_json_and_replay(tmp_path, capsys):
 
     rf = tmp_path / "r.toml"
     rf.write_text('[region]\ne = ["-pi", "pi"]\n', encoding="utf-8")
-    rf.write_text('[region]\ne = [["-pi", "pi"], ["-pi", "pi"]]\nde = [[-10, 10], [-10, 10]]\n'
-                  't = [0, 10]\nD = 0\n', encoding="utf-8")  # fmt: skip
+    rf.write_text(
+        '[region]\ne = [["-pi", "pi"], ["-pi", "pi"]]\nde = [[-10, 10], [-10, 10]]\n'
+        "t = [0, 10]\nD = 0\n",
+        encoding="utf-8",
+    )
     out = tmp_path / "out"
-    rc = main(["audit", "--region", str(rf), "--preset", "nsmc-egwo", "--reaching", "paper",
-               "--budget", "50", "--no-answers", "--json", "--out-dir", str(out)])  # fmt: skip
+    rc = main(
+        [
+            "audit",
+            "--region",
+            str(rf),
+            "--preset",
+            "nsmc-egwo",
+            "--reaching",
+            "paper",
+            "--budget",
+            "50",
+            "--no-answers",
+            "--json",
+            "--out-dir",
+            str(out),
+        ]
+    )
     assert rc == 0
     obj = json.loads(capsys.readouterr().out)
     reg = obj["region"]

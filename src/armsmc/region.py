@@ -59,8 +59,19 @@ from .params import GAIN_NAMES, ArmParams, Gains, Scenario
 
 VERDICTS = ("certified", "refuted", "unknown")
 #: Operations after which the graph is not Lipschitz in its inputs (no mean-value form).
-_DISCONTINUOUS = {"sign", "floor", "ceil", "lt", "le", "eq", "ne", "not", "and", "or",
-                  "if_else_zero"}  # fmt: skip
+_DISCONTINUOUS = {
+    "sign",
+    "floor",
+    "ceil",
+    "lt",
+    "le",
+    "eq",
+    "ne",
+    "not",
+    "and",
+    "or",
+    "if_else_zero",
+}
 
 # =========================================================================== the region
 
@@ -164,8 +175,11 @@ class Region:
         if self.t is not None:
             out["t"] = list(self.t)
         else:
-            out.update(qd=[list(b) for b in self.qd], dqd=[list(b) for b in self.dqd],
-                       ddqd=[list(b) for b in self.ddqd])  # fmt: skip
+            out.update(
+                qd=[list(b) for b in self.qd],
+                dqd=[list(b) for b in self.dqd],
+                ddqd=[list(b) for b in self.ddqd],
+            )
         out["plant"] = {k: list(v) for k, v in self.plant.items()}
         out.update(D=self.D, eta=self.eta, eps=self.eps)
         return out
@@ -387,8 +401,7 @@ def _model_differences(arm: ArmParams, varying: tuple[str, ...]):
     return m, dl, diff(m.B), diff(m.Cqdot), diff(m.G), adj, det
 
 
-def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, w,
-                    reaching: str):  # fmt: skip
+def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, w, reaching: str):
     """``(s, ṡ)`` of the sliding law in *error form* (the same function as
     :func:`sliding_sdot`, rearranged exactly):
 
@@ -424,8 +437,9 @@ def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, 
     return laws.surface(e, de, p), sdot
 
 
-def build_problem(region: Region, scn: Scenario, spec: laws.LawSpec | None = None, *,
-                  form: str = "error") -> Problem:  # fmt: skip
+def build_problem(
+    region: Region, scn: Scenario, spec: laws.LawSpec | None = None, *, form: str = "error"
+) -> Problem:
     """The :class:`Problem` of the scenario's sliding law over ``region`` (2-joint arm).
 
     ``form="error"`` (default) uses :func:`error_form_sdot`, ``"direct"``
@@ -481,8 +495,7 @@ def build_problem(region: Region, scn: Scenario, spec: laws.LawSpec | None = Non
     w = ca.SX.sym("w", n)
     p = ca.SX.sym("p", len(GAIN_NAMES))
     if form == "error":
-        s, sdot = error_form_sdot(e, de, qd, dqd, ddqd, p, scn.arm, plant_sx, d, w,
-                                  spec.reaching)  # fmt: skip
+        s, sdot = error_form_sdot(e, de, qd, dqd, ddqd, p, scn.arm, plant_sx, d, w, spec.reaching)
     elif form == "direct":
         s, sdot = sliding_sdot(e, de, qd, dqd, ddqd, p, arm, plant, d, w, spec.reaching)
     else:
@@ -505,9 +518,15 @@ def build_problem(region: Region, scn: Scenario, spec: laws.LawSpec | None = Non
         return rec
 
     return Problem(
-        F, names, np.array(lo), np.array(hi), switching, scn.phi, decode,
+        F,
+        names,
+        np.array(lo),
+        np.array(hi),
+        switching,
+        scn.phi,
+        decode,
         meta={"reaching": spec.reaching, "switching": switching, "reference": list(spec.reference)},
-    )  # fmt: skip
+    )
 
 
 # =========================================================================== falsification
@@ -542,8 +561,11 @@ def _nlp(problem: Problem, i: int):
     eta = ca.SX.sym("eta")
     s, sdot = problem._s, problem._sdot
     if problem.switching != "sign":
-        wexpr = (ca.fmin(ca.fmax(s / problem.phi, -1), 1) if problem.switching == "sat"
-                 else ca.tanh(s / problem.phi))  # fmt: skip
+        wexpr = (
+            ca.fmin(ca.fmax(s / problem.phi, -1), 1)
+            if problem.switching == "sat"
+            else ca.tanh(s / problem.phi)
+        )
         s0 = ca.substitute(s, w, ca.DM.zeros(problem.n))
         sdot = ca.substitute(sdot, w, ca.substitute(wexpr, w, ca.DM.zeros(problem.n)))
         s = s0
@@ -551,11 +573,18 @@ def _nlp(problem: Problem, i: int):
     obj = -(w[i] * s[i]) * (w[i] * sdot[i] + eta)
     g = w * s
     solver = ca.nlpsol(
-        f"region_falsify_{i}", "ipopt",
+        f"region_falsify_{i}",
+        "ipopt",
         {"x": z, "p": ca.vertcat(w, p, eta), "f": obj, "g": g},
-        {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 300,
-         "ipopt.tol": 1e-9, "error_on_fail": False},
-    )  # fmt: skip
+        {
+            "ipopt.print_level": 0,
+            "print_time": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": 300,
+            "ipopt.tol": 1e-9,
+            "error_on_fail": False,
+        },
+    )
     problem.meta[key] = solver
     return solver
 
@@ -574,8 +603,12 @@ class Counterexample:
 def _counterexample(problem, z, i, margin, gains, region, p):
     rec = problem.decode(z) if problem.decode else {}
     s, sdot = problem.eval(z[:, None], p)
-    rec = {**rec, "s": s[:, 0].tolist(), "sdot": sdot[:, 0].tolist(),
-           "z": dict(zip(problem.names, z.tolist(), strict=True))}  # fmt: skip
+    rec = {
+        **rec,
+        "s": s[:, 0].tolist(),
+        "sdot": sdot[:, 0].tolist(),
+        "z": dict(zip(problem.names, z.tolist(), strict=True)),
+    }
     return Counterexample(z, i, float(margin), rec)
 
 
@@ -606,8 +639,14 @@ def falsify(problem: Problem, p, region: Region, settings: Settings = Settings()
             lbg = np.zeros(problem.n)
             lbg[i] = eps
             try:
-                sol = solver(x0=z0, lbx=problem.lo, ubx=problem.hi, lbg=lbg, ubg=np.inf,
-                             p=np.concatenate([w0, p, [eta]]))  # fmt: skip
+                sol = solver(
+                    x0=z0,
+                    lbx=problem.lo,
+                    ubx=problem.hi,
+                    lbg=lbg,
+                    ubg=np.inf,
+                    p=np.concatenate([w0, p, [eta]]),
+                )
                 zs = np.clip(np.array(sol["x"], float).ravel(), problem.lo, problem.hi)
             except RuntimeError:
                 zs = z0
@@ -711,8 +750,14 @@ def _point_refutes(problem, z, p, eta, eps):
     return None
 
 
-def certify(problem: Problem, p, region: Region, settings: Settings = Settings(),
-            *, budget: int | None = None) -> CertResult:  # fmt: skip
+def certify(
+    problem: Problem,
+    p,
+    region: Region,
+    settings: Settings = Settings(),
+    *,
+    budget: int | None = None,
+) -> CertResult:
     """Branch and bound: certified / refuted / unknown volume of the region."""
     t0 = time.perf_counter()
     p = np.asarray(p, float)
@@ -764,8 +809,9 @@ def certify(problem: Problem, p, region: Region, settings: Settings = Settings()
                 sw = (sh - sl) / scale[:, None]
                 sm = smear[:, split]
                 use_smear = problem.smooth & np.all(np.isfinite(sm), axis=0) & (sm.max(axis=0) > 0)
-                dim = np.where(use_smear, np.argmax(np.nan_to_num(sm), axis=0),
-                               np.argmax(sw, axis=0))  # fmt: skip
+                dim = np.where(
+                    use_smear, np.argmax(np.nan_to_num(sm), axis=0), np.argmax(sw, axis=0)
+                )
                 cols = np.arange(len(split))
                 cut = 0.5 * (sl[dim, cols] + sh[dim, cols])
                 l2, h1 = sl.copy(), sh.copy()
@@ -807,8 +853,15 @@ def check(problem: Problem, p, region: Region, settings: Settings = Settings()) 
     return res.verdict, ([res.counterexample] if res.counterexample else []), res
 
 
-def min_ks(problem: Problem, p, region: Region, settings: Settings = Settings(),
-           *, hi: float | None = None, max_doublings: int = 12) -> dict:  # fmt: skip
+def min_ks(
+    problem: Problem,
+    p,
+    region: Region,
+    settings: Settings = Settings(),
+    *,
+    hi: float | None = None,
+    max_doublings: int = 12,
+) -> dict:
     """The smallest ``K_s`` certified over the region (bisection to ``settings.ks_rtol``).
 
     Returns ``{"Ks": certified value or None, "bracket": [lo, hi], "steps": [...]}``;
@@ -822,8 +875,13 @@ def min_ks(problem: Problem, p, region: Region, settings: Settings = Settings(),
 
     def ok(ks):
         verdict, _, res = check(problem, _with_ks(p, ks), region, settings)
-        steps.append({"Ks": ks, "verdict": verdict,
-                      "certified_fraction": None if res is None else res.certified_fraction})  # fmt: skip
+        steps.append(
+            {
+                "Ks": ks,
+                "verdict": verdict,
+                "certified_fraction": None if res is None else res.certified_fraction,
+            }
+        )
         return verdict == "certified"
 
     for _ in range(max_doublings):
@@ -831,8 +889,12 @@ def min_ks(problem: Problem, p, region: Region, settings: Settings = Settings(),
             break
         lo, hi = hi, 2 * hi
     else:
-        return {"Ks": None, "bracket": [lo, None], "steps": steps,
-                "seconds": time.perf_counter() - t0}  # fmt: skip
+        return {
+            "Ks": None,
+            "bracket": [lo, None],
+            "steps": steps,
+            "seconds": time.perf_counter() - t0,
+        }
     while hi - lo > settings.ks_rtol * hi:
         mid = 0.5 * (lo + hi)
         if ok(mid):
@@ -842,8 +904,9 @@ def min_ks(problem: Problem, p, region: Region, settings: Settings = Settings(),
     return {"Ks": hi, "bracket": [lo, hi], "steps": steps, "seconds": time.perf_counter() - t0}
 
 
-def max_disturbance(problem_of_D, p, region: Region, settings: Settings = Settings(),
-                    *, d_hi: float = 100.0) -> dict:  # fmt: skip
+def max_disturbance(
+    problem_of_D, p, region: Region, settings: Settings = Settings(), *, d_hi: float = 100.0
+) -> dict:
     """The largest ``D`` certified for gains ``p`` (bisection; ``problem_of_D(region)``
     builds the problem for a region with another ``D``)."""
     t0 = time.perf_counter()
@@ -856,12 +919,15 @@ def max_disturbance(problem_of_D, p, region: Region, settings: Settings = Settin
         return verdict == "certified"
 
     if not ok(0.0):
-        return {"D": None, "bracket": [None, 0.0], "steps": steps,
-                "seconds": time.perf_counter() - t0}  # fmt: skip
+        return {
+            "D": None,
+            "bracket": [None, 0.0],
+            "steps": steps,
+            "seconds": time.perf_counter() - t0,
+        }
     lo, hi = 0.0, d_hi
     if ok(hi):
-        return {"D": hi, "bracket": [hi, None], "steps": steps,
-                "seconds": time.perf_counter() - t0}  # fmt: skip
+        return {"D": hi, "bracket": [hi, None], "steps": steps, "seconds": time.perf_counter() - t0}
     while hi - lo > settings.ks_rtol * max(hi, 1e-9):
         mid = 0.5 * (lo + hi)
         if ok(mid):
@@ -882,7 +948,7 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
     """
     if problem.meta.get("reaching") != "decoupled" or problem.switching != "sign":
         return {"Ks": None, "why": "defined for decoupled reaching with sign switching"}
-    z, w, pp = problem._z, problem._w, problem._p
+    z, pp = problem._z, problem._p
     n = problem.n
     ks = GAIN_NAMES.index("Ks")
     p0 = ca.vertcat(pp[:ks], 0, pp[ks + 1 :])
@@ -897,8 +963,13 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
         den.append(IE[i, i] - off)
         req.append((ca.fabs(delta[i]) + eta) / (IE[i, i] - off))
     f = ca.Function("req", [z, pp], [ca.vertcat(*req), ca.vertcat(*den)])
-    opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 200,
-            "error_on_fail": False}  # fmt: skip
+    opts = {
+        "ipopt.print_level": 0,
+        "print_time": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": 200,
+        "error_on_fail": False,
+    }
     Z = sobol(problem, settings.samples, settings.seed + 1)
     R, Dn = (np.array(v, float) for v in f.map(Z.shape[1])(Z, p))
     # the denominator first: where it is <= 0 no K_s makes joint i reach
@@ -909,10 +980,14 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
             zs = np.clip(np.array(r["x"], float).ravel(), problem.lo, problem.hi)
             v = float(np.array(f(zs, p)[1], float).ravel()[i])
             if v <= 0:
-                return {"Ks": None, "joint": i + 1, "denominator": v,
-                        "why": f"no K_s: 1 + E_ii − Σ|E_ij| = {v:.4g} <= 0 for joint {i + 1} "
-                        "(the other joints' switching terms outweigh its own)",
-                        "at": dict(zip(problem.names, zs.tolist(), strict=True))}  # fmt: skip
+                return {
+                    "Ks": None,
+                    "joint": i + 1,
+                    "denominator": v,
+                    "why": f"no K_s: 1 + E_ii − Σ|E_ij| = {v:.4g} <= 0 for joint {i + 1} "
+                    "(the other joints' switching terms outweigh its own)",
+                    "at": dict(zip(problem.names, zs.tolist(), strict=True)),
+                }
     best = float(R.max())
     where = Z[:, int(np.argmax(R.max(axis=0)))]
     for i in range(n):
@@ -950,17 +1025,27 @@ def replay(cex: dict, *, eta: float | None = None) -> dict:
     except (KeyError, TypeError, ValueError) as exc:
         raise ParameterError(f"replay: the counterexample lacks or mangles {exc}") from None
     if cex.get("t") is None:
-        raise ParameterError("replay: this counterexample has reference boxes, not a time t; "
-                             "replay needs the scenario's reference at a time")  # fmt: skip
-    spec = laws.LawSpec("sliding", reaching, str(cex.get("switching", "sign")),
-                        tuple(cex["reference_expr"]))  # fmt: skip
+        raise ParameterError(
+            "replay: this counterexample has reference boxes, not a time t; "
+            "replay needs the scenario's reference at a time"
+        )
+    spec = laws.LawSpec(
+        "sliding", reaching, str(cex.get("switching", "sign")), tuple(cex["reference_expr"])
+    )
     f = sdot_function(spec)
     cfg = [float(cex.get("phi", 0.05)), math.inf, math.inf]
-    s, sdot, _ = (np.array(v, float).ravel()
-                  for v in f(np.concatenate([q, dq]), float(cex["t"]), gains, arm, plant, cfg, d))  # fmt: skip
+    s, sdot, _ = (
+        np.array(v, float).ravel()
+        for v in f(np.concatenate([q, dq]), float(cex["t"]), gains, arm, plant, cfg, d)
+    )
     margin = float(s[i] * sdot[i] + eta * abs(s[i]))
-    return {"joint": i + 1, "s": s.tolist(), "sdot": sdot.tolist(), "margin": margin,
-            "violates": bool(margin > 0 and abs(s[i]) >= float(cex.get("eps", 0.0)))}  # fmt: skip
+    return {
+        "joint": i + 1,
+        "s": s.tolist(),
+        "sdot": sdot.tolist(),
+        "margin": margin,
+        "violates": bool(margin > 0 and abs(s[i]) >= float(cex.get("eps", 0.0))),
+    }
 
 
 # =========================================================================== report
@@ -996,10 +1081,15 @@ class RegionReport:
         return [{**c.to_dict(), **base} for c in self.counterexamples]
 
     def to_dict(self) -> dict:
-        fr = self.cert.fractions if self.cert else {"certified": 0.0, "refuted": None,
-                                                    "unknown": None}  # fmt: skip
-        boxes = {k: [float(a), float(b)] for k, a, b in
-                 zip(self.problem.names, self.problem.lo, self.problem.hi, strict=True)}  # fmt: skip
+        fr = (
+            self.cert.fractions
+            if self.cert
+            else {"certified": 0.0, "refuted": None, "unknown": None}
+        )
+        boxes = {
+            k: [float(a), float(b)]
+            for k, a, b in zip(self.problem.names, self.problem.lo, self.problem.hi, strict=True)
+        }
         return {
             "armsmc_version": __version__,
             "name": self.name,
@@ -1028,25 +1118,37 @@ class RegionReport:
 
     def to_markdown(self) -> str:
         d = self.to_dict()["region"]
-        L = [f"# Region check: {self.name}", "",
-             f"Generated by `armsmc audit --region` ({__version__}).", "",
-             f"**Verdict: {self.verdict}** — condition `s_i ṡ_i ≤ −η|s_i|` for every joint "
-             f"where `|s_i| ≥ ε`, η = {self.region.eta:g}, ε = {self.region.eps:g}, "
-             f"reaching `{d and self.problem.meta['reaching']}`, switching "
-             f"`{self.problem.meta['switching']}`, no torque limit.", ""]  # fmt: skip
+        L = [
+            f"# Region check: {self.name}",
+            "",
+            f"Generated by `armsmc audit --region` ({__version__}).",
+            "",
+            f"**Verdict: {self.verdict}** — condition `s_i ṡ_i ≤ −η|s_i|` for every joint "
+            f"where `|s_i| ≥ ε`, η = {self.region.eta:g}, ε = {self.region.eps:g}, "
+            f"reaching `{d and self.problem.meta['reaching']}`, switching "
+            f"`{self.problem.meta['switching']}`, no torque limit.",
+            "",
+        ]
         L += ["## Region", "", "| variable | lo | hi |", "|---|---|---|"]
         for k, (a, b) in d["boxes"].items():
             L.append(f"| `{k}` | {a:.6g} | {b:.6g} |")
-        L += ["", "Gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in self.gains.as_dict().items()),
-              ""]  # fmt: skip
+        L += [
+            "",
+            "Gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in self.gains.as_dict().items()),
+            "",
+        ]
         if self.cert:
             c = self.cert
-            L += ["## Certification (branch and bound, interval arithmetic)", "",
-                  f"{c.n_boxes} boxes (budget {self.settings.budget}), {c.seconds:.3g} s. "
-                  f"Volume fractions (scaled coordinates): certified "
-                  f"{100 * c.fractions['certified']:.4g} %, refuted "
-                  f"{100 * c.fractions['refuted']:.4g} %, unknown "
-                  f"{100 * c.fractions['unknown']:.4g} %.", ""]  # fmt: skip
+            L += [
+                "## Certification (branch and bound, interval arithmetic)",
+                "",
+                f"{c.n_boxes} boxes (budget {self.settings.budget}), {c.seconds:.3g} s. "
+                f"Volume fractions (scaled coordinates): certified "
+                f"{100 * c.fractions['certified']:.4g} %, refuted "
+                f"{100 * c.fractions['refuted']:.4g} %, unknown "
+                f"{100 * c.fractions['unknown']:.4g} %.",
+                "",
+            ]
         else:
             L += ["Certification was not run: falsification found counterexamples.", ""]
         L += ["## Counterexamples", ""]
@@ -1069,20 +1171,28 @@ class RegionReport:
             L += ["## Smallest K_s", ""]
             if self.min_ks is not None:
                 m = self.min_ks
-                L.append(f"- certified by bisection: K_s = {_f(m['Ks'])} (bracket "
-                         f"{_f(m['bracket'][0])} … {_f(m['bracket'][1])}, "
-                         f"{len(m['steps'])} steps, {m['seconds']:.3g} s)")  # fmt: skip
+                L.append(
+                    f"- certified by bisection: K_s = {_f(m['Ks'])} (bracket "
+                    f"{_f(m['bracket'][0])} … {_f(m['bracket'][1])}, "
+                    f"{len(m['steps'])} steps, {m['seconds']:.3g} s)"
+                )
             if self.analytic is not None:
                 a = self.analytic
-                L.append(f"- Lyapunov bound K_s (1 + E_ii − Σ|E_ij|) ≥ |δ_i| + η, maximised "
-                         f"over the region (sample + IPOPT): {_f(a.get('Ks'))}"
-                         + (f" ({a['why']})" if a.get("why") else ""))  # fmt: skip
+                L.append(
+                    f"- Lyapunov bound K_s (1 + E_ii − Σ|E_ij|) ≥ |δ_i| + η, maximised "
+                    f"over the region (sample + IPOPT): {_f(a.get('Ks'))}"
+                    + (f" ({a['why']})" if a.get("why") else "")
+                )
             L.append("")
         if self.max_d is not None:
             m = self.max_d
-            L += ["## Largest disturbance", "",
-                  f"D = {_f(m['D'])} certified for these gains (bracket {_f(m['bracket'][0])} "
-                  f"… {_f(m['bracket'][1])}).", ""]  # fmt: skip
+            L += [
+                "## Largest disturbance",
+                "",
+                f"D = {_f(m['D'])} certified for these gains (bracket {_f(m['bracket'][0])} "
+                f"… {_f(m['bracket'][1])}).",
+                "",
+            ]
         L += ["## Figures", ""]
         for i in range(self.problem.n):
             L.append(f"![slice joint {i + 1}]({self.name}-slice{i + 1}.png)")
@@ -1092,9 +1202,12 @@ class RegionReport:
     def write(self, out_dir: str | Path) -> list[Path]:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        paths = [atomic_write_text(out / f"{self.name}.json",
-                                   json.dumps(_jsonable(self.to_dict()), indent=2) + "\n"),
-                 atomic_write_text(out / f"{self.name}.md", self.to_markdown())]  # fmt: skip
+        paths = [
+            atomic_write_text(
+                out / f"{self.name}.json", json.dumps(_jsonable(self.to_dict()), indent=2) + "\n"
+            ),
+            atomic_write_text(out / f"{self.name}.md", self.to_markdown()),
+        ]
         if self.cert:
             paths += plot_slices(self, out)
         return paths
@@ -1127,8 +1240,16 @@ def plot_slices(rep: RegionReport, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(5, 4))
         for lo, hi, st in rep.cert.leaves:
             if all(lo[k] <= centre[k] <= hi[k] for k in others):
-                ax.add_patch(Rectangle((lo[a], lo[b]), hi[a] - lo[a], hi[b] - lo[b],
-                                       facecolor=colours[st], edgecolor="k", lw=0.2))  # fmt: skip
+                ax.add_patch(
+                    Rectangle(
+                        (lo[a], lo[b]),
+                        hi[a] - lo[a],
+                        hi[b] - lo[b],
+                        facecolor=colours[st],
+                        edgecolor="k",
+                        lw=0.2,
+                    )
+                )
         ax.set_xlim(pr.lo[a], pr.hi[a])
         ax.set_ylim(pr.lo[b], pr.hi[b])
         ax.set_xlabel(f"e{i + 1} [rad]")
@@ -1144,8 +1265,15 @@ def plot_slices(rep: RegionReport, out: Path) -> list[Path]:
     return paths
 
 
-def run(scn: Scenario, gains: Gains, region: Region, settings: Settings = Settings(), *,
-        name: str | None = None, answers: bool = True) -> RegionReport:  # fmt: skip
+def run(
+    scn: Scenario,
+    gains: Gains,
+    region: Region,
+    settings: Settings = Settings(),
+    *,
+    name: str | None = None,
+    answers: bool = True,
+) -> RegionReport:
     """Falsify, certify, and (``answers``) the smallest K_s and the analytic bound."""
     spec = laws.LawSpec.for_scenario(scn, gains.controller)
     problem = build_problem(region, scn, spec)
@@ -1170,16 +1298,21 @@ def run(scn: Scenario, gains: Gains, region: Region, settings: Settings = Settin
             t0 = time.perf_counter()
             big = 1e6 * max(float(p[GAIN_NAMES.index("Ks")]), 1.0)
             cx = falsify(problem, _with_ks(p, big), region, settings)
-            mk = {"Ks": None, "bracket": [big if cx else None, None], "steps": [
-                {"Ks": big, "verdict": "refuted" if cx else "not refuted"}],
-                "why": an["why"], "seconds": time.perf_counter() - t0}  # fmt: skip
+            mk = {
+                "Ks": None,
+                "bracket": [big if cx else None, None],
+                "steps": [{"Ks": big, "verdict": "refuted" if cx else "not refuted"}],
+                "why": an["why"],
+                "seconds": time.perf_counter() - t0,
+            }
         else:
             hi = an.get("Ks") or float(p[GAIN_NAMES.index("Ks")])
             mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3))
         sec["min_Ks"] = mk["seconds"]
     name = name or f"region-{scn.name}-{problem.meta['reaching']}"
-    return RegionReport(name, scn, gains, region, settings, verdict, cert, cex, problem,
-                        mk, an, None, sec)  # fmt: skip
+    return RegionReport(
+        name, scn, gains, region, settings, verdict, cert, cex, problem, mk, an, None, sec
+    )
 
 
 # =========================================================================== CLI hook
@@ -1187,14 +1320,25 @@ def run(scn: Scenario, gains: Gains, region: Region, settings: Settings = Settin
 
 def add_cli_args(g) -> None:
     """Options of ``armsmc audit`` for the region check (called by ``audit.register_cli``)."""
-    g.add_argument("--region", type=Path, metavar="FILE",
-                   help="check s_i ṡ_i <= -η|s_i| over the region of FILE's [region] table "
-                   "(falsify, certify, smallest K_s); writes region-*.{md,json,png}")  # fmt: skip
+    g.add_argument(
+        "--region",
+        type=Path,
+        metavar="FILE",
+        help="check s_i ṡ_i <= -η|s_i| over the region of FILE's [region] table "
+        "(falsify, certify, smallest K_s); writes region-*.{md,json,png}",
+    )
     g.add_argument("--budget", type=int, help="boxes the region certification may evaluate")
-    g.add_argument("--no-answers", action="store_true",
-                   help="with --region: skip the K_s bisection and the analytic bound")  # fmt: skip
-    g.add_argument("--replay", type=Path, metavar="FILE",
-                   help="re-evaluate a counterexample of a region report (FILE.json) exactly")  # fmt: skip
+    g.add_argument(
+        "--no-answers",
+        action="store_true",
+        help="with --region: skip the K_s bisection and the analytic bound",
+    )
+    g.add_argument(
+        "--replay",
+        type=Path,
+        metavar="FILE",
+        help="re-evaluate a counterexample of a region report (FILE.json) exactly",
+    )
     g.add_argument("--index", type=int, default=1, help="with --replay: which one (1-based)")
 
 
@@ -1225,9 +1369,11 @@ def cmd(args) -> int | None:
         if args.json:
             emit_json({"replay": out, "recorded_margin": cexs[args.index - 1].get("margin")})
         else:
-            print(f"joint {out['joint']}: margin {out['margin']:.6g} (recorded "
-                  f"{cexs[args.index - 1].get('margin')}); "
-                  f"{'violates' if out['violates'] else 'does not violate'} the condition")  # fmt: skip
+            print(
+                f"joint {out['joint']}: margin {out['margin']:.6g} (recorded "
+                f"{cexs[args.index - 1].get('margin')}); "
+                f"{'violates' if out['violates'] else 'does not violate'} the condition"
+            )
         return EXIT_OK if out["violates"] else EXIT_CHECK_FAILED
     if getattr(args, "region", None) is None:
         return None
@@ -1247,11 +1393,15 @@ def cmd(args) -> int | None:
         emit_json({**rep.to_dict(), "written": [str(x) for x in paths]})
     else:
         d = rep.to_dict()["region"]
-        print(f"{rep.name}: {rep.verdict.upper()}; certified {100 * d['certified_fraction']:.4g} %"
-              f", {len(rep.counterexamples)} counterexample(s)")  # fmt: skip
+        print(
+            f"{rep.name}: {rep.verdict.upper()}; certified {100 * d['certified_fraction']:.4g} %"
+            f", {len(rep.counterexamples)} counterexample(s)"
+        )
         if rep.min_ks:
-            print(f"  smallest certified K_s {_f(rep.min_ks['Ks'])}; analytic bound "
-                  f"{_f((rep.analytic or {}).get('Ks'))}")  # fmt: skip
+            print(
+                f"  smallest certified K_s {_f(rep.min_ks['Ks'])}; analytic bound "
+                f"{_f((rep.analytic or {}).get('Ks'))}"
+            )
         for x in paths:
             print(f"  wrote {x}")
     failed = args.strict and rep.verdict != "certified"
