@@ -113,9 +113,21 @@ def test_interval_sign_at_zero_and_outward_rounding():
     assert [float(v) for v in np.ravel(F([(0.0 * np.ones(1), 0.0 * np.ones(1))])[0])] == [0, 0]
     (lo,), (hi,) = F([(np.array([-1.0]), np.array([0.0]))])[0]
     assert (lo, hi) == (-1.0, 0.0)
-    G = IntervalFunction(ca.Function("g", [x], [x * 0.1 + 0.2]))
-    (lo,), (hi,) = G([(np.array([1.0]), np.array([1.0]))])[0]
-    assert lo < 0.30000000000000004 and hi > 0.3 and lo < hi
+    # outward rounding: the exact real result lies inside, for each correctly rounded op
+    from fractions import Fraction
+
+    y = ca.SX.sym("y")
+    cases = [
+        (x * y, lambda a, b: a * b),
+        (x + y, lambda a, b: a + b),
+        (x - y, lambda a, b: a - b),
+        (x / y, lambda a, b: a / b),
+    ]
+    for expr, exact in cases:
+        H = IntervalFunction(ca.Function("h", [x, y], [expr]))
+        for a, b in ((3.0, 0.1), (0.1, 0.7), (1.0, 3.0), (1e-3, 7.1)):
+            (lo,), (hi,) = H([(np.array([a]), np.array([a])), (np.array([b]), np.array([b]))])[0]
+            assert Fraction(lo) <= exact(Fraction(a), Fraction(b)) <= Fraction(hi), (expr, a, b)
 
 
 def test_interval_unknown_op_is_named():
