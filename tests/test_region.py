@@ -350,3 +350,22 @@ def test_cli_region_json_and_replay(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["replay"]["margin"] > 0
     assert main(["audit", "--replay", str(js), "--index", "99"]) == 2
     assert "armsmc: error: --index" in capsys.readouterr().err
+
+
+def test_two_joint_nominal_known_answers():
+    """Nominal plant: ṡ_i = −K_s sign(s_i) + K_v,i d_i, so the condition holds iff
+    K_s ≥ max_i K_v,i D + η; the bisections land on it."""
+    kv = max(P_EGWO[1], P_EGWO[3])
+    reg = _paper_region(D=2.0, eta=0.1)
+    pr = R.build_problem(reg, PAPER)
+    st = R.Settings(samples=256, starts=2, budget=200, ks_rtol=0.01)
+    exact = kv * 2.0 + 0.1
+    res = R.min_ks(pr, P_EGWO, reg, st)
+    lo, hi = res["bracket"]
+    assert lo <= exact <= hi and hi <= exact * 1.02
+    an = R.analytic_ks(pr, P_EGWO, reg, st)
+    assert an["Ks"] == pytest.approx(exact, rel=1e-9)
+    md = R.max_disturbance(lambda r: R.build_problem(r, PAPER), P_EGWO, reg, st)
+    d_exact = (P_EGWO[4] - 0.1) / kv
+    lo, hi = md["bracket"]
+    assert lo <= d_exact <= hi and md["D"] >= d_exact * 0.98

@@ -235,7 +235,7 @@ def i_pow(a, b):
             lo, hi = _hull4(*c)
             # 0 ** y for y in [blo, bhi]: 0 (y > 0), 1 (y = 0), inf (y < 0)
             z = nonneg & (alo == 0)
-            zero_y = z & (blo <= 0) & (bhi >= 0)
+            zero_y = z & (blo <= 0) & (bhi >= 0) & (blo < bhi)  # y = 0 exactly: 0**0 = 1
             lo = np.where(zero_y, np.minimum(lo, 0.0), lo)
             hi = np.where(zero_y, np.maximum(hi, 1.0), hi)
             hi = np.where(z & (blo < 0), _INF, hi)

@@ -580,6 +580,10 @@ def _nlp(problem: Problem, i: int):
             "ipopt.print_level": 0,
             "print_time": 0,
             "ipopt.sb": "yes",
+            "show_eval_warnings": False,
+            "calc_lam_p": False,
+            "calc_lam_x": False,
+            "calc_multipliers": False,
             "ipopt.max_iter": 300,
             "ipopt.tol": 1e-9,
             "error_on_fail": False,
@@ -967,6 +971,10 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
         "ipopt.print_level": 0,
         "print_time": 0,
         "ipopt.sb": "yes",
+        "show_eval_warnings": False,
+        "calc_lam_p": False,
+        "calc_lam_x": False,
+        "calc_multipliers": False,
         "ipopt.max_iter": 200,
         "error_on_fail": False,
     }
@@ -1273,8 +1281,10 @@ def run(
     *,
     name: str | None = None,
     answers: bool = True,
+    max_d: bool = False,
 ) -> RegionReport:
-    """Falsify, certify, and (``answers``) the smallest K_s and the analytic bound."""
+    """Falsify, certify, and (``answers``) the smallest K_s and the analytic bound;
+    (``max_d``) the largest certified disturbance bound D for the given gains."""
     spec = laws.LawSpec.for_scenario(scn, gains.controller)
     problem = build_problem(region, scn, spec)
     p = np.array(gains.as_vector(), float)
@@ -1305,13 +1315,22 @@ def run(
                 "why": an["why"],
                 "seconds": time.perf_counter() - t0,
             }
+            if cx:
+                mk["counterexample"] = {**cx[0].to_dict(), "Ks": big}
         else:
             hi = an.get("Ks") or float(p[GAIN_NAMES.index("Ks")])
             mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3))
         sec["min_Ks"] = mk["seconds"]
+    md = None
+    if max_d:
+        if an is not None and an.get("denominator") is not None:
+            md = {"D": None, "bracket": [None, 0.0], "steps": [], "why": an["why"], "seconds": 0}
+        else:
+            md = max_disturbance(lambda r: build_problem(r, scn, spec), p, region, settings)
+        sec["max_D"] = md["seconds"]
     name = name or f"region-{scn.name}-{problem.meta['reaching']}"
     return RegionReport(
-        name, scn, gains, region, settings, verdict, cert, cex, problem, mk, an, None, sec
+        name, scn, gains, region, settings, verdict, cert, cex, problem, mk, an, md, sec
     )
 
 
@@ -1332,6 +1351,11 @@ def add_cli_args(g) -> None:
         "--no-answers",
         action="store_true",
         help="with --region: skip the K_s bisection and the analytic bound",
+    )
+    g.add_argument(
+        "--max-d",
+        action="store_true",
+        help="with --region: also bisect for the largest certified disturbance bound D",
     )
     g.add_argument(
         "--replay",
@@ -1385,7 +1409,9 @@ def cmd(args) -> int | None:
                 raise ParameterError(f"--budget must be >= 1; got {args.budget}")
             settings = replace(settings, budget=args.budget)
         name = args.name or f"region-{args.preset or gains.controller}-{scn.reaching}"
-        rep = run(scn, gains, region, settings, name=name, answers=not args.no_answers)
+        rep = run(
+            scn, gains, region, settings, name=name, answers=not args.no_answers, max_d=args.max_d
+        )
     except ParameterError as exc:
         raise UsageError(str(exc)) from None
     paths = rep.write(args.out_dir)
