@@ -864,7 +864,7 @@ def min_ks(
     settings: Settings = Settings(),
     *,
     hi: float | None = None,
-    max_doublings: int = 12,
+    max_doublings: int = 5,
 ) -> dict:
     """The smallest ``K_s`` certified over the region (bisection to ``settings.ks_rtol``).
 
@@ -958,8 +958,9 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
     p0 = ca.vertcat(pp[:ks], 0, pp[ks + 1 :])
     p1 = ca.vertcat(pp[:ks], 1, pp[ks + 1 :])
     _, delta = problem.F(z, ca.DM.zeros(n), p0)
-    cols = [delta - problem.F(z, ca.DM.eye(n)[:, j], p1)[1] for j in range(n)]
-    IE = ca.horzcat(*cols)
+    # ṡ is affine in w: ∂ṡ/∂w = −K_s (I + E); its graph holds no φ'(e) (no pow at e = 0)
+    _, sd1 = problem.F(z, problem._w, p1)
+    IE = -ca.jacobian(sd1, problem._w)
     eta = region.eta
     req, den = [], []
     for i in range(n):
