@@ -369,3 +369,17 @@ def test_two_joint_nominal_known_answers():
     d_exact = (P_EGWO[4] - 0.1) / kv
     lo, hi = md["bracket"]
     assert lo <= d_exact <= hi and md["D"] >= d_exact * 0.98
+
+
+def test_band_along_counts_steps_outside_the_band():
+    reach = np.linspace(1.0, 0.005, 50)
+    chatter = 0.01 * (-1.0) ** np.arange(40)
+    s = np.concatenate([reach, chatter])
+    out = R.band_along(np.c_[s, s])
+    assert out["band"] == [0.01, 0.01] and out["step_violations"] == [0, 0]
+    bad = s.copy()
+    bad[10] = bad[9] + 0.1  # |s| grows once outside the band
+    out = R.band_along(np.c_[s, bad])
+    assert out["step_violations"] == [0, 1] and out["first_violation_step"][1] == 9
+    never = R.band_along(np.c_[reach, reach])
+    assert never["band"] == [math.inf, math.inf] and never["off_band_steps"] == [49, 49]

@@ -1010,6 +1010,99 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
     return {"Ks": best, "at": dict(zip(problem.names, where.tolist(), strict=True))}
 
 
+# =========================================================================== sampled data
+
+
+def band_along(s: np.ndarray) -> dict:
+    """The quasi-sliding band and the step condition along sampled ``s`` (m × n).
+
+    Per joint: ``band_i = max |s_i,k|`` after the first sign change of ``s_i`` (inf if it
+    never changes sign); a *step violation* is a step ``k`` with ``|s_i,k| > band_i`` (outside
+    the band) where ``|s_i,k+1| ≥ |s_i,k|``.
+    """
+    s = np.asarray(s, float)
+    out = {"band": [], "off_band_steps": [], "step_violations": [], "first_violation_step": []}
+    for i in range(s.shape[1]):
+        x = s[:, i]
+        ok = np.isfinite(x)
+        x = x[: int(np.argmin(ok))] if not ok.all() else x
+        cross = np.flatnonzero(np.sign(x[1:]) != np.sign(x[:-1]))
+        band = float(np.max(np.abs(x[cross[0] + 1 :]))) if len(cross) else math.inf
+        a = np.abs(x)
+        off = a[:-1] > band if math.isfinite(band) else np.ones(len(a) - 1, bool)
+        bad = off & (a[1:] >= a[:-1])
+        out["band"].append(band)
+        out["off_band_steps"].append(int(off.sum()))
+        out["step_violations"].append(int(bad.sum()))
+        out["first_violation_step"].append(int(np.argmax(bad)) if bad.any() else None)
+    return out
+
+
+def sampled_data(scn: Scenario, gains: Gains, region: Region, settings: Settings = Settings()):
+    """The sampled-data view at the scenario's ``dt``: along the scenario's trajectory, and
+    as a falsification target over the region (``t`` window only).
+
+    Along the run, :func:`band_along` of the simulated ``s``. Over the region, one RK4 step
+    of the closed loop (plant and ``d`` held over the step) from each Sobol point: the
+    worst ``|s_{k+1,i}| − |s_{k,i}|`` among points outside the trajectory's band, and how many
+    points have it ``≥ 0``.
+    """
+    from .simulate import simulate
+
+    res = simulate(scn, gains)
+    traj = band_along(res.s)
+    out = {"dt": scn.dt, "trajectory": traj, "region": None}
+    if region.t is None:
+        return out
+    spec = laws.LawSpec.for_scenario(scn, gains.controller)
+    pr = build_problem(region, scn, spec)
+    cl = laws.closed_loop(spec)
+    f = ca.Function("xdot", [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d], [cl.xdot, cl.s])
+    h = scn.dt
+    x, t = cl.x, cl.t
+    args = [cl.p, cl.arm, cl.plant, cl.cfg, cl.d]
+    k1 = f(x, t, *args)[0]
+    k2 = f(x + h / 2 * k1, t + h / 2, *args)[0]
+    k3 = f(x + h / 2 * k2, t + h / 2, *args)[0]
+    k4 = f(x + h * k3, t + h, *args)[0]
+    x1 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    s0 = f(x, t, *args)[1]
+    s1 = f(x1, t + h, *args)[1]
+    step = ca.Function("step_s", [x, t, *args], [s0, s1])
+    Z = sobol(pr, settings.samples, settings.seed + 2)
+    X, T, PL, D = [], [], [], []
+    for k in range(Z.shape[1]):
+        rec = pr.decode(Z[:, k])
+        X.append(rec["q"] + rec["dq"])
+        T.append(rec["t"])
+        PL.append(list(rec["plant"].values()))
+        D.append(rec["d"])
+    N = Z.shape[1]
+    lim = scn.torque_limit or (math.inf, math.inf)
+    S0, S1 = (
+        np.array(v, float)
+        for v in step.map(N)(
+            np.array(X).T, np.array(T)[None, :], np.array(gains.as_vector()),
+            np.array(scn.arm.as_vector()), np.array(PL).T, np.array([scn.phi, *lim]),
+            np.array(D).T,
+        )
+    )  # fmt: skip
+    band = np.array([b if math.isfinite(b) else 0.0 for b in traj["band"]])[:, None]
+    off = np.abs(S0) > np.maximum(band, region.eps)
+    inc = np.where(off, np.abs(S1) - np.abs(S0), -np.inf)
+    worst = inc.max(axis=1)
+    kk = inc.argmax(axis=1)
+    out["region"] = {
+        "points": N,
+        "band_used": band.ravel().tolist(),
+        "off_band_points": off.sum(axis=1).tolist(),
+        "points_not_decreasing": (inc >= 0).sum(axis=1).tolist(),
+        "worst_increase": [float(w) if np.isfinite(w) else None for w in worst],
+        "worst_at": [pr.decode(Z[:, k]) for k in kk],
+    }
+    return out
+
+
 # =========================================================================== replay
 
 
@@ -1075,6 +1168,7 @@ class RegionReport:
     analytic: dict | None = None
     max_d: dict | None = None
     seconds: dict = field(default_factory=dict)
+    sampled: dict | None = None
 
     def cex_dicts(self) -> list[dict]:
         base = {
@@ -1118,6 +1212,7 @@ class RegionReport:
                 "min_Ks": self.min_ks,
                 "analytic_Ks": self.analytic,
                 "max_D": self.max_d,
+                "sampled_data": self.sampled,
             },
             "gains": self.gains.as_dict(),
             "reaching": self.problem.meta["reaching"],
@@ -1202,6 +1297,26 @@ class RegionReport:
                 f"… {_f(m['bracket'][1])}).",
                 "",
             ]
+        if self.sampled is not None:
+            sd = self.sampled
+            tr = sd["trajectory"]
+            L += [
+                f"## Sampled data (RK4, dt = {sd['dt']:g} s)",
+                "",
+                "Along the scenario's run: quasi-sliding band per joint (max |s_i| after its "
+                f"first sign change) {', '.join(_f(b) for b in tr['band'])}; steps outside "
+                f"the band {tr['off_band_steps']}, of which |s_i| did not decrease "
+                f"{tr['step_violations']}.",
+            ]
+            if sd["region"] is not None:
+                r = sd["region"]
+                L += [
+                    "",
+                    f"One RK4 step from {r['points']} Sobol points of the region, outside "
+                    f"that band: |s_i| did not decrease at {r['points_not_decreasing']} points; "
+                    f"worst increase of |s_i| {', '.join(_f(w) for w in r['worst_increase'])}.",
+                ]
+            L.append("")
         L += ["## Figures", ""]
         for i in range(self.problem.n):
             L.append(f"![slice joint {i + 1}]({self.name}-slice{i + 1}.png)")
@@ -1283,6 +1398,7 @@ def run(
     name: str | None = None,
     answers: bool = True,
     max_d: bool = False,
+    sampled: bool = False,
 ) -> RegionReport:
     """Falsify, certify, and (``answers``) the smallest K_s and the analytic bound;
     (``max_d``) the largest certified disturbance bound D for the given gains."""
@@ -1330,9 +1446,14 @@ def run(
             md = max_disturbance(lambda r: build_problem(r, scn, spec), p, region, settings)
         sec["max_D"] = md["seconds"]
     name = name or f"region-{scn.name}-{problem.meta['reaching']}"
-    return RegionReport(
+    rep = RegionReport(
         name, scn, gains, region, settings, verdict, cert, cex, problem, mk, an, md, sec
     )
+    if sampled:
+        t0 = time.perf_counter()
+        rep.sampled = sampled_data(scn, gains, region, settings)
+        sec["sampled_data"] = time.perf_counter() - t0
+    return rep
 
 
 # =========================================================================== CLI hook
@@ -1357,6 +1478,11 @@ def add_cli_args(g) -> None:
         "--max-d",
         action="store_true",
         help="with --region: also bisect for the largest certified disturbance bound D",
+    )
+    g.add_argument(
+        "--sampled",
+        action="store_true",
+        help="with --region: also the sampled-data view (|s_k+1| < |s_k| outside the band)",
     )
     g.add_argument(
         "--replay",
@@ -1411,7 +1537,14 @@ def cmd(args) -> int | None:
             settings = replace(settings, budget=args.budget)
         name = args.name or f"region-{args.preset or gains.controller}-{scn.reaching}"
         rep = run(
-            scn, gains, region, settings, name=name, answers=not args.no_answers, max_d=args.max_d
+            scn,
+            gains,
+            region,
+            settings,
+            name=name,
+            answers=not args.no_answers,
+            max_d=args.max_d,
+            sampled=args.sampled,
         )
     except ParameterError as exc:
         raise UsageError(str(exc)) from None
