@@ -375,11 +375,15 @@ def test_band_along_counts_steps_outside_the_band():
     reach = np.linspace(1.0, 0.005, 50)
     chatter = 0.01 * (-1.0) ** np.arange(40)
     s = np.concatenate([reach, chatter])
-    out = R.band_along(np.c_[s, s])
+    out = R.band_along(np.c_[s, s], 0.02)
     assert out["band"] == [0.01, 0.01] and out["step_violations"] == [0, 0]
     bad = s.copy()
     bad[10] = bad[9] + 0.1  # |s| grows once outside the band
-    out = R.band_along(np.c_[s, bad])
+    out = R.band_along(np.c_[s, bad], 0.02)
     assert out["step_violations"] == [0, 1] and out["first_violation_step"][1] == 9
-    never = R.band_along(np.c_[reach, reach])
-    assert never["band"] == [math.inf, math.inf] and never["off_band_steps"] == [49, 49]
+    assert out["band"][1] == pytest.approx(bad[10])  # that step starts inside and stays
+    never = R.band_along(np.c_[reach, reach], 0.02)
+    assert never["band"] == [0.0, 0.0] and never["off_band_steps"] == [49, 49]
+    # a constant offset (RK4's stages average sign(s) to 0) is a band without a sign change
+    stuck = np.concatenate([reach, np.full(30, -0.004)])
+    assert R.band_along(np.c_[stuck, stuck], 0.02)["band"] == [0.005, 0.005]

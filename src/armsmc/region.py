@@ -1013,24 +1013,32 @@ def analytic_ks(problem: Problem, p, region: Region, settings: Settings = Settin
 # =========================================================================== sampled data
 
 
-def band_along(s: np.ndarray) -> dict:
+def band_along(s: np.ndarray, band_ref) -> dict:
     """The quasi-sliding band and the step condition along sampled ``s`` (m × n).
 
-    Per joint: ``band_i = max |s_i,k|`` after the first sign change of ``s_i`` (inf if it
-    never changes sign); a *step violation* is a step ``k`` with ``|s_i,k| > band_i`` (outside
-    the band) where ``|s_i,k+1| ≥ |s_i,k|``.
+    Per joint: the measured band ``Δ_i`` is the smallest value such that every step that
+    does not decrease ``|s_i|`` starts inside ``|s_i| ≤ Δ_i`` and, once inside, ``|s_i|``
+    stays inside (0 when ``|s_i|`` decreases at every step: the band is not reached). A
+    *step violation* is a step with ``|s_i,k| > band_ref_i`` where ``|s_i,k+1| ≥ |s_i,k|``.
     """
     s = np.asarray(s, float)
-    out = {"band": [], "off_band_steps": [], "step_violations": [], "first_violation_step": []}
+    ref = np.broadcast_to(np.asarray(band_ref, float), (s.shape[1],))
+    out = {"band": [], "band_ref": ref.tolist(), "off_band_steps": [], "step_violations": [],
+           "first_violation_step": []}  # fmt: skip
     for i in range(s.shape[1]):
         x = s[:, i]
         ok = np.isfinite(x)
-        x = x[: int(np.argmin(ok))] if not ok.all() else x
-        cross = np.flatnonzero(np.sign(x[1:]) != np.sign(x[:-1]))
-        band = float(np.max(np.abs(x[cross[0] + 1 :]))) if len(cross) else math.inf
-        a = np.abs(x)
-        off = a[:-1] > band if math.isfinite(band) else np.ones(len(a) - 1, bool)
-        bad = off & (a[1:] >= a[:-1])
+        a = np.abs(x[: int(np.argmin(ok))] if not ok.all() else x)
+        nondec = a[1:] >= a[:-1]
+        band = float(a[:-1][nondec].max()) if nondec.any() else 0.0
+        while nondec.any():
+            k0 = int(np.argmax(a <= band))
+            new = max(band, float(a[k0:].max()))
+            if new == band:
+                break
+            band = new
+        off = a[:-1] > ref[i]
+        bad = off & nondec
         out["band"].append(band)
         out["off_band_steps"].append(int(off.sum()))
         out["step_violations"].append(int(bad.sum()))
@@ -1042,15 +1050,18 @@ def sampled_data(scn: Scenario, gains: Gains, region: Region, settings: Settings
     """The sampled-data view at the scenario's ``dt``: along the scenario's trajectory, and
     as a falsification target over the region (``t`` window only).
 
+    The reference band is the audit's: ``φ`` for ``sat``/``tanh``, ``2 K_s dt`` for ``sign``.
     Along the run, :func:`band_along` of the simulated ``s``. Over the region, one RK4 step
     of the closed loop (plant and ``d`` held over the step) from each Sobol point: the
-    worst ``|s_{k+1,i}| − |s_{k,i}|`` among points outside the trajectory's band, and how many
+    worst ``|s_{k+1,i}| − |s_{k,i}|`` among points outside the reference band, and how many
     points have it ``≥ 0``.
     """
     from .simulate import simulate
 
     res = simulate(scn, gains)
-    traj = band_along(res.s)
+    # the audit's band for sign switching on the nominal decoupled loop: 2 K_s dt
+    ref = scn.phi if scn.switching in ("sat", "tanh") else 2.0 * gains.Ks * scn.dt
+    traj = band_along(res.s, ref)
     out = {"dt": scn.dt, "trajectory": traj, "region": None}
     if region.t is None:
         return out
@@ -1087,7 +1098,7 @@ def sampled_data(scn: Scenario, gains: Gains, region: Region, settings: Settings
             np.array(D).T,
         )
     )  # fmt: skip
-    band = np.array([b if math.isfinite(b) else 0.0 for b in traj["band"]])[:, None]
+    band = np.array(traj["band_ref"])[:, None]
     off = np.abs(S0) > np.maximum(band, region.eps)
     inc = np.where(off, np.abs(S1) - np.abs(S0), -np.inf)
     worst = inc.max(axis=1)
@@ -1313,7 +1324,8 @@ class RegionReport:
                 L += [
                     "",
                     f"One RK4 step from {r['points']} Sobol points of the region, outside "
-                    f"that band: |s_i| did not decrease at {r['points_not_decreasing']} points; "
+                    "the reference band: |s_i| did not decrease at "
+                    f"{r['points_not_decreasing']} points; "
                     f"worst increase of |s_i| {', '.join(_f(w) for w in r['worst_increase'])}.",
                 ]
             L.append("")
