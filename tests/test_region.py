@@ -386,4 +386,4 @@ def test_band_along_counts_steps_outside_the_band():
     assert never["band"] == [0.0, 0.0] and never["off_band_steps"] == [49, 49]
     # a constant offset (RK4's stages average sign(s) to 0) is a band without a sign change
     stuck = np.concatenate([reach, np.full(30, -0.004)])
-    assert R.band_along(np.c_[stuck, stuck], 0.02)["band"] == [0.005, 0.005]
+    assert R.band_along(np.c_[stuck, stuck], 0.02)["band"] == [0.004, 0.004]
