@@ -387,3 +387,14 @@ def test_band_along_counts_steps_outside_the_band():
     # a constant offset (RK4's stages average sign(s) to 0) is a band without a sign change
     stuck = np.concatenate([reach, np.full(30, -0.004)])
     assert R.band_along(np.c_[stuck, stuck], 0.02)["band"] == [0.004, 0.004]
+
+
+def test_interval_exact_results_stay_points():
+    """μ − 1 at μ = 1 is exactly 0, so |e|^(μ−1) over a box touching e = 0 is [1, 1] (with
+    plain outward rounding it was [0, inf])."""
+    e, mu = ca.SX.sym("e"), ca.SX.sym("mu")
+    F = IntervalFunction(ca.Function("f", [e, mu], [ca.fabs(e) ** (mu - 1), mu * 3 - 3]))
+    (lo,), (hi,) = F([(np.array([0.0]), np.array([3.0])), (np.ones(1), np.ones(1))])[0]
+    assert (lo, hi) == (1.0, 1.0)
+    (lo,), (hi,) = F([(np.array([0.0]), np.array([3.0])), (np.ones(1), np.ones(1))])[1]
+    assert (lo, hi) == (0.0, 0.0)

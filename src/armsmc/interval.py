@@ -6,7 +6,10 @@ operation on intervals ``[lo, hi]`` held as NumPy arrays, so that one call bound
 a whole batch of boxes (one box per column). Each bound is rounded outward after every
 operation:
 
-- ``+ − × ÷``, ``sq``, ``sqrt`` (correctly rounded in IEEE 754): one ``nextafter`` step;
+- ``+ −`` and ``×``: bounds of the exact result from error-free transformations (Knuth's
+  TwoSum, Dekker's TwoProduct), so an exact result (``μ − 1`` at ``μ = 1``) stays a point,
+  an inexact one moves one ``nextafter`` step outward;
+- ``÷``, ``sq``, ``sqrt`` (correctly rounded in IEEE 754): one ``nextafter`` step;
 - ``sin``, ``cos``, ``tanh``, ``exp``, ``log``, ``pow``, ``atan``, ``sinh``, ``cosh`` (libm,
   a few ulp at worst): :data:`LIBM_ULPS` ``nextafter`` steps;
 - ``neg``, ``fabs``, ``sign``, ``fmin``, ``fmax``, ``twice``, comparisons, logic,
@@ -65,37 +68,81 @@ def _clean(lo, hi):
     return lo, hi
 
 
-def _mul_corner(a, b):
-    with np.errstate(invalid="ignore", over="ignore"):
-        p = a * b
-    # 0 · inf at a corner of interval multiplication is 0 (the limit of the products).
-    return np.where((a == 0) | (b == 0), 0.0, p)
-
-
 def _hull4(c1, c2, c3, c4):
     lo = np.minimum(np.minimum(c1, c2), np.minimum(c3, c4))
     hi = np.maximum(np.maximum(c1, c2), np.maximum(c3, c4))
     return lo, hi
 
 
+_SPLIT = 134217729.0  # 2**27 + 1 (Veltkamp)
+_SAFE = 1e290
+
+
+def _two_sum(x, y):
+    """``(s, err)`` with ``s = fl(x + y)`` and ``x + y = s + err`` exactly (Knuth)."""
+    s = x + y
+    bb = s - x
+    err = (x - (s - bb)) + (y - bb)
+    return s, err
+
+
+def _two_prod(x, y):
+    """``(p, err)`` with ``p = fl(x·y)`` and ``x·y = p + err`` exactly (Dekker), valid while
+    nothing overflows or underflows (callers check)."""
+    p = x * y
+    cx = _SPLIT * x
+    xh = cx - (cx - x)
+    xl = x - xh
+    cy = _SPLIT * y
+    yh = cy - (cy - y)
+    yl = y - yh
+    err = ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
+    return p, err
+
+
+def _bounds(v, err, ok):
+    """Tight bounds of ``v + err`` where the error-free transformation is valid (``ok``),
+    one ``nextafter`` step outward elsewhere."""
+    lo = np.where(ok & (err >= 0), v, _down(v))
+    hi = np.where(ok & (err <= 0), v, _up(v))
+    return lo, hi
+
+
+def _exact_ok(*xs):
+    ok = True
+    for x in xs:
+        ok = ok & np.isfinite(x) & (np.abs(x) < _SAFE)
+    return ok
+
+
 def i_add(a, b):
     with np.errstate(invalid="ignore", over="ignore"):
-        return _clean(_down(a[0] + b[0]), _up(a[1] + b[1]))
+        s1, e1 = _two_sum(a[0], b[0])
+        s2, e2 = _two_sum(a[1], b[1])
+        lo = _bounds(s1, e1, _exact_ok(a[0], b[0], s1))[0]
+        hi = _bounds(s2, e2, _exact_ok(a[1], b[1], s2))[1]
+        return _clean(lo, hi)
 
 
 def i_sub(a, b):
+    return i_add(a, (-b[1], -b[0]))
+
+
+def _corner(x, y):
+    """Bounds of the exact product ``x·y`` (``0·inf = 0`` at a corner)."""
     with np.errstate(invalid="ignore", over="ignore"):
-        return _clean(_down(a[0] - b[1]), _up(a[1] - b[0]))
+        p, err = _two_prod(x, y)
+        ok = _exact_ok(x, y, p) & ((p == 0) | (np.abs(p) > 1e-280))
+        lo, hi = _bounds(p, np.where(ok, err, 0.0), ok)
+    zero = (x == 0) | (y == 0)
+    return np.where(zero, 0.0, lo), np.where(zero, 0.0, hi)
 
 
 def i_mul(a, b):
-    lo, hi = _hull4(
-        _mul_corner(a[0], b[0]),
-        _mul_corner(a[0], b[1]),
-        _mul_corner(a[1], b[0]),
-        _mul_corner(a[1], b[1]),
-    )
-    return _clean(_down(lo), _up(hi))
+    cs = [_corner(a[i], b[j]) for i in (0, 1) for j in (0, 1)]
+    lo = np.minimum(np.minimum(cs[0][0], cs[1][0]), np.minimum(cs[2][0], cs[3][0]))
+    hi = np.maximum(np.maximum(cs[0][1], cs[1][1]), np.maximum(cs[2][1], cs[3][1]))
+    return _clean(lo, hi)
 
 
 def i_div(a, b):
@@ -239,8 +286,9 @@ def i_pow(a, b):
             lo = np.where(zero_y, np.minimum(lo, 0.0), lo)
             hi = np.where(zero_y, np.maximum(hi, 1.0), hi)
             hi = np.where(z & (blo < 0), _INF, hi)
-            out_lo = np.where(nonneg, _down(lo, LIBM_ULPS), out_lo)
-            out_hi = np.where(nonneg, _up(hi, LIBM_ULPS), out_hi)
+            y0 = (blo == 0) & (bhi == 0)  # x ** 0 = 1 exactly (also 0 ** 0 in C)
+            out_lo = np.where(nonneg, np.where(y0, 1.0, _down(lo, LIBM_ULPS)), out_lo)
+            out_hi = np.where(nonneg, np.where(y0, 1.0, _up(hi, LIBM_ULPS)), out_hi)
         neg = ~nonneg & (blo == bhi) & (np.floor(blo) == blo) & np.isfinite(blo)
         if np.any(neg):
             n = np.where(neg, blo, 0.0)

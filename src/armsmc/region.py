@@ -401,7 +401,9 @@ def _model_differences(arm: ArmParams, varying: tuple[str, ...]):
     return m, dl, diff(m.B), diff(m.Cqdot), diff(m.G), adj, det
 
 
-def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, w, reaching: str):
+def error_form_sdot(
+    e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, w, reaching: str, q=None
+):
     """``(s, ṡ)`` of the sliding law in *error form* (the same function as
     :func:`sliding_sdot`, rearranged exactly):
 
@@ -412,7 +414,7 @@ def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, 
       ``τ_s = −K_s w`` / ``+K_s w``.
 
     ``plant_sx`` maps each varying parameter name to its SX symbol (the others are
-    nominal).
+    nominal). ``q`` replaces ``q_d + e`` in the model terms (the *lifted* problem).
     """
     from . import model as mdl
     from .symcas import matrix_to_casadi, to_casadi
@@ -420,7 +422,7 @@ def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, 
     varying = [k for k in mdl.PARAM_NAMES if k in plant_sx]
     m, dl, dB, dC, dG, adj, det = _model_differences(arm, tuple(varying))
     nominal = arm.as_dict()
-    x = ca.vertcat(qd + e, dqd + de)
+    x = ca.vertcat(qd + e if q is None else q, dqd + de)
     env = {m.syms[k]: x[j] for j, k in enumerate(mdl.STATE_NAMES)}
     env.update({dl[k]: plant_sx[k] - nominal[k] for k in varying})
     Ke, Kv, Ks, _, _ = laws.unpack_gains(p)
@@ -438,13 +440,21 @@ def error_form_sdot(e, de, qd, dqd, ddqd, p, arm: ArmParams, plant_sx: dict, d, 
 
 
 def build_problem(
-    region: Region, scn: Scenario, spec: laws.LawSpec | None = None, *, form: str = "error"
+    region: Region,
+    scn: Scenario,
+    spec: laws.LawSpec | None = None,
+    *,
+    form: str = "error",
+    lift: bool = False,
 ) -> Problem:
     """The :class:`Problem` of the scenario's sliding law over ``region`` (2-joint arm).
 
     ``form="error"`` (default) uses :func:`error_form_sdot`, ``"direct"``
     :func:`sliding_sdot` (the closed loop as simulated; the same function, much looser
-    intervals).
+    intervals). ``lift=True`` makes the joint angles ``q`` variables of their own, in the box
+    that encloses ``q_d + e`` over the region: a superset of the region (so a certificate of
+    the lifted problem certifies the region, while its points need not be region points)
+    on which the model terms no longer couple ``t`` and ``e``.
     """
     spec = spec or laws.LawSpec.for_scenario(scn)
     if spec.law != "sliding":
@@ -476,6 +486,14 @@ def build_problem(
         qd = ca.vertcat(*(var(f"qd{i + 1}", b) for i, b in enumerate(region.qd)))
         dqd = ca.vertcat(*(var(f"dqd{i + 1}", b) for i, b in enumerate(region.dqd)))
         ddqd = ca.vertcat(*(var(f"ddqd{i + 1}", b) for i, b in enumerate(region.ddqd)))
+    q = None
+    if lift:
+        if form != "error":
+            raise ParameterError("lift needs form='error'")
+        zp = ca.vertcat(*(syms[k] for k in names))
+        qbox = IntervalFunction(ca.Function("qbox", [zp], [qd + e]))
+        ((qlo, qhi),) = qbox([(np.array(lo), np.array(hi))])
+        q = ca.vertcat(*(var(f"q{i + 1}", (qlo[i], qhi[i])) for i in range(n)))
     nominal = scn.arm.as_dict()
     plant_vals = []
     plant_sx = {}
@@ -495,7 +513,9 @@ def build_problem(
     w = ca.SX.sym("w", n)
     p = ca.SX.sym("p", len(GAIN_NAMES))
     if form == "error":
-        s, sdot = error_form_sdot(e, de, qd, dqd, ddqd, p, scn.arm, plant_sx, d, w, spec.reaching)
+        s, sdot = error_form_sdot(
+            e, de, qd, dqd, ddqd, p, scn.arm, plant_sx, d, w, spec.reaching, q=q
+        )
     elif form == "direct":
         s, sdot = sliding_sdot(e, de, qd, dqd, ddqd, p, arm, plant, d, w, spec.reaching)
     else:
@@ -525,7 +545,12 @@ def build_problem(
         switching,
         scn.phi,
         decode,
-        meta={"reaching": spec.reaching, "switching": switching, "reference": list(spec.reference)},
+        meta={
+            "reaching": spec.reaching,
+            "switching": switching,
+            "reference": list(spec.reference),
+            "lifted": lift,
+        },
     )
 
 
@@ -793,10 +818,15 @@ def certify(
             leaves.append((lo[:, j], hi[:, j], "certified"))
         rest = np.flatnonzero(~ok)
         mids = 0.5 * (lo + hi)
+        if len(rest) and problem.meta.get("lifted"):
+            rest_refute = np.zeros(0, int)
+        else:
+            rest_refute = rest
         if len(rest):
-            m, _, _ = margins(problem, mids[:, rest], p, eta, region.eps)
+            if len(rest_refute):
+                m, _, _ = margins(problem, mids[:, rest_refute], p, eta, region.eps)
             refuted = []
-            for jj, j in enumerate(rest):
+            for jj, j in enumerate(rest_refute):
                 if np.max(m[:, jj]) > 0:
                     r = _point_refutes(problem, mids[:, j], p, eta, region.eps)
                     if r is not None:
