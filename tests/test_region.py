@@ -274,7 +274,8 @@ def test_one_joint_known_minimum_ks():
     assert hi <= exact * (1 + 2 * st.ks_rtol)
 
 
-def test_certified_boxes_contain_no_violation():
+@pytest.mark.parametrize("lift", [False, True])
+def test_certified_boxes_contain_no_violation(lift):
     reg = R.Region(
         e=((-0.5, 0.5),) * 2,
         de=((-1.0, 1.0),) * 2,
@@ -283,7 +284,7 @@ def test_certified_boxes_contain_no_violation():
         D=1.0,
         eta=0.1,
     )
-    pr = R.build_problem(reg, PAPER)
+    pr = R.build_problem(reg, PAPER, lift=lift)
     p = R._with_ks(P_EGWO, 60.0)
     res = R.certify(pr, p, reg, R.Settings(budget=3000))
     cert = [(lo, hi) for lo, hi, st in res.leaves if st == "certified"]

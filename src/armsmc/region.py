@@ -704,6 +704,7 @@ class CertResult:
     n_boxes: int
     seconds: float
     counterexample: Counterexample | None = None
+    lifted: bool = False
 
     @property
     def certified_fraction(self) -> float:
@@ -878,12 +879,22 @@ def _with_ks(p, ks):
     return p
 
 
-def check(problem: Problem, p, region: Region, settings: Settings = Settings()) -> tuple:
-    """``(verdict, counterexamples, CertResult or None)``: falsify, then certify."""
+def check(
+    problem: Problem,
+    p,
+    region: Region,
+    settings: Settings = Settings(),
+    *,
+    lifted: Problem | None = None,
+) -> tuple:
+    """``(verdict, counterexamples, CertResult or None)``: falsify, then certify (the
+    ``lifted`` problem when given: a certificate of it certifies the region)."""
     cex = falsify(problem, p, region, settings)
     if cex:
         return "refuted", cex, None
-    res = certify(problem, p, region, settings)
+    res = certify(lifted or problem, p, region, settings)
+    if lifted is not None and res.verdict != "certified":
+        res = replace(res, verdict="unknown")
     return res.verdict, ([res.counterexample] if res.counterexample else []), res
 
 
@@ -895,6 +906,7 @@ def min_ks(
     *,
     hi: float | None = None,
     max_doublings: int = 5,
+    lifted: Problem | None = None,
 ) -> dict:
     """The smallest ``K_s`` certified over the region (bisection to ``settings.ks_rtol``).
 
@@ -908,7 +920,7 @@ def min_ks(
     hi = float(hi if hi is not None else max(p[GAIN_NAMES.index("Ks")], 1.0))
 
     def ok(ks):
-        verdict, _, res = check(problem, _with_ks(p, ks), region, settings)
+        verdict, _, res = check(problem, _with_ks(p, ks), region, settings, lifted=lifted)
         steps.append(
             {
                 "Ks": ks,
@@ -1249,6 +1261,7 @@ class RegionReport:
                 "definition": self.region.to_dict(),
                 "counterexamples": self.cex_dicts(),
                 "n_boxes": self.cert.n_boxes if self.cert else 0,
+                "certified_on_lifted_superset": bool(self.cert and self.cert.lifted),
                 "budget": self.settings.budget,
                 "min_Ks": self.min_ks,
                 "analytic_Ks": self.analytic,
@@ -1291,7 +1304,12 @@ class RegionReport:
                 f"Volume fractions (scaled coordinates): certified "
                 f"{100 * c.fractions['certified']:.4g} %, refuted "
                 f"{100 * c.fractions['refuted']:.4g} %, unknown "
-                f"{100 * c.fractions['unknown']:.4g} %.",
+                f"{100 * c.fractions['unknown']:.4g} %."
+                + (
+                    " Certified on the lifted superset (joint angles as variables of their own)."
+                    if c.lifted
+                    else ""
+                ),
                 "",
             ]
         else:
@@ -1317,7 +1335,8 @@ class RegionReport:
             if self.min_ks is not None:
                 m = self.min_ks
                 L.append(
-                    f"- certified by bisection: K_s = {_f(m['Ks'])} (bracket "
+                    "- certified by bisection (each step: falsification, then certification of "
+                    f"the lifted superset): K_s = {_f(m['Ks'])} (bracket "
                     f"{_f(m['bracket'][0])} … {_f(m['bracket'][1])}, "
                     f"{len(m['steps'])} steps, {m['seconds']:.3g} s)"
                 )
@@ -1456,6 +1475,16 @@ def run(
     sec["certify"] = time.perf_counter() - t0
     if cert.counterexample is not None and not cex:
         cex = [cert.counterexample]
+    lifted = build_problem(region, scn, spec, lift=True)
+    if not cex and cert.verdict == "unknown":
+        # the lifted superset (q its own variable) is often easier to certify whole
+        t0 = time.perf_counter()
+        cl = certify(lifted, p, region, settings)
+        sec["certify_lifted"] = time.perf_counter() - t0
+        if cl.verdict == "certified":
+            cert = replace(cl, leaves=cert.leaves)
+            cert.fractions = {"certified": 1.0, "refuted": 0.0, "unknown": 0.0}
+            cert.lifted = True
     verdict = "refuted" if cex else cert.verdict
     mk = an = None
     if answers and problem.meta["reaching"] != "paper":
@@ -1478,7 +1507,7 @@ def run(
                 mk["counterexample"] = {**cx[0].to_dict(), "Ks": big}
         else:
             hi = an.get("Ks") or float(p[GAIN_NAMES.index("Ks")])
-            mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3))
+            mk = min_ks(problem, p, region, settings, hi=max(hi, 1e-3), lifted=lifted)
         sec["min_Ks"] = mk["seconds"]
     md = None
     if max_d:
