@@ -398,7 +398,15 @@ def _model_differences(arm: ArmParams, varying: tuple[str, ...]):
     Bp = m.B.subs(sub_p)
     det = sp.factor(sp.trigsimp(sp.expand(Bp.det())))
     adj = Bp.adjugate().applyfunc(sp.expand)
-    return m, dl, diff(m.B), diff(m.Cqdot), diff(m.G), adj, det
+    # B_p⁻¹ B (the gain of the switching term), each entry one cancelled fraction: cos² is
+    # written as 1 − sin² so that the nominal case cancels to the identity exactly
+    cos2 = {sp.cos(x) ** 2: 1 - sp.sin(x) ** 2 for x in m.syms.values()}
+
+    def ratio(x):
+        return sp.factor(sp.cancel(sp.expand(sp.expand(x).subs(cos2)) / det.subs(cos2)))
+
+    gain = (Bp.adjugate() * m.B.subs(sub_n)).applyfunc(ratio)
+    return m, dl, diff(m.B), diff(m.Cqdot), diff(m.G), adj, det, gain
 
 
 def error_form_sdot(
@@ -409,7 +417,9 @@ def error_form_sdot(
 
     with ``a₀ = q̈_d − (K_e + φ'(e)) ė / K_v`` and ``Δ· = nominal − plant``,
 
-    - ``decoupled``: ``ṡ = −K_s w + K_v B_p⁻¹ (ΔB (a₀ − K_s w / K_v) + ΔCq̇ + ΔG) + K_v d``;
+    - ``decoupled``: ``ṡ = −K_s K_v (B_p⁻¹ B) K_v⁻¹ w + K_v B_p⁻¹ (ΔB a₀ + ΔCq̇ + ΔG) + K_v d``
+      with ``B_p⁻¹ B`` simplified entry by entry (the identity on the nominal plant; for
+      mass changes only its upper right entry is 0);
     - ``torque``/``paper``: ``ṡ = K_v B_p⁻¹ (ΔB a₀ + ΔCq̇ + ΔG + τ_s) + K_v d`` with
       ``τ_s = −K_s w`` / ``+K_s w``.
 
@@ -420,7 +430,7 @@ def error_form_sdot(
     from .symcas import matrix_to_casadi, to_casadi
 
     varying = [k for k in mdl.PARAM_NAMES if k in plant_sx]
-    m, dl, dB, dC, dG, adj, det = _model_differences(arm, tuple(varying))
+    m, dl, dB, dC, dG, adj, det, gain = _model_differences(arm, tuple(varying))
     nominal = arm.as_dict()
     x = ca.vertcat(qd + e if q is None else q, dqd + de)
     env = {m.syms[k]: x[j] for j, k in enumerate(mdl.STATE_NAMES)}
@@ -431,8 +441,13 @@ def error_form_sdot(
     dBm, dCv, dGv = (matrix_to_casadi(M, env) for M in (dB, dC, dG))
     Minv = matrix_to_casadi(adj, env) / to_casadi(det, env)
     if reaching == "decoupled":
-        a = a0 - Ks * w / Kv
-        sdot = -Ks * w + Kv * ca.mtimes(Minv, ca.mtimes(dBm, a) + dCv + dGv) + Kv * d
+        # −K_s w + K_v B_p⁻¹ ΔB (−K_s w / K_v) = −K_s K_v (B_p⁻¹ B) K_v⁻¹ w
+        Gm = matrix_to_casadi(gain, env)
+        sdot = (
+            -Ks * Kv * ca.mtimes(Gm, w / Kv)
+            + Kv * ca.mtimes(Minv, ca.mtimes(dBm, a0) + dCv + dGv)
+            + Kv * d
+        )
     else:
         tau_s = -Ks * w if reaching == "torque" else Ks * w
         sdot = Kv * ca.mtimes(Minv, ca.mtimes(dBm, a0) + dCv + dGv + tau_s) + Kv * d
