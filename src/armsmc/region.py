@@ -25,7 +25,8 @@ Three tools, each usable alone:
   :func:`armsmc.audit.sdot_function`.
 - :func:`certify` — branch and bound with the interval evaluator of :mod:`armsmc.interval`
   (natural extension intersected with the mean-value form when the graph is smooth in the
-  region's variables), splitting the widest scaled dimension; a box is *certified* when
+  region's variables), splitting the dimension with the largest smear (|∂g/∂z|·width; the
+  widest scaled one where that is not finite); a box is *certified* when
   ``sup g ≤ 0`` for every joint and relevant branch, *refuted* when it holds a point with a
   rigorously positive margin, *unknown* when the budget is spent. Volume fractions are
   taken in coordinates scaled by the region's widths.
@@ -34,7 +35,18 @@ Three tools, each usable alone:
   with ``ṡ = −K_s (I + E) w + δ``, ``K_s (1 + E_ii − Σ_{j≠i} |E_ij|) ≥ |δ_i| + η``,
   maximised over the region (sample + IPOPT: a lower estimate of its supremum).
 
-The region ignores the torque limit (none is applied).
+Two forms of the same ``ṡ`` keep the intervals tight: the *error form*
+(:func:`error_form_sdot`) writes the plant mismatch as SymPy-simplified differences
+``ΔB, ΔCq̇, ΔG`` and the switching gain ``B_p⁻¹ B`` as one fraction per entry, so that on the
+nominal plant ``ṡ = −K_s w + K_v d`` exactly; the *lifted* problem
+(``build_problem(..., lift=True)``) makes the joint angles variables of their own (a
+superset of the region, certified but never used for counterexamples). The region ignores
+the torque limit (none is applied).
+
+Commands that write the committed reports::
+
+    armsmc audit --region examples/region-paper.toml --preset nsmc-egwo --sampled \
+        --out-dir reports/audit
 """
 
 from __future__ import annotations
@@ -570,10 +582,6 @@ def build_problem(
 
 
 # =========================================================================== falsification
-
-
-def _branches(problem: Problem):
-    return [(i, sg) for i in range(problem.n) for sg in (1.0, -1.0)]
 
 
 def margins(problem: Problem, Z, p, eta: float, eps: float):
@@ -1298,7 +1306,7 @@ class RegionReport:
             "",
             f"**Verdict: {self.verdict}** — condition `s_i ṡ_i ≤ −η|s_i|` for every joint "
             f"where `|s_i| ≥ ε`, η = {self.region.eta:g}, ε = {self.region.eps:g}, "
-            f"reaching `{d and self.problem.meta['reaching']}`, switching "
+            f"reaching `{self.problem.meta['reaching']}`, switching "
             f"`{self.problem.meta['switching']}`, no torque limit.",
             "",
         ]
