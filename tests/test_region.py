@@ -399,3 +399,15 @@ def test_interval_exact_results_stay_points():
     assert (lo, hi) == (1.0, 1.0)
     (lo,), (hi,) = F([(np.array([0.0]), np.array([3.0])), (np.ones(1), np.ones(1))])[1]
     assert (lo, hi) == (0.0, 0.0)
+
+
+def test_coupling_does_not_amplify_the_switching_gain():
+    """K_v1/K_v2 = 28 and ±20 % masses: K_v B_p⁻¹B K_v⁻¹ has a zero upper-right entry, so a
+    large K_s certifies the whole paper region at once (naive intervals left it unknown
+    after 20,000 boxes)."""
+    g = np.array([9.674, 28.24, 5.287, 1.0, 1e5, 0.1462, 1.0])
+    reg, _ = R.load_region("examples/region-paper.toml")
+    for lift in (False, True):
+        pr = R.build_problem(reg, PAPER, lift=lift)
+        res = R.certify(pr, g, reg, R.Settings(budget=50))
+        assert res.verdict == "certified", (lift, res.fractions)
