@@ -411,3 +411,20 @@ def test_coupling_does_not_amplify_the_switching_gain():
         pr = R.build_problem(reg, PAPER, lift=lift)
         res = R.certify(pr, g, reg, R.Settings(budget=50))
         assert res.verdict == "certified", (lift, res.fractions)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--region", "/nonexistent/r.toml"], "--region: cannot read"),
+        (["--region", "examples/region-paper.toml", "--preset", "pd"], "sliding-mode"),
+        (["--region", "examples/region-paper.toml", "--budget", "0"], "--budget must be"),
+    ],
+)
+def test_cli_region_bad_input_is_one_line(argv, message, tmp_path, capsys):
+    from armsmc.cli import main
+
+    assert main(["audit", *argv, "--out-dir", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("armsmc: error:") and message in err[0]
+    assert not (tmp_path / "o").exists()
