@@ -1386,10 +1386,12 @@ class RegionReport:
             L += [
                 f"## Sampled data (RK4, dt = {sd['dt']:g} s)",
                 "",
-                "Along the scenario's run: quasi-sliding band per joint (max |s_i| after its "
-                f"first sign change) {', '.join(_f(b) for b in tr['band'])}; steps outside "
-                f"the band {tr['off_band_steps']}, of which |s_i| did not decrease "
-                f"{tr['step_violations']}.",
+                "Along the scenario's run: measured quasi-sliding band per joint (the "
+                "smallest band that every non-decreasing step starts in and never leaves; "
+                f"0: not reached) {', '.join(_f(b) for b in tr['band'])}; steps outside the "
+                f"reference band {', '.join(_f(b) for b in tr['band_ref'])} (2 K_s dt for "
+                f"sign, φ for sat/tanh): {tr['off_band_steps']}, of which |s_i| did not "
+                f"decrease: {tr['step_violations']}.",
             ]
             if sd["region"] is not None:
                 r = sd["region"]
