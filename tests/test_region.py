@@ -333,6 +333,7 @@ def test_cli_region_json_and_replay(tmp_path, capsys):
             "--budget",
             "50",
             "--no-answers",
+            "--sampled",
             "--json",
             "--out-dir",
             str(out),
@@ -342,6 +343,9 @@ def test_cli_region_json_and_replay(tmp_path, capsys):
     obj = json.loads(capsys.readouterr().out)
     reg = obj["region"]
     assert reg["verdict"] == "refuted" and set(reg["boxes"]) >= {"e1", "de2", "t"}
+    sd = reg["sampled_data"]
+    assert sd["dt"] == 0.001 and len(sd["trajectory"]["band"]) == 2
+    assert sd["region"]["points"] > 0
     c = reg["counterexamples"][0]
     assert {"q", "dq", "t", "plant", "d", "joint", "margin"} <= set(c) and c["joint"] in (1, 2)
     files = sorted(p.name for p in out.iterdir())
