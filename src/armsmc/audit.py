@@ -527,7 +527,8 @@ def _settle_time(kp: float, kd: float, gamma: float, mu: float, e0: float, frac:
         return 0.0
 
     def integrand(u: float) -> float:
-        return kd / (kp + gamma * math.exp((mu - 1.0) * u))
+        x = (mu - 1.0) * u
+        return kd / (kp + gamma * (math.exp(x) if x < 709.0 else math.inf))
 
     val, _ = quad(integrand, math.log(frac * e0), math.log(e0), epsabs=0.0, epsrel=1e-10)
     return float(val)
@@ -603,24 +604,33 @@ def sliding_dynamics(gains: Gains, e0) -> dict:
             continue
         g, mu = float(gains.gamma), float(gains.mu)
         linear = mu == 1.0 or g == 0.0
-        a = (kp + g) / kd if linear else kp / kd
-        sys = control.tf([a], [1.0, a])
-        pole = float(np.real(control.poles(sys))[0])
-        info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
-        ej = float(e0[j])
-        rate = (kp + g * mu * ej ** (mu - 1.0)) / kd if ej > 0 or mu == 1.0 else kp / kd
+        with np.errstate(all="ignore"):  # extreme gains: a or the rate may overflow to inf
+            a = float(np.float64(kp + g) / kd if linear else np.float64(kp) / kd)
+            ej = float(e0[j])
+            rate = (
+                np.float64(kp + g * mu * np.float64(ej) ** (mu - 1.0)) / kd
+                if ej > 0 or mu == 1.0
+                else np.float64(kp) / kd
+            )
+        if 1e-6 < a < 1e12:  # python-control's step_info is numerical: keep it in range
+            sys = control.tf([a], [1.0, a])
+            pole = float(np.real(control.poles(sys))[0])
+            info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
+        else:  # python-control cannot take it; the first-order system's exact figures
+            pole = -a
+            info = {"SettlingTime": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf}
         joints.append(
             {
                 "joint": j + 1,
                 "equation": f"{kd:.6g} ė + {kp:.6g} e + {g:.6g} sig(e)^{mu:.6g} = 0",
                 "kind": "linear" if linear else "linearised at e = 0",
                 "pole": pole,
-                "time_constant": -1.0 / pole,
+                "time_constant": -1.0 / pole if pole else math.inf,
                 "settling_time": float(info["SettlingTime"]),
                 "e0": ej,
                 "rate_at_e0": float(rate),
                 "time_to_2pct_from_e0": _settle_time(kp, kd, g, mu, ej, SETTLE_FRACTION),
-                "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a,
+                "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf,
             }
         )
     kind = "error dynamics (computed torque)" if c == "ctlqr" else "sliding phase"
@@ -735,7 +745,7 @@ class AuditReport:
         }
 
     # ----------------------------------------------------------------- output
-    def write(self, out_dir: str | Path = "reports/audit", *, plots: bool = True) -> list[Path]:
+    def write(self, out_dir: str | Path = "runs/audit", *, plots: bool = True) -> list[Path]:
         """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically)."""
         out_dir = Path(out_dir)
         paths = []
@@ -767,6 +777,7 @@ class AuditReport:
                 "reaching": self.to_dict()["law"]["reaching"],
                 "switching": self.to_dict()["law"]["switching"],
                 "verdict": self.verdict,
+                "verdict_line": verdict_line(self),
                 "fraction_vdot_negative": f["fraction_vdot_negative"],
                 "worst_vdot": f["worst_vdot"],
                 "eta": f["eta"],
@@ -781,8 +792,31 @@ class AuditReport:
 
 def summary(rep: AuditReport) -> dict:
     """The headline row of ``rep`` (:meth:`AuditReport.summary`): name, controller, law,
-    verdict and the key figures."""
+    verdict (with ``verdict_line``, see :func:`verdict_line`) and the key figures."""
     return rep.summary()
+
+
+def verdict_note(rep: AuditReport) -> str:
+    """What a bare ``pass`` does not say, or "": a pass whose surface is not reached within
+    the horizon (the reaching condition held, but the arm never slid)."""
+    f = rep.figures
+    if rep.verdict != PASS or f.get("reached", True) or f.get("diverged"):
+        return ""
+    b = f.get("t_reach_bound_inf")
+    est = (
+        f"estimated reaching time {b:.3g} s (‖s(0)‖∞/η_c)"
+        if b
+        else "no reaching-time estimate (η_c ≤ 0)"
+    )
+    return f"surface not reached within T = {_fmt(f['horizon'])} s; {est}"
+
+
+def verdict_line(rep: AuditReport, *, upper: bool = False) -> str:
+    """The verdict with its note, e.g. ``pass — surface not reached within T = 10 s;
+    estimated reaching time 730 s (‖s(0)‖∞/η_c)``."""
+    v = rep.verdict.upper() if upper else rep.verdict
+    note = verdict_note(rep)
+    return f"{v} — {note}" if note else v
 
 
 def _interval_rows(
@@ -1084,38 +1118,46 @@ def _shade(ax, t, mask, color, label, alpha=0.25):
 
 
 def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
-    """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
-    violations shaded red and band exits orange."""
+    """Write :func:`lyapunov_figure` of ``rep`` as PNG; returns the path."""
     from .report import save_figure
+
+    return save_figure(lyapunov_figure(rep), path)
+
+
+def lyapunov_figure(rep: AuditReport):
+    """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
+    violations shaded red and band exits orange; units on every axis (``k_d`` taken as
+    dimensionless, see :data:`armsmc.report.UNIT_NOTE`). Returns the figure."""
+    from .report import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
 
     plt = _plt()
     sg = rep.signals
-    band = float(rep.figures["band"])
+    band = rep.figures["band"]
+    band = float(band) if band is not None and math.isfinite(band) else 0.0  # extreme gains
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     t = sg.t
     for j in range(2):
         a = ax[j]
         a.plot(t, sg.s[:, j], lw=0.9)
         if band > 0:
-            a.axhline(band, color="k", ls=":", lw=0.8, label=f"± band {band:.3g}")
+            a.axhline(band, color="k", ls=":", lw=0.8, label=f"± band {band:.3g} {S_UNIT}")
             a.axhline(-band, color="k", ls=":", lw=0.8)
         smax = float(np.nanmax(np.abs(sg.s[:, j]), initial=1.0))
         lin = band if band > 0 else max(1e-9, 1e-6 * smax)
-        a.set_yscale("symlog", linthresh=lin)
         top = 2.0 * max(smax if np.isfinite(smax) else 1.0, band, lin)
-        a.set_ylim(-top, top)  # symmetric: 0 and the band in the middle
-        a.set_ylabel(f"s{j + 1}")
+        symlog_axis(a, lin, top)  # symmetric: 0 and the band in the middle
+        a.set_ylabel(f"s{j + 1} [{S_UNIT}]")
     ax[2].plot(t, np.maximum(sg.V, 1e-300), lw=0.9)
     ax[2].set_yscale("log")
-    ax[2].set_ylabel("V = ½ sᵀs")
+    ax[2].set_ylabel(f"V = ½ sᵀs [{V_UNIT}]")
     ax[3].plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
     if rep.sim.scenario.noise_std > 0:
         ax[3].plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
-    vmax = float(np.nanmax(np.abs(sg.Vdot), initial=1.0))
-    ax[3].set_yscale("symlog", linthresh=max(1e-9, 1e-4 * vmax))
-    ax[3].set_ylim(-2.0 * vmax, 2.0 * vmax)
+    av = np.abs(sg.Vdot)
+    vmax = float(np.max(av[np.isfinite(av)], initial=1.0))  # V̇ may overflow to inf
+    symlog_axis(ax[3], max(1e-9, 1e-4 * vmax), 2.0 * vmax)
     ax[3].axhline(0, color="k", lw=0.6)
-    ax[3].set_ylabel("V̇")
+    ax[3].set_ylabel(f"V̇ [{VDOT_UNIT}]")
     ax[3].set_xlabel("t [s]")
     for a in ax:
         _shade(a, t, sg.violation, "red", "violation (V̇ ≥ 0 off the surface)")
@@ -1123,16 +1165,22 @@ def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
         _shade(a, t, sg.on, "green", "on the surface (‖s‖∞ ≤ band)", alpha=0.08)
         a.grid(True, alpha=0.3)
         if a.get_legend_handles_labels()[0]:
-            a.legend(loc="best", fontsize=7)
+            a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     fig.suptitle(f"{rep.name}: {rep.verdict.upper()}")
-    fig.tight_layout()
-    return save_figure(fig, path)
+    fig.text(0.99, 0.003, UNIT_NOTE, ha="right", va="bottom", fontsize=7, color="0.35")
+    fig.tight_layout(rect=(0, 0.015, 1, 1))
+    return fig
 
 
 def plot_phase(rep: AuditReport, path: Path) -> Path:
-    """Phase portrait ``(e, ė)`` per joint with the sliding line (curve, for NSMC)."""
+    """Write :func:`phase_figure` of ``rep`` as PNG; returns the path."""
     from .report import save_figure
 
+    return save_figure(phase_figure(rep), path)
+
+
+def phase_figure(rep: AuditReport):
+    """Phase portrait ``(e, ė)`` per joint with the sliding line (curve, for NSMC)."""
     plt = _plt()
     sg = rep.signals
     g = rep.sim.gains
@@ -1160,7 +1208,7 @@ def plot_phase(rep: AuditReport, path: Path) -> Path:
         a.legend(loc="best", fontsize=7)
     fig.suptitle(f"{rep.name}: phase portrait")
     fig.tight_layout()
-    return save_figure(fig, path)
+    return fig
 
 
 # =========================================================================== Markdown
@@ -1175,7 +1223,8 @@ def _markdown(rep: AuditReport) -> str:
     if sliding:
         title += f", {scn.reaching} reaching, {scn.switching} switching"
     L = [f"# Lyapunov audit: {title}", ""]
-    L.append(f"**Verdict: {rep.verdict.upper()}**")
+    note = verdict_note(rep)
+    L.append(f"**Verdict: {rep.verdict.upper()}**" + (f" — {note}" if note else ""))
     L.append("")
     for r in rep.reasons:
         L.append(f"- {r}")
@@ -1437,10 +1486,11 @@ def index_markdown(reports: list[AuditReport], symbolic_rows: list[dict]) -> str
         "# Lyapunov reaching-condition audits",
         "",
         "Table 1's presets (and the PD, SMC and computed-torque/LQR baselines) under the "
-        "paper scenario (DESIGN §3: T = 10 s, dt = 1 ms, sign switching, no disturbance, "
-        "assumed arm parameters), plus NSMC-EGWO under the `torque` and `paper` (eq. 22 as "
-        "printed) reaching laws. Generated by `armsmc audit --table1`; "
-        "`armsmc audit --table1 --check` exits 1 when these files differ from a fresh run.",
+        "paper scenario ([docs/assumptions.md](../../docs/assumptions.md): T = 10 s, "
+        "dt = 1 ms, sign switching, no disturbance, assumed arm parameters), plus NSMC-EGWO "
+        "under the `torque` and `paper` (eq. 22 as printed) reaching laws. Generated by "
+        "`armsmc audit --table1 --out-dir reports/audit`; `armsmc audit --table1 --check` "
+        "exits 1 when these files differ from a fresh run.",
         "",
         "Definitions (band, norms, causes, verdict): see any report's *Assumptions* and the "
         "docstring of `armsmc.audit`.",
@@ -1610,6 +1660,12 @@ def check_files(files: dict[str, str], out_dir: str | Path) -> dict[str, list[st
 # =========================================================================== CLI
 
 
+#: Where ``armsmc audit`` writes by default (``runs/`` is not committed), and the committed
+#: reports that ``--check`` checks and ``--table1 --out-dir reports/audit`` regenerates.
+RUNS_OUT_DIR = Path("runs/audit")
+COMMITTED_OUT_DIR = Path("reports/audit")
+
+
 def register_cli(sub) -> None:
     """Add the ``audit`` subcommand to the ``armsmc`` parser."""
     from .cli import add_scenario_args
@@ -1629,8 +1685,10 @@ def register_cli(sub) -> None:
                    "(default φ for sat/tanh, 2·dt·max‖K_v B⁻¹ τ_s‖∞ for sign)")  # fmt: skip
     g.add_argument("--name", help="report name (default: preset/controller + reaching + "
                    "switching, plus a hash when the scenario is not the paper's)")  # fmt: skip
-    g.add_argument("--out-dir", type=output_folder, default=Path("reports/audit"),
-                   help="output folder (default reports/audit)")  # fmt: skip
+    g.add_argument("--out-dir", type=output_folder,
+                   help=f"output folder (default {RUNS_OUT_DIR}; with --check {COMMITTED_OUT_DIR}, "
+                   f"the committed reports: --table1 --out-dir {COMMITTED_OUT_DIR} regenerates "
+                   "them)")  # fmt: skip
     g.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     g.add_argument("--strict", action="store_true", help="exit 1 when a verdict is fail")
     g.add_argument(
@@ -1649,13 +1707,16 @@ def register_cli(sub) -> None:
 
 _SCENARIO_OPTS = ("config", "preset", "controller", "gains", "gains_file", "reaching",
                   "switching", "phi", "noise_std", "seed", "dt", "horizon", "torque_limit",
-                  "band", "name")  # fmt: skip
+                  "band", "name", "arm_param", "plant_param", "reference", "q0",
+                  "dq0")  # fmt: skip
 
 
 def _cmd_audit(args) -> int:
     from . import region
     from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
 
+    if args.out_dir is None:
+        args.out_dir = COMMITTED_OUT_DIR if args.check else RUNS_OUT_DIR
     rc = region.cmd(args)
     if rc is not None:
         return rc
@@ -1727,7 +1788,7 @@ def _print_check(stale: dict[str, list[str]], out_dir: Path) -> None:
         return
     print(
         f"stale: {', '.join(stale)} in {out_dir} differ from a fresh run; run "
-        "'armsmc audit --table1' (or the same audit) and commit the result",
+        f"'armsmc audit --table1 --out-dir {out_dir}' (or the same audit) and commit the result",
         file=sys.stderr,
     )
     for fname, diffs in stale.items():
@@ -1738,7 +1799,7 @@ def _print_check(stale: dict[str, list[str]], out_dir: Path) -> None:
 def _print_report(rep: AuditReport) -> None:
     f = rep.figures
     frac = f["fraction_vdot_negative"]
-    print(f"{rep.name}: {rep.verdict.upper()}")
+    print(f"{rep.name}: {verdict_line(rep, upper=True)}")
     for r in rep.reasons:
         print(f"  - {r}")
     print(

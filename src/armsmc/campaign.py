@@ -17,7 +17,9 @@ Executors
 ``dask``
     A Dask distributed cluster (:class:`armsmc.executors.DaskExecutor`): the scheduler at
     ``--scheduler tcp://HOST:PORT``, or a ``LocalCluster`` on loopback. Tasks are submitted
-    with ``retries``; a task whose worker dies is rescheduled by the scheduler.
+    with ``retries``; a task whose worker dies is rescheduled by the scheduler. A lost
+    scheduler, or a cluster with no worker and no finished task for ``--dask-timeout``
+    seconds (default 300), ends the session with one line; what finished is kept.
 
 Every worker builds or loads the compiled library itself from the generated source through
 the content-hash cache (nothing binary is shipped) and evaluates its populations serially
@@ -49,13 +51,14 @@ Files (``<out-dir>/<name>/``)
 from __future__ import annotations
 
 import argparse
-import fcntl
+import errno
 import hashlib
 import json
 import math
 import multiprocessing
 import os
 import re
+import stat
 import sys
 import time
 import uuid
@@ -69,9 +72,17 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import ArmsmcError, ParameterError, check_choice
-from .executors import START_METHODS, DaskExecutor, _worker_init, cpu_count
-from .io import atomic_write_json, atomic_write_text, output_folder
+from .errors import ArmsmcError, ParameterError, check_choice, shorten
+from .executors import (
+    DASK_TIMEOUT,
+    START_METHODS,
+    DaskError,
+    DaskExecutor,
+    _worker_init,
+    cpu_count,
+    dask_failure,
+)
+from .io import atomic_write_json, atomic_write_text, output_folder, try_lock
 from .optimize import METHODS
 from .params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
 
@@ -96,6 +107,10 @@ ROBUSTNESS_FORMAT = "armsmc.campaign.robustness/1"
 MANIFEST_FORMAT = "armsmc.campaign/1"
 SUMMARY_FORMAT = "armsmc.campaign.summary/1"
 DEFAULT_OUT_DIR = Path("reports/campaign")
+#: Where ``armsmc campaign`` writes by default (``runs/`` is not committed); ``--check``
+#: checks the committed campaigns in :data:`DEFAULT_OUT_DIR`, and ``--out-dir
+#: reports/campaign`` writes there.
+RUNS_OUT_DIR = Path("runs/campaign")
 #: Significance level of the reported tests.
 ALPHA = 0.05
 #: A run "finds the best" when its J is within this relative distance of the best J of any
@@ -574,6 +589,8 @@ _REQUIRED = {
     RUN_FORMAT: ("variant", "optimizer", "seed", "settings", "J", "initial_J", "gains",
                  "history", "nfev", "wall_time"),
     ROBUSTNESS_FORMAT: ("variant", "optimizer", "seed", "settings", "mc", "J", "wall_time"),
+    "armsmc.tuners.run/1": ("tuner", "seed", "J", "gains", "history", "nfev_history",
+                            "wall_time"),
 }  # fmt: skip
 
 
@@ -584,7 +601,7 @@ def _parse_lines(path: Path, data: bytes, fmt: str) -> list[dict[str, Any]]:
             continue
         try:
             obj = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError):
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
             obj = None
         ok = isinstance(obj, dict) and obj.get("format") == fmt
         ok = ok and all(k in obj for k in _REQUIRED[fmt])
@@ -597,13 +614,45 @@ def _parse_lines(path: Path, data: bytes, fmt: str) -> list[dict[str, Any]]:
     return out
 
 
+#: The files of a campaign folder: each must be a regular file (not a symbolic link, device
+#: or FIFO) or not exist yet.
+RESULTS_FILES = ("runs.jsonl", "robustness.jsonl", "campaign.json", "summary.json",
+                 "README.md", "convergence.png", "robustness.png")  # fmt: skip
+
+
+def _check_regular(path: Path) -> bool:
+    """Whether ``path`` exists (False: it does not); raises :class:`CampaignError` when it is
+    anything but a regular file (a symbolic link included: it is never followed)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return False
+    except OSError as exc:
+        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        what = "a symbolic link" if stat.S_ISLNK(st.st_mode) else "not a regular file"
+        raise CampaignError(
+            f"{path} is {what}; the results files of a campaign must be regular files in its "
+            "folder (move it away, or use another --name)"
+        )
+    return True
+
+
+def check_results_files(folder: str | Path) -> None:
+    """Refuse (:class:`CampaignError`) a campaign folder with a file of
+    :data:`RESULTS_FILES` that is not a regular file; nothing is changed."""
+    for name in RESULTS_FILES:
+        _check_regular(Path(folder) / name)
+
+
 def read_jsonl(path: str | Path, fmt: str = RUN_FORMAT) -> tuple[list[dict[str, Any]], int]:
     """Read a results file without changing it: ``(records, bytes of a torn last line)``.
 
     A last line without its newline is a write that a kill interrupted; it is not returned.
+    A symbolic link or another non-regular file is refused (:class:`CampaignError`).
     """
     path = Path(path)
-    if not path.exists():
+    if not _check_regular(path):
         return [], 0
     data = path.read_bytes()
     cut = data.rfind(b"\n") + 1
@@ -620,10 +669,23 @@ class _Store:
 
     def open(self) -> list[dict[str, Any]]:
         """Lock the file, cut off a torn last line, and return its records."""
-        self.fh = open(self.path, "a+b")  # noqa: SIM115 - held for the whole session
+        _check_regular(self.path)
+        # O_NOFOLLOW: a symbolic link put there since the check is not followed either.
+        flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
         try:
-            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+            fd = os.open(self.path, flags, 0o666)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                _check_regular(self.path)  # raises: a symbolic link
+            raise CampaignError(f"cannot open {self.path}: {exc.strerror or exc}") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise CampaignError(
+                f"{self.path} is not a regular file; the results files of a campaign must be "
+                "regular files in its folder (move it away, or use another --name)"
+            )
+        self.fh = open(fd, "a+b")  # noqa: SIM115 - held for the whole session
+        if not try_lock(self.fh.fileno()):
             self.fh.close()
             self.fh = None
             raise CampaignError(
@@ -795,9 +857,20 @@ class _DaskRunner:
         self._ac.add(fut)
 
     def completed(self) -> Iterator[tuple[Any, Any]]:
+        """Finished tasks as they come; :class:`~armsmc.executors.DaskError` when the
+        scheduler is lost or the cluster has had no worker for the executor's
+        ``progress_timeout`` (what finished before is already in the results files)."""
         from distributed import KilledWorker
 
-        for fut in self._ac:
+        watch = self.executor.stall_watch()
+        address = self.executor.describe()["scheduler"]
+        while not self._ac.is_empty():
+            if not self._ac.has_ready():
+                watch.check()
+                time.sleep(0.05)
+                continue
+            fut = next(self._ac)
+            watch.progress()
             tag = self._tags.pop(fut.key)
             try:
                 result = fut.result()
@@ -806,13 +879,21 @@ class _DaskRunner:
                     f"task {tag} killed its Dask worker too often ({exc}); a crash in the "
                     "compiled code, or a worker out of memory?"
                 ) from None
+            except Exception as exc:
+                lost = dask_failure(exc, address)
+                if lost is None:
+                    raise
+                raise lost from None
             fut.release()
             yield tag, result
 
     def close(self) -> None:
         futures = list(self._ac.futures) if hasattr(self._ac, "futures") else []
-        if futures:
-            self.client.cancel(futures)
+        try:
+            if futures:
+                self.client.cancel(futures)
+        except Exception:  # noqa: BLE001 - the scheduler may be gone; nothing to cancel
+            pass
         if self.own:
             self.executor.close()
 
@@ -834,6 +915,10 @@ def _check_executor(executor: Any, workers: int | None, scheduler: str | None) -
             raise ParameterError("workers and scheduler belong to the DaskExecutor given")
         return
     check_choice("executor", executor, (*EXECUTOR_NAMES, "inline"))
+    if executor == "dask":
+        from .executors import _distributed
+
+        _distributed()  # the one-line install hint when the dask extra is missing
     if scheduler is not None and executor != "dask":
         raise ParameterError(f"scheduler needs executor 'dask'; got executor {executor!r}")
     if workers is not None:
@@ -846,14 +931,21 @@ def _check_executor(executor: Any, workers: int | None, scheduler: str | None) -
             )
 
 
-def _make_runner(executor: Any, workers: int | None, scheduler: str | None, backend: str):
+def _make_runner(
+    executor: Any,
+    workers: int | None,
+    scheduler: str | None,
+    backend: str,
+    dask_timeout: float = DASK_TIMEOUT,
+):
     if isinstance(executor, DaskExecutor):
         return _DaskRunner(executor, own=False)
     if executor == "inline":
         return _InlineRunner()
     if executor == "local":
         return _LocalRunner(workers)
-    return _DaskRunner(DaskExecutor(workers, backend=backend, scheduler=scheduler), own=True)
+    ex = DaskExecutor(workers, backend=backend, scheduler=scheduler, progress_timeout=dask_timeout)
+    return _DaskRunner(ex, own=True)
 
 
 # --------------------------------------------------------------------------- statistics
@@ -871,21 +963,34 @@ def describe_J(values: Sequence[float]) -> dict[str, Any]:
     """Best, worst, mean, median and sample standard deviation (``ddof=1``) of ``J``.
 
     A diverged run counts with ``J = inf`` (so ``worst`` and ``mean`` are then ``inf`` and
-    ``std`` undefined); ``n_diverged`` counts them.
+    ``std`` undefined); ``n_diverged`` counts them. A statistic that is undefined (``std``
+    of one value or of values with a diverged one; everything when no value is given) is
+    ``nan`` and named, with the reason, in ``"undefined"`` (present only then).
     """
-    a = np.asarray(values, dtype=float)
+    a = np.asarray(values, dtype=float).ravel()
+    n_div = int(np.sum(~np.isfinite(a)))
+    out: dict[str, Any] = {"n": int(a.size), "n_diverged": n_div}
+    if a.size == 0:
+        out.update(best=math.nan, worst=math.nan, mean=math.nan, median=math.nan, std=math.nan)
+        out["undefined"] = {"best, worst, mean, median, std": "no values"}
+        return out
     with np.errstate(invalid="ignore"):
-        std = float(np.std(a, ddof=1)) if a.size > 1 else math.nan
+        std = float(np.std(a, ddof=1)) if a.size > 1 and n_div == 0 else math.nan
         mean = float(np.mean(a))
-    return {
-        "n": int(a.size),
-        "n_diverged": int(np.sum(~np.isfinite(a))),
-        "best": float(np.min(a)),
-        "worst": float(np.max(a)),
-        "mean": mean,
-        "median": float(_finite_quantile(a, 0.5)),
-        "std": std,
-    }
+    out.update(
+        best=float(np.min(a)),
+        worst=float(np.max(a)),
+        mean=mean,
+        median=float(_finite_quantile(a, 0.5)),
+        std=std,
+    )
+    if math.isnan(std):
+        out["undefined"] = {
+            "std": "one value only"
+            if a.size == 1 and n_div == 0
+            else ("every run diverged" if n_div == a.size else "a run diverged (J = inf)")
+        }
+    return out
 
 
 def _verdict(p: float, med_egwo: float, med_gwo: float, n: int) -> str:
@@ -912,10 +1017,43 @@ def compare(egwo: Sequence[float], gwo: Sequence[float], what: str) -> dict[str,
     better — the paper's claim). Also, because the two optimizers' runs with the same seed
     start from the same population, the paired signed-rank test (``scipy.stats.wilcoxon``,
     two-sided) when every value is finite and not every pair is tied.
+
+    When no value of either side is finite (every run diverged) or a side is empty, there is
+    nothing to rank: the statistic and p-values are ``nan`` and the verdict says why.
     """
     from scipy import stats
 
     x, y = np.asarray(egwo, dtype=float), np.asarray(gwo, dtype=float)
+    if x.size == 0 or y.size == 0 or not (np.isfinite(x).any() or np.isfinite(y).any()):
+        why = (
+            "no runs"
+            if x.size == 0 or y.size == 0
+            else "every run of both optimizers diverged (J = ∞)"
+        )
+        nan = math.nan
+        return {
+            "what": what,
+            "test": "wilcoxon rank-sum (scipy.stats.ranksums)",
+            "x": "egwo",
+            "y": "gwo",
+            "n_egwo": int(x.size),
+            "n_gwo": int(y.size),
+            "statistic": nan,
+            "pvalue_two_sided": nan,
+            "pvalue_egwo_less": nan,
+            "alpha": ALPHA,
+            "significant": False,
+            "median_egwo": float(_finite_quantile(x, 0.5)) if x.size else nan,
+            "median_gwo": float(_finite_quantile(y, 0.5)) if y.size else nan,
+            "verdict": f"not computed: {why}, so there is nothing to rank",
+            "paired": {
+                "test": "wilcoxon signed-rank (paired by seed)",
+                "alternative": "two-sided",
+                "statistic": None,
+                "pvalue": None,
+                "note": f"not computed ({why})",
+            },
+        }
     two = stats.ranksums(x, y, alternative="two-sided")
     less = stats.ranksums(x, y, alternative="less")
     paired: dict[str, Any] = {
@@ -1020,7 +1158,7 @@ def summarize(
             g["near_best"] = {
                 "rtol": NEAR_BEST,
                 "J_best_any": best_any,
-                "n": int(np.sum(J <= best_any * (1.0 + NEAR_BEST))),
+                "n": int(np.sum(np.isfinite(J) & (J <= best_any * (1.0 + NEAR_BEST)))),
             }
         if "egwo" in per_opt and "gwo" in per_opt:
             e, gw = per_opt["egwo"], per_opt["gwo"]
@@ -1117,6 +1255,30 @@ def _index(records: list[dict[str, Any]], key: Callable) -> dict[tuple, dict[str
     return out
 
 
+#: Fields of a record that may differ between two computations of one task (timing).
+_TIMING = ("wall_time",)
+
+
+def duplicates(records: list[dict[str, Any]], key: Callable, name: str) -> tuple[list, list]:
+    """``(repeated, conflicting)``: one message per task recorded more than once in the
+    results file ``name``, with the same results (timing aside) or with different ones."""
+    seen: dict[tuple, list[dict[str, Any]]] = {}
+    for r in records:
+        seen.setdefault(key(r), []).append(r)
+    repeated, conflicting = [], []
+    for k, group in seen.items():
+        if len(group) < 2:
+            continue
+        first = {f: v for f, v in group[0].items() if f not in _TIMING}
+        same = all({f: v for f, v in r.items() if f not in _TIMING} == first for r in group)
+        what = f"{name} records run {'/'.join(str(p) for p in k[:3])} {len(group)} times"
+        if same:
+            repeated.append(f"{what} (the same results)")
+        else:
+            conflicting.append(f"{what} with different results")
+    return repeated, conflicting
+
+
 def check_campaign(folder: str | Path) -> list[str]:
     """What is stale in a campaign folder (empty: fresh).
 
@@ -1126,6 +1288,7 @@ def check_campaign(folder: str | Path) -> list[str]:
     again from ``summary.json``; each difference is one entry.
     """
     folder = Path(folder)
+    check_results_files(folder)
     path = folder / "summary.json"
     if not path.is_file():
         return [f"{path} is missing"]
@@ -1133,6 +1296,11 @@ def check_campaign(folder: str | Path) -> list[str]:
         summary = json.loads(path.read_text(encoding="utf-8"))
         recorded = summary["inputs"]
         spec = CampaignSpec.from_dict(recorded["spec"])
+    except UnicodeDecodeError as exc:
+        return [f"{path} is unreadable (not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at "
+                f"offset {exc.start})"]  # fmt: skip
+    except RecursionError:
+        return [f"{path} is unreadable (too deeply nested)"]
     except (json.JSONDecodeError, KeyError, TypeError, ArmsmcError) as exc:
         return [f"{path} is unreadable ({exc})"]
     stale = []
@@ -1141,8 +1309,14 @@ def check_campaign(folder: str | Path) -> list[str]:
         if recorded.get(k) != v:
             stale.append(f"inputs.{k}")
     try:
-        runs = _index(read_jsonl(folder / "runs.jsonl", RUN_FORMAT)[0], _run_key)
-        rob = _index(read_jsonl(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)[0], _rob_key)
+        run_lines = read_jsonl(folder / "runs.jsonl", RUN_FORMAT)[0]
+        rob_lines = read_jsonl(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)[0]
+        for lines, key, name in ((run_lines, _run_key, "runs.jsonl"),
+                                 (rob_lines, _rob_key, "robustness.jsonl")):  # fmt: skip
+            repeated, conflicting = duplicates(lines, key, name)
+            stale += conflicting + repeated
+        runs = _index(run_lines, _run_key)
+        rob = _index(rob_lines, _rob_key)
         results = _clean(summarize(spec, runs, rob))
     except KeyError:
         stale.append("runs.jsonl/robustness.jsonl lack runs of the campaign")
@@ -1152,7 +1326,11 @@ def check_campaign(folder: str | Path) -> list[str]:
         if results != summary.get("results"):
             stale.append("summary.json does not match runs.jsonl/robustness.jsonl")
     readme = folder / "README.md"
-    if not readme.is_file() or readme.read_text(encoding="utf-8") != render_readme(summary):
+    try:
+        readme_text = readme.read_text(encoding="utf-8") if readme.is_file() else None
+    except UnicodeDecodeError:
+        readme_text = None  # not UTF-8: not what render_readme writes
+    if readme_text != render_readme(summary):
         stale.append("README.md")
     return stale
 
@@ -1211,7 +1389,7 @@ def _previous_sessions(path: Path) -> list[dict[str, Any]]:
     """The sessions recorded in an existing ``summary.json`` (those that computed runs)."""
     try:
         old = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         return []
     if not isinstance(old, dict):
         return []
@@ -1231,7 +1409,9 @@ def _check_manifest(folder: Path, spec: CampaignSpec) -> None:
         try:
             rec = json.loads(path.read_text(encoding="utf-8"))
             old = rec["settings"]
-        except (json.JSONDecodeError, KeyError, TypeError):
+            if not isinstance(old, dict):
+                raise TypeError(old)
+        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError, RecursionError):
             raise CampaignError(f"{path} is unreadable; delete the folder to start over") from None
         if old != now:
             diff = []
@@ -1252,7 +1432,7 @@ def _check_manifest(folder: Path, spec: CampaignSpec) -> None:
 
 def run_campaign(
     spec: CampaignSpec,
-    out_dir: str | Path = DEFAULT_OUT_DIR,
+    out_dir: str | Path = RUNS_OUT_DIR,
     *,
     executor: str | DaskExecutor = "local",
     workers: int | None = None,
@@ -1260,13 +1440,15 @@ def run_campaign(
     backend: str = "auto",
     progress: bool = False,
     plots: bool = True,
+    dask_timeout: float = DASK_TIMEOUT,
 ) -> dict[str, Any]:
     """Run (or continue) a campaign and write its folder ``out_dir/spec.name``.
 
     Parameters
     ----------
     spec : CampaignSpec
-    out_dir : path, default ``reports/campaign``
+    out_dir : path, default ``runs/campaign`` (the committed campaigns are in
+        ``reports/campaign``)
     executor : {"local", "dask", "inline"} or DaskExecutor
         ``local``: a process pool on this machine; ``dask``: a Dask cluster (``scheduler``
         or a LocalCluster); ``inline``: every task in this process, one after the other (no
@@ -1281,6 +1463,9 @@ def run_campaign(
         Runs done / total and an ETA on stderr.
     plots : bool
         Write ``convergence.png`` and ``robustness.png``.
+    dask_timeout : float, default 300
+        ``executor="dask"``: seconds with no worker in the cluster and no task finished
+        before the campaign gives up (:class:`~armsmc.executors.DaskError`).
 
     Returns
     -------
@@ -1317,6 +1502,7 @@ def run_campaign(
     _check_executor(executor, workers, scheduler)
     folder = Path(out_dir) / spec.name
     folder.mkdir(parents=True, exist_ok=True)
+    check_results_files(folder)
     runs_store = _Store(folder / "runs.jsonl", RUN_FORMAT)
     rob_store = _Store(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)
     runner = None
@@ -1324,6 +1510,17 @@ def run_campaign(
         old_runs = runs_store.open()
         old_rob = rob_store.open()
         _check_manifest(folder, spec)
+        repeated = []
+        for lines, key, store in ((old_runs, _run_key, runs_store),
+                                  (old_rob, _rob_key, rob_store)):  # fmt: skip
+            same, conflicting = duplicates(lines, key, store.path.name)
+            if conflicting:
+                raise CampaignError(
+                    f"{conflicting[0]} in {folder}"
+                    + (f" (and {len(conflicting) - 1} more)" if len(conflicting) > 1 else "")
+                    + "; delete the wrong lines (or the file) and run again"
+                )
+            repeated += same
         runs = _index(old_runs, _run_key)
         rob = _index(old_rob, _rob_key)
         tasks = spec.run_tasks(backend)
@@ -1347,12 +1544,14 @@ def run_campaign(
             mc_on and (*t.key, spec.mc.digest()) not in rob for t in todo
         )
         bar = _Progress(progress, spec.name, len(tasks), len(todo), n_rob, n_rob_todo)
+        for msg in repeated:
+            bar.say(f"note: {msg}; the first is used")
         for store in (runs_store, rob_store):
             if store.repaired:
                 bar.say(f"cut off a torn last line ({store.repaired} bytes) of {store.path.name}")
         computed = {"runs": 0, "robustness": 0}
         if todo or rob_todo:
-            runner = _make_runner(executor, workers, scheduler, backend)
+            runner = _make_runner(executor, workers, scheduler, backend, dask_timeout)
             bar.say(
                 f"{len(todo)} of {len(tasks)} runs to do ({len(tasks) - len(todo)} already in "
                 f"runs.jsonl), {len(rob_todo) + len(todo) * mc_on} robustness sweeps of "
@@ -1446,10 +1645,17 @@ def _pooled(spec: CampaignSpec, rob: Mapping[tuple, Mapping[str, Any]]) -> dict:
     return out
 
 
-def _log_axis(ax: Any) -> None:
-    """A log-scale y axis with plain numbers (minor ticks labelled 2 and 5 over wide ranges)."""
+def _log_axis(ax: Any) -> bool:
+    """A log-scale y axis with plain numbers (minor ticks labelled 2 and 5 over wide ranges).
+
+    Only when the axis holds finite positive data: otherwise (every run diverged, nothing
+    plotted) the axis stays linear and ``False`` is returned.
+    """
     from matplotlib.ticker import FuncFormatter
 
+    lo, hi = ax.dataLim.intervaly
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > 0):
+        return False
     ax.set_yscale("log")
     lo, hi = ax.get_ylim()
     wide = hi > 10 * lo
@@ -1460,6 +1666,13 @@ def _log_axis(ax: Any) -> None:
 
     ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _pos: f"{y:g}"))
     ax.yaxis.set_minor_formatter(FuncFormatter(minor))
+    return True
+
+
+def _nothing_finite(ax: Any, what: str) -> None:
+    """Say on an empty axis that there is nothing to plot (every value diverged)."""
+    ax.text(0.5, 0.5, f"{what}:\nnothing finite to plot", ha="center", va="center",
+            transform=ax.transAxes, fontsize=9, color="0.3")  # fmt: skip
 
 
 def write_figures(
@@ -1499,7 +1712,9 @@ def write_figures(
                         label=f"{name} median ({g['J']['n']} runs)")  # fmt: skip
                 ax.fill_between(it[sel], q1[sel], q3[sel], color=col, alpha=0.2,
                                 label=f"{name} quartiles")  # fmt: skip
-        _log_axis(axes[0])
+        if not _log_axis(axes[0]):
+            for ax in axes:
+                _nothing_finite(ax, "every run diverged (J = ∞)")
         axes[0].set_title(f"{summary['name']}, variant {v}: best J so far, median and "
                           "quartiles over the runs", fontsize=9)  # fmt: skip
         axes[1].set_title(f"the same from iteration {start} on", fontsize=9)
@@ -1525,11 +1740,13 @@ def write_figures(
         fin = [a[np.isfinite(a)] for a in nominal]
         ax1.boxplot(fin, showmeans=True)
         for k, vals in enumerate(fin):
-            jitter = np.linspace(-0.15, 0.15, vals.size) if vals.size > 1 else np.zeros(1)
+            jitter = np.linspace(-0.15, 0.15, vals.size) if vals.size > 1 else np.zeros(vals.size)
             ax1.plot(k + 1 + jitter, vals, ".", color="0.35", ms=4)
         ax1.set_xticks(range(1, len(gs) + 1), [
             f"{g['optimizer'].upper()}\n{int(np.sum(~np.isfinite(a)))}/{a.size} diverged"
             for g, a in zip(gs, nominal, strict=True)])  # fmt: skip
+        if not any(f.size for f in fin):
+            _nothing_finite(ax1, "every run diverged (J = ∞)")
         ax1.set_ylabel("J of the tuned gains (tuning scenario)")
         ax1.set_title(f"variant {v}: tuned J, one point per run (triangle: mean)", fontsize=9)
         mc = [np.asarray(pooled.get((v, g["optimizer"]), []), dtype=float) for g in gs]
@@ -1538,7 +1755,9 @@ def write_figures(
         ax2.set_xticks(range(1, len(gs) + 1), [
             f"{g['optimizer'].upper()}\n{int(np.sum(~np.isfinite(m)))}/{m.size} diverged"
             for g, m in zip(gs, mc, strict=True)])  # fmt: skip
-        if all(f.size for f in fin) and max(f.max() for f in fin) > 5 * min(f.min() for f in fin):
+        if not any(f.size for f in fin):
+            _nothing_finite(ax2, "every case diverged (J = ∞)")
+        elif all(f.size for f in fin) and max(f.max() for f in fin) > 5 * min(f.min() for f in fin):
             _log_axis(ax2)
         cases = gs[0]["robustness"]["cases"]
         ax2.set_ylabel("J in the Monte Carlo cases")
@@ -1565,8 +1784,18 @@ def _f(x: Any, digits: int = 5) -> str:
     return f"{x:.{digits}g}"
 
 
+def _fi(x: Any, digits: int = 5) -> str:
+    """A ``J`` statistic read back from ``summary.json``, where ``null`` is ``J = inf``."""
+    return _f(_inf(x), digits)
+
+
 def _p(x: Any) -> str:
     return "—" if x is None else f"{float(x):.3g}"
+
+
+def _z(x: Any) -> str:
+    """A test statistic, or "not computed" (``None``/nan: nothing to rank)."""
+    return "not computed" if x is None or math.isnan(float(x)) else f"{float(x):.3f}"
 
 
 def _seeds_text(seeds: Sequence[int]) -> str:
@@ -1574,6 +1803,49 @@ def _seeds_text(seeds: Sequence[int]) -> str:
     if s == list(range(s[0], s[0] + len(s))) and len(s) > 2:
         return f"{s[0]}–{s[-1]}"
     return ", ".join(map(str, s))
+
+
+def scenario_flags(scn: Mapping[str, Any]) -> list[str]:
+    """The command-line options that turn the paper scenario into ``scn`` (a
+    :meth:`Scenario.to_dict`); ``--config SCENARIO.toml`` when options cannot say it."""
+    paper = PAPER.to_dict()
+    parts: list[str] = []
+    opts = {
+        "horizon": "--horizon",
+        "dt": "--dt",
+        "reaching": "--reaching",
+        "switching": "--switching",
+        "phi": "--phi",
+        "noise_std": "--noise-std",
+        "seed": "--noise-seed",
+    }
+    for k, opt in opts.items():
+        if scn.get(k) != paper.get(k):
+            parts.append(f"{opt} {scn[k]:g}" if isinstance(scn[k], float) else f"{opt} {scn[k]}")
+    if scn.get("torque_limit"):
+        tl = scn["torque_limit"]
+        parts.append(f"--torque-limit {','.join(f'{x:g}' for x in dict.fromkeys(tl))}")
+    flags = ("torque_limit", "arm", "plant", "reference", "initial")
+    if scn.get("arm") != paper["arm"]:
+        arm = {k: v for k, v in scn["arm"].items() if v != paper["arm"][k]}
+        parts.append("--arm-param " + ",".join(f"{k}={v!r}" for k, v in arm.items()))
+    if scn.get("plant") is not None:
+        plant = {k: v for k, v in scn["plant"].items() if v != scn["arm"][k]}
+        parts.append("--plant-param " + ",".join(f"{k}={v!r}" for k, v in plant.items()))
+    if scn.get("reference") != paper["reference"]:
+        ref = scn["reference"]
+        parts.append(f"--reference '{ref['qd1']}; {ref['qd2']}'")
+    for key, opt in (("q", "--q0"), ("dq", "--dq0")):
+        if scn["initial"][key] != paper["initial"][key]:
+            parts.append(f"{opt} " + ",".join(repr(float(x)) for x in scn["initial"][key]))
+    # The name of a scenario changed by these options, "paper (modified: ...)", comes back
+    # with them; any other difference needs the scenario file.
+    rest = {k: v for k, v in scn.items() if k not in (*opts, *flags)}
+    if rest.get("name", "").startswith(f"{paper['name']} (modified: "):
+        rest["name"] = paper["name"]
+    if rest != {k: v for k, v in paper.items() if k not in (*opts, *flags)}:
+        parts.append("--config SCENARIO.toml  # the scenario recorded in summary.json")
+    return parts
 
 
 def command_line(spec_d: Mapping[str, Any]) -> str:
@@ -1590,24 +1862,7 @@ def command_line(spec_d: Mapping[str, Any]) -> str:
         parts.append(
             "--bounds " + ",".join(f"{k}={v[0]:g}:{v[1]:g}" for k, v in spec_d["bounds"].items())
         )
-    scn, paper = spec_d["scenario"], PAPER.to_dict()
-    opts = {
-        "horizon": "--horizon",
-        "dt": "--dt",
-        "reaching": "--reaching",
-        "switching": "--switching",
-        "phi": "--phi",
-        "noise_std": "--noise-std",
-        "seed": "--noise-seed",
-    }
-    for k, opt in opts.items():
-        if scn.get(k) != paper.get(k):
-            parts.append(f"{opt} {scn[k]:g}" if isinstance(scn[k], float) else f"{opt} {scn[k]}")
-    if scn.get("torque_limit"):
-        parts.append(f"--torque-limit {scn['torque_limit'][0]:g}")
-    rest = {k: v for k, v in scn.items() if k not in (*opts, "torque_limit")}
-    if rest != {k: v for k, v in paper.items() if k not in (*opts, "torque_limit")}:
-        parts.append("--config SCENARIO.toml  # the scenario recorded in summary.json")
+    parts += scenario_flags(spec_d["scenario"])
     for v in spec_d["variants"]:
         if v["label"] != "base" or v["overrides"]:
             ov = ",".join(f"{k}={x}" for k, x in v["overrides"].items())
@@ -1640,7 +1895,9 @@ def render_readme(summary: Mapping[str, Any]) -> str:
         f"Generated by `armsmc campaign` (armsmc {inp['armsmc_version']}, CasADi "
         f"{inp['casadi_version']}, NumPy {env['numpy_version']}, SciPy "
         f"{env['scipy_version']}) from `runs.jsonl` and `robustness.jsonl` beside this "
-        "file; do not edit. Rerun (finished runs are kept and skipped):"
+        "file; do not edit. Rerun (finished runs are kept and skipped when `--out-dir` names "
+        "the folder that holds this one: `reports/campaign` for a committed campaign, "
+        "`runs/campaign` by default):"
     )
     add("")
     add("```sh")
@@ -1721,12 +1978,33 @@ def render_readme(summary: Mapping[str, Any]) -> str:
     add("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for g in groups:
         j = g["J"]
+        std = "undefined" if "std" in (j.get("undefined") or {}) else _f(j["std"], 3)
         add(
-            f"| {g['variant']} | {g['optimizer'].upper()} | {j['n']} | {_f(j['best'])} | "
-            f"{_f(j['worst'])} | {_f(j['mean'])} | {_f(j['median'])} | {_f(j['std'], 3)} | "
+            f"| {g['variant']} | {g['optimizer'].upper()} | {j['n']} | {_fi(j['best'])} | "
+            f"{_fi(j['worst'])} | {_fi(j['mean'])} | {_fi(j['median'])} | {std} | "
             f"{j['n_diverged']} | {g['near_best']['n']} of {j['n']} |"
         )
     add("")
+    all_div = [g for g in groups if g["J"]["n"] and g["J"]["n_diverged"] == g["J"]["n"]]
+    if all_div and len(all_div) == len(groups):
+        add(
+            "**Every run of this campaign diverged** (J = ∞ for each of the "
+            f"{sum(g['J']['n'] for g in groups)} runs): no gains the optimizers tried in the "
+            "search box kept the closed loop bounded over the horizon. So best, worst, mean "
+            "and median are ∞, the standard deviation is undefined, no run counts as finding "
+            "the best, the rank-sum test is not computed, and the figures have nothing finite "
+            "to plot. The gains below are those of a diverged run; widen or move the box."
+        )
+        add("")
+    else:
+        for g in all_div:
+            pre = f"variant `{g['variant']}`, " if len(variants) > 1 else ""
+            add(
+                f"- {pre}{g['optimizer'].upper()}: every run diverged (J = ∞ for all "
+                f"{g['J']['n']}); its statistics are ∞ and its std undefined."
+            )
+        if all_div:
+            add("")
     if res["tests"]:
         add("## Is EGWO better than GWO? Wilcoxon rank-sum test")
         add("")
@@ -1746,7 +2024,7 @@ def render_readme(summary: Mapping[str, Any]) -> str:
                 if k in t:
                     c = t[k]
                     add(
-                        f"| {t['variant']} | {c['what']} | {c['statistic']:.3f} | "
+                        f"| {t['variant']} | {c['what']} | {_z(c['statistic'])} | "
                         f"{_p(c['pvalue_two_sided'])} | {_p(c['pvalue_egwo_less'])} | "
                         f"{_p(c['paired'].get('pvalue'))} |"
                     )
@@ -1805,9 +2083,9 @@ def render_readme(summary: Mapping[str, Any]) -> str:
             frac = p["n_diverged"] / p["n"] if p["n"] else 0.0
             add(
                 f"| {g['variant']} | {g['optimizer'].upper()} | {p['n']} | {p['n_diverged']} "
-                f"({100 * frac:.1f} %) | {_f(p['median'])} [{_f(p['q1'])}, {_f(p['q3'])}] | "
-                f"{_f(p['worst'])} | {_f(m['best'])} | {_f(m['mean'])} | {_f(m['median'])} | "
-                f"{_f(m['worst'])} |"
+                f"({100 * frac:.1f} %) | {_fi(p['median'])} [{_fi(p['q1'])}, {_fi(p['q3'])}] | "
+                f"{_fi(p['worst'])} | {_fi(m['best'])} | {_fi(m['mean'])} | {_fi(m['median'])} | "
+                f"{_fi(m['worst'])} |"
             )
         add("")
     add("## Best gains found")
@@ -1817,7 +2095,7 @@ def render_readme(summary: Mapping[str, Any]) -> str:
     for g in groups:
         b = g["best_run"]
         add(
-            f"| {g['variant']} | {g['optimizer'].upper()} | {b['seed']} | {_f(b['J'])} | "
+            f"| {g['variant']} | {g['optimizer'].upper()} | {b['seed']} | {_fi(b['J'])} | "
             + " | ".join(_f(b["gains"][n], 6) for n in GAIN_NAMES)
             + " |"
         )
@@ -1834,9 +2112,22 @@ def render_readme(summary: Mapping[str, Any]) -> str:
             "a larger box may give a lower J.")  # fmt: skip
         add("")
     add(
-        "Replay one: `armsmc simulate --controller nsmc --gains kp1=…,kd1=…` with the scenario "
-        "options above."
+        "Replay a best run with its gains in full (`--gains-file summary.json` replays the best "
+        "of all runs and `summary.json#GROUP` a group's best, e.g. `#egwo`, on the scenario "
+        "recorded here):"
     )
+    add("")
+    add("```sh")
+    spec_obj = CampaignSpec.from_dict(spec)
+    for g in groups:
+        b = g["best_run"]
+        flags = scenario_flags(spec_obj.variant_scenario(g["variant"]).to_dict())
+        flags = [f.split("  #")[0] for f in flags]
+        gains = ",".join(f"{n}={float(b['gains'][n])!r}" for n in GAIN_NAMES)
+        pre = f"{g['variant']}, " if len(variants) > 1 else ""
+        add(" ".join(["armsmc simulate --controller nsmc --gains", gains, *flags])
+            + f"  # {pre}{g['optimizer'].upper()}, seed {b['seed']}, J = {_f(b['J'])}")  # fmt: skip
+    add("```")
     add("")
     add("## Execution")
     add("")
@@ -1943,6 +2234,12 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     r.add_argument(
         "--optimizers", default="gwo,egwo", help="comma list of gwo, egwo (default both)"
     )
+    r.add_argument(
+        "--tuners",
+        help="a tuner comparison instead (armsmc.tuners): comma list of gwo, egwo, "
+        "egwo-polish, de, de-polish, cma, random, each given the budget wolves x "
+        "(iterations + 1); success rates, Friedman and Holm-corrected Wilcoxon tests",
+    )
     r.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
     r.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
     r.add_argument(
@@ -1979,12 +2276,20 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--workers", type=int, help="processes of the pool or LocalCluster (default: all cores)"
     )
+    e.add_argument(
+        "--dask-timeout",
+        type=float,
+        default=DASK_TIMEOUT,
+        metavar="SECONDS",
+        help="--executor dask: give up (exit 2, finished runs kept) after this long with no "
+        f"worker in the cluster and no task finished (default {DASK_TIMEOUT:g})",
+    )
     e.add_argument("--name", help="campaign folder name (default <scenario>-<runs>, e.g. paper-30)")
     e.add_argument(
         "--out-dir",
         type=output_folder,
-        default=DEFAULT_OUT_DIR,
-        help=f"parent folder (default {DEFAULT_OUT_DIR})",
+        help=f"parent folder (default {RUNS_OUT_DIR}; with --check {DEFAULT_OUT_DIR}, the "
+        f"committed campaigns, which --out-dir {DEFAULT_OUT_DIR} regenerates)",
     )
     e.add_argument(
         "--check",
@@ -2017,7 +2322,8 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     variants = tuple(Variant.parse(t) for t in args.variant) if args.variant else (Variant(),)
     name = args.name
     if name is None:
-        name = f"{scn.name}-{len(seeds)}"
+        # A modified scenario's name, e.g. "paper (modified: horizon)", as a folder name.
+        name = re.sub(r"[^A-Za-z0-9._+-]+", "-", scn.name).strip("-") + f"-{len(seeds)}"
         if not _NAME_RE.match(name):
             raise UsageError(f"give --name: the default {name!r} is not a folder name")
     elif not _NAME_RE.match(name):
@@ -2044,31 +2350,38 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
 
+    if args.out_dir is None:
+        args.out_dir = DEFAULT_OUT_DIR if args.check else RUNS_OUT_DIR
     if args.check:
         if args.name is None:
             raise UsageError("--check needs --name (the campaign folder to check)")
         if not _NAME_RE.match(args.name):
             raise UsageError(
-                f"--name must be 1-80 letters, digits or ._+- (no '/'); got {args.name!r}"
+                f"--name must be 1-80 letters, digits or ._+- (no '/'); got {shorten(args.name)}"
             )
         folder = Path(args.out_dir) / args.name
-        stale = check_campaign(folder)
+        stale = _check_any(folder)
         if args.json:
             emit_json({"check": "stale" if stale else "fresh", "stale": stale, "folder": folder})
         elif stale:
             print(
                 f"stale: {folder}: {'; '.join(stale)}; rerun the command in {folder}/README.md "
-                "(after deleting the folder if the inputs changed) and commit the result",
+                f"with --out-dir {args.out_dir} (after deleting the folder if the inputs "
+                "changed) and commit the result",
                 file=sys.stderr,
             )
         else:
             print(f"fresh: {folder} records this version's inputs and its statistics match")
         return EXIT_CHECK_FAILED if stale else EXIT_OK
+    if args.tuners is not None:
+        return _cmd_tuners(args)
     check_choice("--executor", args.executor, EXECUTOR_NAMES)
     if args.scheduler is not None and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be an integer >= 1; got {args.workers}")
+    if not 0 < args.dask_timeout < math.inf:
+        raise UsageError(f"--dask-timeout must be a number of seconds > 0; got {args.dask_timeout}")
     if args.workers is not None and args.scheduler is not None:
         raise UsageError(
             "--workers does not apply with --scheduler (the cluster has its own workers)"
@@ -2076,6 +2389,18 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     progress = not args.quiet and not args.json
     folder = Path(args.out_dir) / spec.name
+    if args.executor == "dask":
+        # Dask logs its own tracebacks when the scheduler goes away; the campaign reports
+        # that as one line (DaskError) and keeps what finished.
+        import logging
+
+        try:
+            import distributed  # noqa: F401 - its loggers exist once it is imported
+        except ImportError:
+            pass  # DaskExecutor says how to install it
+        for name in ["distributed", *logging.root.manager.loggerDict]:
+            if name == "distributed" or name.startswith("distributed."):
+                logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
         summary = run_campaign(
             spec,
@@ -2085,7 +2410,14 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             backend=args.backend,
             progress=progress,
+            dask_timeout=args.dask_timeout,
         )
+    except DaskError as exc:
+        done, _ = read_jsonl(folder / "runs.jsonl")
+        raise CampaignError(
+            f"{exc}; {len(done)} finished runs are in {folder}/runs.jsonl; run the same "
+            "command again to continue"
+        ) from None
     except KeyboardInterrupt:
         done, _ = read_jsonl(folder / "runs.jsonl")
         print(
@@ -2113,12 +2445,54 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     for g in res["groups"]:
         j = g["J"]
         print(
-            f"  {g['variant']:<10} {g['optimizer']:<5} {_f(j['best']):>10} {_f(j['worst']):>10} "
-            f"{_f(j['mean']):>10} {_f(j['median']):>10} {_f(j['std'], 3):>9}"
+            f"  {g['variant']:<10} {g['optimizer']:<5} {_fi(j['best']):>10} {_fi(j['worst']):>10} "
+            f"{_fi(j['mean']):>10} {_fi(j['median']):>10} "
+            f"{'undefined' if 'std' in (j.get('undefined') or {}) else _f(j['std'], 3):>9}"
         )
+    if res["groups"] and all(g["J"]["n_diverged"] == g["J"]["n"] for g in res["groups"]):
+        print("  every run diverged (J = ∞): std undefined, no test computed; see the report")
     for t in res["tests"]:
         print(f"  rank-sum EGWO vs GWO ({t['variant']}): {t['J']['verdict']}")
         if "robustness" in t:
             print(f"  robustness ({t['variant']}): {t['robustness']['verdict']}")
     print(f"  report: {folder / 'README.md'}")
+    return EXIT_OK
+
+
+def _check_any(folder: Path) -> list[str]:
+    """:func:`check_campaign`, or :func:`armsmc.tuners.check_tuners` for a comparison."""
+    try:
+        fmt = json.loads((folder / "summary.json").read_text(encoding="utf-8")).get("format")
+    except (OSError, ValueError, AttributeError, RecursionError):
+        fmt = None
+    if fmt == "armsmc.tuners.summary/1":
+        from .tuners import check_tuners
+
+        return check_tuners(folder)
+    return check_campaign(folder)
+
+
+def _cmd_tuners(args: argparse.Namespace) -> int:
+    """``armsmc campaign --tuners ...``: a tuner comparison (:mod:`armsmc.tuners`)."""
+    from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
+    from .tuners import TunerSpec, run_tuners
+
+    if args.executor != "local" or args.scheduler is not None:
+        raise UsageError("--tuners runs on the local process pool (no --executor dask yet)")
+    scn, _ = scenario_from_args(args)
+    seeds = parse_seeds(args.seeds) if args.seeds else tuple(range(args.runs or 30))
+    tuners = tuple(t.strip() for t in args.tuners.split(",") if t.strip())
+    name = args.name or f"tuners-{len(seeds)}"
+    if not _NAME_RE.match(name):
+        raise UsageError(f"--name must be 1-80 letters, digits or ._+- (no '/'); got {name!r}")
+    spec = TunerSpec(name=name, scenario=scn, tuners=tuners, seeds=seeds, wolves=args.wolves,
+                     iterations=args.iterations)  # fmt: skip
+    summary = run_tuners(spec, Path(args.out_dir), workers=args.workers,
+                         progress=not (args.quiet or args.json))  # fmt: skip
+    if args.json:
+        emit_json(summary)
+    elif not args.quiet:
+        for t, d in summary["results"]["stats"]["tuners"].items():
+            print(f"  {t:<12} success {d['successes']}/{d['n']}, median J {d['median']:.6g}")
+        print(f"  report: {Path(args.out_dir) / name / 'README.md'}")
     return EXIT_OK

@@ -11,16 +11,16 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, shorten
 
 
 def _real(owner: str, name: str, value: object) -> float:
     """Return ``value`` as a float, or raise naming ``owner.name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{owner}.{name} must be a real number; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be a real number; got {shorten(value)}")
     value = float(value)
     if not math.isfinite(value):
-        raise ParameterError(f"{owner}.{name} must be finite; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be finite; got {shorten(value)}")
     return value
 
 
@@ -28,7 +28,7 @@ def positive(owner: str, name: str, value: object) -> float:
     """Validate a finite, strictly positive real number."""
     v = _real(owner, name, value)
     if v <= 0.0:
-        raise ParameterError(f"{owner}.{name} must be > 0; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be > 0; got {shorten(value)}")
     return v
 
 
@@ -36,7 +36,7 @@ def nonnegative(owner: str, name: str, value: object) -> float:
     """Validate a finite real number >= 0."""
     v = _real(owner, name, value)
     if v < 0.0:
-        raise ParameterError(f"{owner}.{name} must be >= 0; got {value!r}")
+        raise ParameterError(f"{owner}.{name} must be >= 0; got {shorten(value)}")
     return v
 
 
@@ -195,7 +195,7 @@ class Gains:
         for k in values:
             if k not in allowed:
                 raise ParameterError(
-                    f"gain {k!r} is not a gain of {controller}{_hint(k, allowed)}; "
+                    f"gain {shorten(k)} is not a gain of {controller}{_hint(k, allowed)}; "
                     f"allowed: {', '.join(allowed)}"
                 )
         start = base.as_dict() if base is not None and base.controller == controller else {}
@@ -240,8 +240,18 @@ def lqr_gains(qe: float = 1.0e4, qv: float = 1.0, r: float = 1.0) -> Gains:
     r = positive("gains", "r", r)
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
     Bm = np.array([[0.0], [1.0]])
-    K, _, _ = control.lqr(A, Bm, np.diag([qe, qv]), np.array([[r]]))
-    kp, kd = float(K[0, 0]), float(K[0, 1])
+    try:
+        K, _, _ = control.lqr(A, Bm, np.diag([qe, qv]), np.array([[r]]))
+        kp, kd = float(K[0, 0]), float(K[0, 1])
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        kp = kd = math.nan
+    # Exactly kp = sqrt(qe/r), kd = sqrt((qv + 2 sqrt(qe r))/r); extreme weights break the
+    # solver (no solution, or a wrong sign): one line, not a traceback.
+    if not (math.isfinite(kp) and math.isfinite(kd) and kp > 0 and kd > 0):
+        raise ParameterError(
+            f"gains qe={qe:g}, qv={qv:g}, r={r:g}: the LQR solver finds no stabilising gains "
+            "for weights this extreme; use less extreme ratios qe/r and qv/r"
+        )
     return Gains("ctlqr", kp1=kp, kd1=kd, kp2=kp, kd2=kd, Ks=0.0, gamma=0.0, mu=1.0)
 
 
@@ -286,13 +296,13 @@ def validate_bounds(bounds: dict) -> dict[str, tuple[float, float]]:
     for k, v in bounds.items():
         if k not in GAIN_NAMES:
             raise ParameterError(
-                f"bounds: {k!r} is not a tuning parameter{_hint(k, GAIN_NAMES)}; "
+                f"bounds: {shorten(k)} is not a tuning parameter{_hint(k, GAIN_NAMES)}; "
                 f"allowed: {', '.join(GAIN_NAMES)}"
             )
         try:
             lo, hi = v
         except (TypeError, ValueError):
-            raise ParameterError(f"bounds.{k} must be a pair [lo, hi]; got {v!r}") from None
+            raise ParameterError(f"bounds.{k} must be a pair [lo, hi]; got {shorten(v)}") from None
         lo, hi = finite("bounds", f"{k}[0]", lo), finite("bounds", f"{k}[1]", hi)
         if lo >= hi:
             raise ParameterError(f"bounds.{k} needs lo < hi; got [{lo:g}, {hi:g}]")
@@ -318,7 +328,7 @@ MAX_STEPS = 2_000_000
 class Scenario:
     """Everything that defines one closed-loop experiment except the gains being tuned.
 
-    Fields marked * are our assumptions where the paper is silent (DESIGN §3).
+    Fields marked * are our assumptions where the paper is silent (docs/assumptions.md).
 
     Attributes
     ----------
@@ -500,6 +510,7 @@ class Scenario:
         d = self.to_dict()
         d.pop("gains")
         d.pop("controller")
+        d["name"] = unmarked_name(self.name)  # "(modified: ...)" labels, it does not define
         text = json.dumps(d, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -535,7 +546,7 @@ def _constant(where: str, value: object) -> float:
         t = ca.SX.sym("t")
         ex = parse(value, t, what=where)
         if ca.depends_on(ex, t):
-            raise ParameterError(f"{where} must be a constant; got {value!r} (depends on t)")
+            raise ParameterError(f"{where} must be a constant; got {shorten(value)} (depends on t)")
         return float(ca.evalf(ex))
     return finite("scenario", where, value)
 
@@ -574,7 +585,9 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
             if key in tab:
                 vals = tab[key]
                 if not isinstance(vals, list) or len(vals) != 2:
-                    raise ConfigError(f"initial.{key} must be a list of 2 values; got {vals!r}")
+                    raise ConfigError(
+                        f"initial.{key} must be a list of 2 values; got {shorten(vals)}"
+                    )
                 kw[fld] = tuple(_constant(f"initial.{key}[{i}]", v) for i, v in enumerate(vals))
     from .errors import check_choice
 
@@ -599,6 +612,55 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
     return base.replace(**kw)
 
 
+#: Fields that do not make a scenario "modified": its label, its default gains, and the
+#: law's reaching and switching options (report names carry those).
+_NOT_MODIFYING = ("name", "controller", "gains", "reaching", "switching")
+
+
+_MODIFIED_RE = r"(.*) \(modified: (.*)\)"
+
+
+def unmarked_name(name: str) -> str:
+    """``name`` without the ``" (modified: ...)"`` of :func:`mark_modified`.
+
+    >>> unmarked_name("paper (modified: horizon)")
+    'paper'
+    """
+    import re
+
+    m = re.fullmatch(_MODIFIED_RE, name)
+    return m.group(1) if m else name
+
+
+def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
+    """``scn``, renamed ``"<name> (modified: horizon, arm)"`` when it still carries the name
+    of ``base`` but differs from it in a field the digest covers (other than reaching and
+    switching), so that no output calls a changed scenario by the unchanged one's name.
+
+    An unmodified scenario is returned as it is (its name, :meth:`Scenario.to_dict` and
+    :meth:`Scenario.digest` unchanged); the digest ignores the added label, so a scenario
+    has the same digest whether it was changed by options or built in Python.
+
+    >>> mark_modified(PAPER.replace(horizon=2.0), PAPER).name
+    'paper (modified: horizon)'
+    """
+    import re
+
+    if scn.name != base.name:
+        return scn
+    now, before = scn.to_dict(), base.to_dict()
+    changed = [k for k in (*now, *(k for k in before if k not in now))
+               if k not in _NOT_MODIFYING and now.get(k) != before.get(k)]  # fmt: skip
+    if not changed:
+        return scn
+    root, earlier = base.name, []
+    m = re.fullmatch(_MODIFIED_RE, base.name)
+    if m:
+        root, earlier = m.group(1), m.group(2).split(", ")
+    names = [*earlier, *(k for k in changed if k not in earlier)]
+    return scn.replace(name=f"{root} (modified: {', '.join(names)})")
+
+
 def load_scenario(path) -> Scenario:
     """Read a scenario TOML file (see ``examples/paper.toml``)."""
     import tomllib
@@ -611,12 +673,19 @@ def load_scenario(path) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read config {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"config {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset "
+            f"{exc.start})"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config {path} is not valid TOML: {exc}") from None
-    return scenario_from_dict(data)
+    except RecursionError:
+        raise ConfigError(f"config {path} is too deeply nested to be a scenario") from None
+    return mark_modified(scenario_from_dict(data), Scenario())
 
 
-#: The paper scenario of DESIGN §3.
+#: The paper scenario (docs/assumptions.md, "The paper scenario").
 PAPER = Scenario()

@@ -1,4 +1,5 @@
-"""``armsmc reproduce``: the paper's whole experiment, end to end, into ``reports/paper/``.
+"""``armsmc reproduce``: the paper's whole experiment, end to end, into ``runs/paper/``
+(``--out reports/paper`` regenerates the committed report).
 
 Stages: derive (Appendix A check) → codegen (compile the libraries) → tune NSMC with GWO and
 EGWO → simulate every controller with Table 1's gains and with ours, plus a computed-torque
@@ -24,12 +25,11 @@ import numpy as np
 from . import __version__
 from .errors import ParameterError
 from .io import atomic_write_json, atomic_write_text, jsonable, output_folder
+from .metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
+from .metrics import overshoot as overshoot  # re-exported
+from .metrics import settling_time as settling_time  # re-exported
 from .params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
 
-#: Error band for "settled" (|e| stays below it from then on) — our assumption.
-SETTLE_BAND = 0.05  # rad
-#: Velocity band for "velocity settled" (|ė| stays below it) — our assumption.
-SETTLE_BAND_V = 0.25  # rad/s
 #: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
 NOISE_TOLERANCE = 1.10
 #: "Reaches its optimum" = first iteration whose best J is within this relative distance
@@ -128,52 +128,7 @@ def campaign_digest(path: str | None) -> str | None:
 
 
 # --------------------------------------------------------------------------- metrics
-
-
-def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
-    """Smallest ``t_s`` with ``|err(t)| <= band`` for all ``t >= t_s`` (``inf`` if never,
-    including when the run diverged: NaN samples count as outside the band)."""
-    inside = np.abs(err) <= band  # NaN → False
-    if not inside[-1]:
-        return math.inf
-    outside = np.flatnonzero(~inside)
-    return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
-
-
-def overshoot(t: np.ndarray, err: np.ndarray, band: float) -> float:
-    """Largest ``|err|`` after the error first enters the band (NaN if it never does)."""
-    inside = np.flatnonzero(np.abs(err) <= band)
-    if inside.size == 0:
-        return math.nan
-    return float(np.nanmax(np.abs(err[inside[0] :])))
-
-
-def run_metrics(sim) -> dict:
-    """The numbers of one simulated run that the report's tables use."""
-    e, de, t = sim.e, sim.de, sim.t
-    return {
-        "controller": sim.gains.controller,
-        "gains": sim.gains.as_dict(),
-        "J": sim.J,
-        "ise": [float(x) for x in sim.ise],
-        "diverged": sim.diverged,
-        "t_diverged": sim.t_diverged,
-        "diagnosis": sim.diagnosis,
-        "dt": sim.scenario.dt,
-        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(2)],
-        "velocity_settling_time": [settling_time(t, de[:, j], SETTLE_BAND_V) for j in range(2)],
-        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(2)],
-        "peak_torque": [
-            float(np.nanmax(np.abs(sim.tau[:, j])))
-            if np.isfinite(sim.tau[:, j]).any()
-            else math.nan
-            for j in range(2)
-        ],  # fmt: skip
-        "max_abs_error_last_second": [
-            float(np.nanmax(np.abs(e[t >= t[-1] - 1.0, j]))) if not sim.diverged else math.inf
-            for j in range(2)
-        ],
-    }
+# settling_time, overshoot and run_metrics live in armsmc.metrics (shared with simulate).
 
 
 def iterations_to_optimum(history: list[float], rtol: float = OPTIMUM_RTOL) -> int:
@@ -306,14 +261,19 @@ def check_claims(results: dict) -> list[dict]:
     evidence = f"final J of one run each: EGWO {fmt(he[-1])}, GWO {fmt(hg[-1])}"
     camp = results.get("campaign")
     if camp:
+        # One seed each is an anecdote; the seeded runs decide. The claim is directional, so
+        # it is tested one-sided (H1: EGWO's J tends to be lower); NaN p is not significant.
         sig = camp["pvalue_egwo_less"] < camp["alpha"]
-        verdict6 = ("holds" if sig else "partly") if one_run else ("partly" if sig else "fails")
+        verdict6 = "holds" if sig else "fails"
+        two = camp.get("pvalue_two_sided")
         evidence += (
             f"; over {camp['n_egwo']} + {camp['n_gwo']} seeded runs ({camp['source']}): median "
             f"J EGWO {fmt(camp['median_egwo'])} vs GWO {fmt(camp['median_gwo'])}, mean "
             f"{fmt(camp['mean_egwo'])} vs {fmt(camp['mean_gwo'])}, Wilcoxon rank-sum one-sided "
-            f"p = {camp['pvalue_egwo_less']:.3g} (EGWO lower) — "
-            + ("significant" if sig else "not significant")
+            f"p = {camp['pvalue_egwo_less']:.3g} (H1: EGWO lower"
+            + (f"; two-sided p = {two:.3g}" if two is not None else "")
+            + ") — "
+            + ("significant" if sig else "not significant, so the difference is not shown")
             + f" at α = {camp['alpha']:g}"
         )
     else:
@@ -384,7 +344,7 @@ def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: in
         "history": [float(v) for v in res.history],
         "nfev": int(res.nfev),
         "nit": int(res.nit),
-        "wall_time": res.wall_time,
+        "wall_time": res.wall_time,  # moved to timings.json by reproduce()
     }
 
 
@@ -433,6 +393,7 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
         tuning[method] = tune_nsmc(scn, method, seed, settings.wolves, settings.iterations)
         say(f"      best J = {tuning[method]['J']:.6g}")
         timings[f"tune_{method}"] = time.perf_counter() - t0
+        timings[f"tune_{method}_optimizer"] = tuning[method].pop("wall_time")
 
     t0 = time.perf_counter()
     say("simulate: Table 1 gains, our tuned gains, the CT/LQR baseline")
@@ -478,10 +439,12 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
     figures = write_figures(out, sims, noisy, tuning)
     results["figures"] = figures
     timings["report"] = time.perf_counter() - t0
-    results["timings"] = timings
+    # The wall-clock times differ on every run: they go to timings.json (not committed), so
+    # that results.json changes only when the results do.
     atomic_write_json(out / "results.json", _clean(results))
     atomic_write_text(out / "README.md", render_readme(_clean(results)))
-    say(f"wrote {out}/README.md, results.json and {len(figures)} figures")
+    atomic_write_json(out / "timings.json", _clean(timings))
+    say(f"wrote {out}/README.md, results.json, timings.json and {len(figures)} figures")
     return results
 
 
@@ -510,43 +473,119 @@ def load_results(path: Path) -> dict:
 
 FIG_SIZE = (10, 7)
 FIG_DPI = 100
+# Within a panel every run has its own colour and dash pattern. GWO and EGWO with the same
+# gains family nearly coincide, so GWO is a wide pale band and EGWO a dashed line on top:
+# where they overlap one sees both.
 _STYLE = {
     "smc": dict(color="tab:orange", ls="-"),
-    "pdsmc": dict(color="tab:green", ls="-"),
-    "nsmc": dict(color="tab:red", ls="-"),
-    "nsmc-gwo": dict(color="tab:purple", ls="--"),
-    "nsmc-egwo": dict(color="tab:blue", ls="--"),
-    "nsmc-gwo-ours": dict(color="tab:purple", ls="-"),
-    "nsmc-egwo-ours": dict(color="tab:blue", ls="-", lw=1.8),
+    "pdsmc": dict(color="tab:green", ls=(0, (6, 2, 1, 2))),
+    "nsmc": dict(color="tab:red", ls="-", lw=1.4),
+    "nsmc-gwo": dict(color="tab:purple", ls="-", lw=4.0, alpha=0.45),
+    "nsmc-egwo": dict(color="tab:blue", ls=(0, (4, 2)), lw=1.4),
+    "nsmc-gwo-ours": dict(color="tab:purple", ls="-", lw=4.0, alpha=0.45),
+    "nsmc-egwo-ours": dict(color="tab:blue", ls=(0, (4, 2)), lw=1.4),
     "pd": dict(color="tab:gray", ls=":"),
-    "ctlqr": dict(color="black", ls="-."),
+    "ctlqr": dict(color="black", ls="-.", lw=1.2),
     "nsmc-dt1e-4": dict(color="tab:brown", ls=":"),
 }
 FIGURE_RUNS = ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo", "nsmc-gwo-ours",
                "nsmc-egwo-ours", "ctlqr")  # fmt: skip
+#: The panels (columns) of Figs. 4-6 and the torque figure: at most five runs each.
+FIGURE_PANELS = (
+    ("Table 1 gains (the paper's)", ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")),
+    ("our tuning and the CT/LQR baseline", ("nsmc-gwo-ours", "nsmc-egwo-ours", "ctlqr")),
+)
+
+
+def _figure_label(sim, name: str) -> str:
+    label = LABELS[name]
+    if sim.diverged:
+        label += f" — diverges at t = {sim.t_diverged:.3g} s"
+    return label
 
 
 def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False):
-    from .report import _plt, save_figure
+    """Write :func:`_signal_axes`' figure to ``path``."""
+    from .report import save_figure
+
+    save_figure(_signal_axes(sims, names, signal, ylabel, title, reference=reference),
+                path, dpi=FIG_DPI)  # fmt: skip
+
+
+def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
+    """Small multiples: one column per group of :data:`FIGURE_PANELS` (runs not in
+    ``names`` left out), one row per joint, the legend of each column under it, outside
+    the data. A run that diverges is drawn but does not set the y range (its values
+    before the divergence would squash the others). Returns the figure."""
+    from .report import _plt
 
     plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
-    for j in range(2):
-        if reference:
-            any_sim = next(iter(sims.values()))
-            ax[j].plot(any_sim.t, any_sim.qd[:, j], color="k", lw=2.2, alpha=0.35,
+    panels = [(head, [n for n in group if n in names]) for head, group in FIGURE_PANELS]
+    panels = [(h, g) for h, g in panels if g]
+    fig, ax = plt.subplots(2, len(panels), figsize=FIG_SIZE, sharex=True,
+                           squeeze=False)  # fmt: skip
+    for c, (head, group) in enumerate(panels):
+        for j in range(2):
+            a = ax[j, c]
+            lo, hi = np.inf, -np.inf
+            if reference:
+                any_sim = sims[group[0]]
+                a.plot(any_sim.t, any_sim.qd[:, j], color="k", lw=2.6, alpha=0.25,
                        label="reference")  # fmt: skip
-        for n in names:
-            sim = sims[n]
-            ax[j].plot(sim.t, signal(sim)[:, j], lw=_STYLE[n].get("lw", 1.1),
-                       color=_STYLE[n]["color"], ls=_STYLE[n]["ls"], label=LABELS[n])  # fmt: skip
-        ax[j].set_ylabel(ylabel.format(j=j + 1))
-        ax[j].grid(True, alpha=0.3)
-    ax[1].set_xlabel("t [s]")
-    ax[0].legend(loc="upper right", fontsize=7, ncol=3)
+                lo, hi = np.nanmin(any_sim.qd[:, j]), np.nanmax(any_sim.qd[:, j])
+            for n in group:
+                sim = sims[n]
+                st = _STYLE[n]
+                y = signal(sim)[:, j]
+                a.plot(sim.t, y, lw=st.get("lw", 1.1), color=st["color"], ls=st["ls"],
+                       alpha=st.get("alpha", 1.0), label=_figure_label(sim, n))  # fmt: skip
+                if not sim.diverged and np.isfinite(y).any():
+                    lo, hi = min(lo, np.nanmin(y)), max(hi, np.nanmax(y))
+            if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+                pad = 0.06 * (hi - lo)
+                a.set_ylim(lo - pad, hi + pad)
+            a.set_ylabel(ylabel.format(j=j + 1))
+            a.grid(True, alpha=0.3)
+        ax[0, c].set_title(head, fontsize=10)
+        ax[1, c].set_xlabel("t [s]")
+        ax[1, c].legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8,
+                        frameon=False)  # fmt: skip
     fig.suptitle(title)
     fig.tight_layout()
-    save_figure(fig, path, dpi=FIG_DPI)
+    return fig
+
+
+def _convergence_axes(tuning: dict):
+    """Fig. 7: best J per iteration (log) and, below, J − J_final of each run (log), which
+    shows the small late improvements that the first panel draws as a flat line."""
+    from .report import _plt, plain_log_axis
+
+    plt = _plt()
+    fig, (ax, gap_ax) = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
+    for m, ls, color in (("gwo", "--", "tab:purple"), ("egwo", "-", "tab:blue")):
+        h = np.asarray(tuning[m]["history"], float)
+        it = np.arange(1, len(h) + 1)
+        label = f"{m.upper()} (seed {tuning[m]['seed']}), final J = {h[-1]:.5g}"
+        ax.plot(it, h, ls=ls, lw=1.6, color=color, label=label)
+        gap = h - h[-1]
+        if (gap > 0).any():
+            last = int(np.flatnonzero(gap > 0)[-1]) + 1
+            g = np.where(gap > 0, gap, np.nan)[: last + 1]
+            gap_ax.step(it[: last + 1], g, where="post", ls=ls, lw=1.6, color=color,
+                        label=f"{m.upper()}: final J reached at iteration {last + 1}")  # fmt: skip
+    ax.set_ylabel("best objective J (eq. 27)")
+    plain_log_axis(ax)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    ax.set_title("Fig. 7: convergence of GWO and EGWO")
+    if gap_ax.lines:
+        gap_ax.set_yscale("log")
+        gap_ax.legend()
+    gap_ax.set_xlabel("iteration")
+    gap_ax.set_ylabel("J − final J of the run")
+    gap_ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig
 
 
 def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]:
@@ -587,27 +626,11 @@ def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]
                    "Joint torques (not in the paper)", out / "fig_torque.png")  # fmt: skip
     files.append("fig_torque.png")
 
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=FIG_SIZE)
-    for m, ls in (("gwo", "--"), ("egwo", "-")):
-        h = tuning[m]["history"]
-        ax.plot(
-            np.arange(1, len(h) + 1),
-            h,
-            ls=ls,
-            lw=1.6,
-            label=f"{m.upper()} (seed {tuning[m]['seed']}), final J = {h[-1]:.5g}",
-        )
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("best objective J (eq. 27)")
-    ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    ax.set_title("Fig. 7: convergence of GWO and EGWO")
-    fig.tight_layout()
+    fig = _convergence_axes(tuning)
     save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI)
     files.append("fig7_convergence.png")
 
+    plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
     for j in range(2):
         for n, color in (("nsmc-egwo", "tab:blue"), ("nsmc-egwo-ours", "tab:green")):
@@ -759,6 +782,18 @@ def render_readme(results: dict) -> str:
         f"{inp['optimizer']['iterations']} iterations): GWO J = {_f(tg['J'])}, EGWO J = "
         f"{_f(te['J'])}, against {_f(e1['J'])} for Table 1's NSMC-EGWO gains."
     )
+    camp = res.get("campaign")
+    if camp:
+        sig = camp["pvalue_egwo_less"] < camp["alpha"]
+        lines.append(
+            f"- **EGWO against GWO over {camp['n_egwo']} + {camp['n_gwo']} seeded runs** "
+            f"(`{camp['source']}`): median J {_f(camp['median_egwo'])} (EGWO) vs "
+            f"{_f(camp['median_gwo'])} (GWO); Wilcoxon rank-sum p = "
+            f"{camp['pvalue_egwo_less']:.3g} one-sided (H1: EGWO lower, the paper's claim), "
+            f"p = {camp['pvalue_two_sided']:.3g} two-sided (the campaign report's verdict) — "
+            + ("significant" if sig else "not significant")
+            + f" at α = {camp['alpha']:g}."
+        )
     lines += [
         "",
         "## Results",
@@ -854,16 +889,30 @@ def check_inputs(out: Path, settings: Settings) -> list[str]:
     return [k for k in now if recorded.get(k) != now[k]]
 
 
+#: Where ``armsmc reproduce`` writes by default (``runs/`` is not committed), and the
+#: committed report that ``--check`` checks and ``--out reports/paper`` regenerates.
+RUNS_OUT = Path("runs/paper")
+RUNS_QUICK_OUT = Path("runs/paper-quick")
+COMMITTED_OUT = Path("reports/paper")
+
+
 def register_cli(sub) -> None:
     from .cli import EXIT_CHECK_FAILED, EXIT_OK, emit_json
 
     p = sub.add_parser(
         "reproduce",
-        help="re-run the paper's whole experiment and write reports/paper/",
+        help="re-run the paper's whole experiment and write runs/paper/",
         description="Derive, generate code, tune NSMC with GWO and EGWO, simulate and audit "
-        "every controller, and write reports/paper/ (README.md, results.json, figures).",
+        "every controller, and write README.md, results.json, timings.json and the figures "
+        f"into {RUNS_OUT}/ (--quick: {RUNS_QUICK_OUT}/). The committed report is "
+        f"{COMMITTED_OUT}/: regenerate it with --out {COMMITTED_OUT}.",
     )
-    p.add_argument("--out", type=output_folder, default=Path("reports/paper"), help="output folder")
+    p.add_argument(
+        "--out",
+        type=output_folder,
+        help=f"output folder (default {RUNS_OUT}, with --quick {RUNS_QUICK_OUT}; with --check "
+        f"{COMMITTED_OUT}, the committed report)",
+    )
     p.add_argument("--quick", action="store_true", help="short horizon, few iterations")
     p.add_argument("--seed", type=int, help="seed of both tuning runs (default 1)")
     p.add_argument(
@@ -880,6 +929,8 @@ def register_cli(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the claims as JSON")
 
     def run(args) -> int:
+        if args.out is None:
+            args.out = COMMITTED_OUT if args.check else (RUNS_QUICK_OUT if args.quick else RUNS_OUT)
         settings = Settings.quick_settings() if args.quick else Settings()
         if args.seed is not None:
             if args.seed < 0:
@@ -903,7 +954,7 @@ def register_cli(sub) -> None:
 
                 print(
                     f"stale: {', '.join(stale)} in {args.out}/results.json differ; run "
-                    "'armsmc reproduce' and commit reports/paper/",
+                    f"'armsmc reproduce --out {args.out}' and commit {args.out}/",
                     file=sys.stderr,
                 )
             else:

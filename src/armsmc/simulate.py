@@ -18,12 +18,14 @@ import numpy as np
 
 from .codegen import BuildKey, Library, load
 from .errors import ParameterError
-from .io import atomic_write_text
+from .io import write_output_text
 from .laws import LawSpec, reference
 from .params import SLIDING, Gains, Scenario
 
 #: Classic RK4's stability limit on the negative real axis, |λ dt| <= 2.785.
 RK4_LIMIT = 2.785
+#: Below this step [s] the diagnosis of a stiff loop suggests smaller gains, not a --dt.
+MIN_SUGGESTED_DT = 1e-9
 
 CSV_COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "qd1", "qd2", "e1", "e2",
                "tau1", "tau2", "s1", "s2")  # fmt: skip
@@ -108,6 +110,52 @@ def rollout(
         diverged=diverged,
         t_diverged=tdiv.item() if diverged else math.nan,
     )
+
+
+def load_sensitivities(
+    scn: Scenario, controller: str | None = None, *, backend: str = "auto",
+    specialise: bool = True,
+) -> Library:  # fmt: skip
+    """The library with forward sensitivities for ``controller`` under ``scn`` (see
+    :func:`library`; a library of its own, compiled and cached like the rollout's)."""
+    make = LawSpec.for_rollout if specialise else LawSpec.for_scenario
+    return load(BuildKey(make(scn, controller), sensitivities=True), backend)
+
+
+def rollout_grad(
+    scn: Scenario,
+    gains: Gains,
+    *,
+    backend: str = "auto",
+    disturbance: np.ndarray | None = None,
+    specialise: bool = True,
+) -> tuple[RolloutResult, np.ndarray]:
+    """``J`` of one rollout and its exact gradient with respect to the gain vector.
+
+    The gradient is carried through the same RK4 steps as forward sensitivities generated
+    by CasADi's AD (:func:`armsmc.codegen.sensitivity_step_function`) and compiled into a
+    library of its own (cached like the rollout's). It is the derivative of the discrete
+    map: exact for smooth switching (``tanh``, and ``sat`` away from its corners); with
+    ``sign`` switching it holds the side of ``sign(s)`` taken at each stage, so it is the
+    derivative wherever no step crosses ``s = 0`` and only a one-sided one where steps do
+    (chattering on the surface). NaN when the rollout diverged.
+
+    Returns
+    -------
+    RolloutResult, ndarray
+        The rollout (same ``J`` as :func:`rollout`, bit for bit) and ``dJ/dp`` in the order
+        of :meth:`Gains.as_vector`.
+    """
+    lib = load_sensitivities(scn, gains.controller, backend=backend, specialise=specialise)
+    J, ise, div, tdiv, _, grad = lib.call("armsmc_rollout_grad", *_inputs(scn, gains, disturbance))
+    diverged = bool(div.item() > 0)
+    res = RolloutResult(
+        J=J.item(),
+        ise=ise.ravel(),
+        diverged=diverged,
+        t_diverged=tdiv.item() if diverged else math.nan,
+    )
+    return res, grad.ravel()
 
 
 def rollout_batch(
@@ -212,7 +260,9 @@ class SimResult:
         return np.hstack([self.q, self.dq])
 
     def summary(self) -> dict:
-        """The headline numbers (for ``--json``)."""
+        """The headline numbers (for ``--json``), with :func:`armsmc.metrics.simulation_metrics`."""
+        from .metrics import simulation_metrics
+
         return {
             "controller": self.gains.controller,
             "gains": self.gains.as_dict(),
@@ -229,14 +279,15 @@ class SimResult:
             "backend": self.backend,
             "scenario": self.scenario.name,
             "scenario_digest": self.scenario.digest(),
-        }
+        } | simulation_metrics(self)
 
     def to_csv(self, path) -> None:
-        """Write the trajectory with the columns of DESIGN §5 (atomically)."""
+        """Write the trajectory with the columns of docs/architecture.md (atomically; ``-``
+        or ``/dev/stdout``: to standard output)."""
         cols = np.column_stack([self.t, self.q, self.dq, self.qd, self.e, self.tau, self.s])
         lines = [",".join(CSV_COLUMNS)]
         lines += [",".join(f"{v:.17g}" for v in row) for row in cols]
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        write_output_text(path, "\n".join(lines) + "\n")
 
     def plot(self, path, title: str | None = None) -> None:
         """Tracking, error and torque per joint in one PNG (atomically)."""
@@ -334,14 +385,23 @@ def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
             f"{scn.divergence_bound:g} (a division by zero, a function outside its domain "
             "or a blow-up in the expression); change the reference"
         )
-    lam = stiffness(scn, gains)
+    with np.errstate(all="ignore"):
+        lam = stiffness(scn, gains)
     ratio = lam * scn.dt
     if gains.controller in SLIDING and ratio > RK4_LIMIT:
         dt_ok = 0.9 * RK4_LIMIT / lam
+        if not (math.isfinite(dt_ok) and dt_ok >= MIN_SUGGESTED_DT):
+            return (
+                f"{head}: the closed loop is stiff beyond any practical step — "
+                f"(kp + gamma*mu*|e(0)|^(mu-1))/kd = {lam:.3g} 1/s (dt*rate = {ratio:.3g} > "
+                f"{RK4_LIMIT}, RK4's stability limit); use smaller gains (a smaller mu or "
+                "gamma, a larger kd)"
+            )
         return (
             f"{head}: the closed loop is stiff — (kp + gamma*mu*|e(0)|^(mu-1))/kd = "
             f"{lam:.3g} 1/s, so dt*rate = {ratio:.3g} > {RK4_LIMIT} (RK4's stability limit); "
-            f"try --dt {_nice_dt(dt_ok, scn.horizon)} or smaller, or a CVODES reference run"
+            f"try --dt {_nice_dt(dt_ok, scn.horizon)} or smaller, or check it "
+            "with a CVODES reference run (armsmc simulate --integrator cvodes)"
         )
     return (
         f"{head}: the state left the bound {scn.divergence_bound:g} or became non-finite "
@@ -368,12 +428,16 @@ def _bad_reference(scn: Scenario, t_div: float) -> str:
 
 
 def _nice_dt(dt: float, horizon: float) -> str:
-    """A round step below ``dt`` that divides the horizon."""
+    """A round step below ``dt`` that divides the horizon (``dt`` itself, formatted, when
+    it is not a positive finite number or too small for a round one; never raises)."""
+    if not (math.isfinite(dt) and dt > 0):
+        return f"{dt:g}"
+    e = math.floor(math.log10(dt))
     for m in (5, 2, 1):
-        e = math.floor(math.log10(dt))
         cand = m * 10.0**e
-        if cand <= dt:
+        if 0 < cand <= dt:
             n = horizon / cand
-            if abs(n - round(n)) < 1e-9 * n:
+            if math.isfinite(n) and abs(n - round(n)) < 1e-9 * n:
                 return f"{cand:g}"
-    return f"{10.0 ** math.floor(math.log10(dt)):g}"
+    cand = 10.0**e
+    return f"{cand:g}" if 0 < cand <= dt else f"{dt:g}"

@@ -8,7 +8,7 @@ the same seed gives the same result on every one).
 
 Files
 -----
-``result.json`` (``--out``, default ``tune-result.json`` in the current folder)
+``result.json`` (``--out``, default ``runs/tune-result.json`` under the current folder)
     One JSON object, the schema of :meth:`TuneResult.to_dict`: ``controller`` ("nsmc") and
     ``gains`` by name (what ``armsmc simulate --gains-file`` reads), ``J``, ``initial_J``,
     ``history`` (best ``J`` after each iteration), ``nfev``, ``nit``, ``seed``,
@@ -41,11 +41,16 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import ArmsmcError, ParameterError, check_choice
+from .errors import ArmsmcError, ParameterError, check_choice, shorten
 from .executors import EXECUTORS, Executor, make_executor
-from .io import atomic_write_json, output_file
+from .io import atomic_write_json, lock_beside, output_file, output_problem
 from .optimize import METHODS, GreyWolfSolver
 from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
+from .peers import PEER_METHODS
+from .polish import GRAD_COST, polish
+
+#: Every ``--optimizer``: the paper's two and the peers of :mod:`armsmc.peers`.
+OPTIMIZERS = (*METHODS, *PEER_METHODS)
 
 __all__ = [
     "ArmObjective",
@@ -62,9 +67,11 @@ __all__ = [
 
 #: The controller whose gains are tuned.
 TUNED_CONTROLLER = "nsmc"
+#: Share of the budget that ``--polish`` gives the gradient polish (the rest: GWO/EGWO).
+POLISH_SHARE = 0.2
 RESULT_FORMAT = "armsmc.tune.result/1"
 CHECKPOINT_FORMAT = "armsmc.tune.checkpoint/1"
-DEFAULT_OUT = Path("tune-result.json")
+DEFAULT_OUT = Path("runs/tune-result.json")  # runs/ is not committed
 
 
 class TuneError(ArmsmcError, ValueError):
@@ -93,18 +100,21 @@ def parse_bounds(text: str) -> dict[str, tuple[float, float]]:
         name = name.strip()
         lo, sep2, hi = rng.partition(":")
         if not sep or not sep2 or not name:
-            raise ParameterError(f"--bounds: expected name=lo:hi (e.g. kp1=1:500); got {item!r}")
+            raise ParameterError(
+                f"--bounds: expected name=lo:hi (e.g. kp1=1:500); got {shorten(item)}"
+            )
         try:
             pair = (float(lo), float(hi))
         except ValueError:
             raise ParameterError(
-                f"--bounds: {name} needs two numbers lo:hi; got {rng.strip()!r}"
+                f"--bounds: {shorten(name, quote=False)} needs two numbers lo:hi; got "
+                f"{shorten(rng.strip())}"
             ) from None
         if name in out:
-            raise ParameterError(f"--bounds: {name} is given twice")
+            raise ParameterError(f"--bounds: {shorten(name, quote=False)} is given twice")
         out[name] = pair
     if not out:
-        raise ParameterError(f"--bounds: expected name=lo:hi pairs; got {text!r}")
+        raise ParameterError(f"--bounds: expected name=lo:hi pairs; got {shorten(text)}")
     return out
 
 
@@ -136,6 +146,15 @@ class TuneSettings:
     bounds : dict or None
         Name → ``(lo, hi)`` for some of :data:`~armsmc.params.GAIN_NAMES`, over the
         scenario's bounds; None for the scenario's.
+    polish : bool
+        Follow the GWO/EGWO run by bounded L-BFGS-B on the exact gradient
+        (:mod:`armsmc.polish`), from the best wolf. Off: today's run, bit for bit.
+    budget : int or None
+        Rollout equivalents of the whole run (a gradient costs
+        :data:`armsmc.polish.GRAD_COST`); default ``wolves * (iterations + 1)``, the cost of
+        the plain run. With ``polish`` the optimizer gets ``1 − POLISH_SHARE`` of it (its
+        iterations are cut to fit) and the polish the rest; without, the budget fixes the
+        iterations (``budget // wolves − 1``).
     """
 
     method: str = "egwo"
@@ -144,9 +163,16 @@ class TuneSettings:
     seed: int | None = None
     emphasis: tuple[float, float, float] | None = None
     bounds: Mapping[str, tuple[float, float]] | None = None
+    polish: bool = False
+    budget: int | None = None
 
     def __post_init__(self) -> None:
-        check_choice("method", self.method, METHODS)
+        check_choice("method", self.method, OPTIMIZERS)
+        if self.method in PEER_METHODS and (self.polish or self.emphasis is not None):
+            raise ParameterError(
+                f"polish and emphasis are options of gwo/egwo, not of {self.method}"
+                + (" (de-polish is DE with its own polish)" if self.polish else "")
+            )
         for name, minimum in (("wolves", 3), ("iterations", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
@@ -176,19 +202,52 @@ class TuneSettings:
             b = {str(k): (float(v[0]), float(v[1])) for k, v in dict(self.bounds).items()}
             validate_bounds(b)  # names and values; the scenario supplies the rest
             object.__setattr__(self, "bounds", b)
+        if not isinstance(self.polish, bool):
+            raise ParameterError(f"polish must be True or False; got {self.polish!r}")
+        if self.budget is not None:
+            b = self.budget
+            least = 2 * self.wolves + (math.ceil(GRAD_COST) if self.polish else 0)
+            if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < least:
+                raise ParameterError(
+                    f"budget must be an integer >= {least} (two populations of {self.wolves}"
+                    f"{' and one gradient' if self.polish else ''}); got {b!r}"
+                )
+            object.__setattr__(self, "budget", int(b))
+
+    @property
+    def total_budget(self) -> int:
+        """Rollout equivalents of the whole run."""
+        return self.budget if self.budget is not None else self.wolves * (self.iterations + 1)
+
+    @property
+    def optimizer_iterations(self) -> int:
+        """Iterations of GWO/EGWO under the budget (see ``budget``)."""
+        if self.budget is None and not self.polish:
+            return self.iterations
+        B = self.total_budget
+        share = B - max(POLISH_SHARE * B, math.ceil(GRAD_COST)) if self.polish else B
+        return max(1, int(share // self.wolves) - 1)
+
+    @property
+    def polish_budget(self) -> float:
+        """Rollout equivalents left for the polish (0 without it)."""
+        if not self.polish:
+            return 0.0
+        return float(self.total_budget - self.wolves * (self.optimizer_iterations + 1))
 
     def resolve(self, scn: Scenario) -> TuneSettings:
         """A copy with the seed drawn (if None), the default emphasis and all seven bounds."""
         return replace(
             self,
             seed=secrets.randbelow(2**32) if self.seed is None else self.seed,
-            emphasis=self.emphasis or METHODS[self.method],
+            emphasis=self.emphasis or METHODS.get(self.method),
             bounds=tuning_bounds(scn, self.bounds),
         )
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain dict (``bounds`` as name → ``[lo, hi]``)."""
-        return {
+        """Plain dict (``bounds`` as name → ``[lo, hi]``); ``polish`` and ``budget`` only
+        when used (so a plain run's settings, and their hash, are today's)."""
+        d = {
             "method": self.method,
             "wolves": self.wolves,
             "iterations": self.iterations,
@@ -198,6 +257,11 @@ class TuneSettings:
             if self.bounds is None
             else {k: [float(v[0]), float(v[1])] for k, v in self.bounds.items()},
         }
+        if self.polish:
+            d["polish"] = True
+        if self.budget is not None:
+            d["budget"] = self.budget
+        return d
 
     @property
     def bounds_array(self) -> list[tuple[float, float]]:
@@ -251,6 +315,19 @@ class ArmObjective:
         self.seconds += time.perf_counter() - t0
         self.nfev += len(J)
         return J
+
+
+def _fun_grad(scn: Scenario, backend: str) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """``x -> (J, dJ/dx)`` of the tuned controller under ``scn`` (compiled sensitivities)."""
+    from .simulate import rollout_grad
+
+    def fg(x: np.ndarray) -> tuple[float, np.ndarray]:
+        if x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:  # outside what the law accepts
+            return math.inf, np.full(len(x), math.nan)
+        r, g = rollout_grad(scn, Gains.from_vector(TUNED_CONTROLLER, x), backend=backend)
+        return r.J, g
+
+    return fg
 
 
 # --------------------------------------------------------------------------- result
@@ -312,10 +389,31 @@ class TuneResult:
     sessions: int = 1
     executor: dict = field(default_factory=dict)
     evaluations_per_second: float = math.nan
+    polish: dict | None = None
+    nfev_history: list[int] | None = None
 
     @property
     def controller(self) -> str:
         return self.gains.controller
+
+    @property
+    def rollout_equivalents(self) -> float:
+        """What the run cost: its rollouts plus the polish's gradients at their cost."""
+        return self.nfev + (self.polish["cost"] if self.polish else 0.0)
+
+    def at_bounds(self, rtol: float = 1e-6) -> dict[str, str]:
+        """The gains that sit on an edge of the search box: name → ``"lower"``/``"upper"``
+        (within ``rtol`` of the box width). An optimum on the edge says the box, not the
+        objective, stopped the search."""
+        out = {}
+        for name, v in self.gains.as_dict().items():
+            lo, hi = self.settings.bounds[name]
+            tol = rtol * (hi - lo)
+            if v <= lo + tol:
+                out[name] = "lower"
+            elif v >= hi - tol:
+                out[name] = "upper"
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``result.json`` (non-finite numbers as ``None``)."""
@@ -335,7 +433,7 @@ class TuneResult:
             "optimizer": {
                 "method": s.method,
                 "wolves": s.wolves,
-                "iterations": s.iterations,
+                "iterations": s.optimizer_iterations,
                 "emphasis": list(s.emphasis) if s.emphasis else None,
                 "bounds": s.as_dict()["bounds"],
             },
@@ -346,24 +444,40 @@ class TuneResult:
             "wall_time": self.wall_time,
             "sessions": self.sessions,
             "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
+            "at_bounds": self.at_bounds(),
+            **({"nfev_history": self.nfev_history} if self.nfev_history is not None else {}),
+            **(
+                {"polish": self.polish, "rollout_equivalents": self.rollout_equivalents}
+                if self.polish is not None
+                else {}
+            ),
         }
 
 
 def plot_convergence(result: TuneResult, path: str | Path) -> Path:
-    """Best ``J`` against iteration (iteration 0: the initial population), as PNG."""
+    """Write :func:`convergence_figure` of ``result`` as PNG; returns the path."""
+    from .report import save_figure
+
+    return save_figure(convergence_figure(result), path)
+
+
+def convergence_figure(result: TuneResult):
+    """Best ``J`` against iteration (iteration 0: the initial population), on a log axis,
+    and below it ``J − J_final`` (log), which shows the late, small improvements that a
+    plot of ``J`` alone draws as a flat line. Returns the matplotlib figure."""
     from matplotlib.figure import Figure
 
-    from .report import save_figure
+    from .report import plain_log_axis
 
     y = np.array([result.initial_J, *result.history], dtype=float)
     it = np.arange(y.size)
-    fig = Figure(figsize=(7, 4.2))
-    ax = fig.add_subplot()
+    fig = Figure(figsize=(7, 6.4))
+    ax, gap_ax = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
     ok = np.isfinite(y)
     ax.step(it[ok], y[ok], where="post", lw=1.6, label=f"best J ({result.settings.method})")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("J = sqrt(∫e1²) + sqrt(∫e2²)")
-    ax.grid(True, alpha=0.3)
+    plain_log_axis(ax)
+    ax.set_ylabel("best J = sqrt(∫e1²) + sqrt(∫e2²)")
+    ax.grid(True, which="both", alpha=0.3)
     s, scn = result.settings, result.scenario
     ax.set_title(
         f"{s.method.upper()}, {s.wolves} wolves × {s.iterations} iterations, seed {s.seed}: "
@@ -371,8 +485,28 @@ def plot_convergence(result: TuneResult, path: str | Path) -> Path:
         fontsize=9,
     )
     ax.legend(loc="upper right", fontsize=8)
+    final = y[ok][-1] if ok.any() else np.nan
+    gap = y - final
+    pos = ok & (gap > 0)
+    if pos.any():
+        # Draw up to the iteration that reaches the final value (the gap is 0 from there).
+        last = int(np.flatnonzero(pos)[-1]) + 1
+        sel = ok & (it <= last)
+        g = np.where(gap[sel] > 0, gap[sel], np.nan)
+        gap_ax.step(it[sel], g, where="post", lw=1.6, color="C1")
+        gap_ax.axvline(last, color="k", ls=":", lw=0.9,
+                       label=f"final J reached at iteration {last}")  # fmt: skip
+        gap_ax.set_yscale("log")
+        gap_ax.legend(loc="upper right", fontsize=8)
+    else:
+        gap_ax.text(0.5, 0.5, "no improvement after iteration 0", ha="center",
+                    transform=gap_ax.transAxes)  # fmt: skip
+    gap_ax.set_xlim(ax.get_xlim())
+    gap_ax.set_xlabel("iteration")
+    gap_ax.set_ylabel(f"J − J_final (J_final = {final:.6g})")
+    gap_ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return fig
 
 
 def write_result(result: TuneResult, path: str | Path, plot: bool = True) -> list[Path]:
@@ -406,6 +540,13 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         raise TuneError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise TuneError(f"checkpoint {path} is not JSON ({exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise TuneError(
+            f"checkpoint {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start})"
+        ) from None
+    except RecursionError:
+        raise TuneError(f"checkpoint {path} is too deeply nested to be a checkpoint") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise TuneError(
@@ -462,6 +603,8 @@ def _check_resume(path: Path, ckpt: Mapping[str, Any], settings: TuneSettings, s
         seed=saved["seed"],
         emphasis=tuple(saved["emphasis"]),
         bounds={k: tuple(v) for k, v in saved["bounds"].items()},
+        polish=bool(saved.get("polish", False)),
+        budget=saved.get("budget"),
     )
 
 
@@ -495,7 +638,7 @@ class _Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(
-                total=settings.iterations,
+                total=settings.optimizer_iterations,
                 initial=start,
                 desc=settings.method.upper(),
                 unit="it",
@@ -578,6 +721,10 @@ def tune(
     settings = settings or TuneSettings()
     if not isinstance(settings, TuneSettings):
         raise ParameterError(f"settings must be a TuneSettings; got {type(settings).__name__}")
+    if settings.method in PEER_METHODS:
+        if resume:
+            raise TuneError(f"--resume: {settings.method} runs keep no checkpoint (rerun it)")
+        return _tune_peer(scn, settings.resolve(scn), executor, workers, backend, t_start)
     ckpt_path = None if checkpoint is None else Path(checkpoint)
     if resume and ckpt_path is None:
         raise TuneError("resume needs a checkpoint file")
@@ -610,7 +757,7 @@ def tune(
             same = (
                 solver.method == settings.method
                 and solver.n_agents == settings.wolves
-                and solver.max_iter == settings.iterations
+                and solver.max_iter == settings.optimizer_iterations
                 and tuple(solver.emphasis) == tuple(settings.emphasis)
                 and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
             )
@@ -628,7 +775,7 @@ def tune(
                 settings.bounds_array,
                 method=settings.method,
                 n_agents=settings.wolves,
-                max_iter=settings.iterations,
+                max_iter=settings.optimizer_iterations,
                 seed=settings.seed,
                 emphasis=settings.emphasis,
                 batch=True,
@@ -660,10 +807,31 @@ def tune(
             return bool(callback(intermediate)) if callback is not None else False
 
         res = solver.solve(callback=on_iteration, checkpoint=save)
+        x_best, J_best, pol = res.x, float(res.fun), None
+        if settings.polish and math.isfinite(J_best):
+            # Deterministic from the optimizer's result: a run killed here resumes (the
+            # checkpoint holds the finished optimizer) and polishes to the same point.
+            pol = polish(
+                _fun_grad(scn, backend), res.x, settings.bounds_array,
+                budget=settings.polish_budget,
+            )  # fmt: skip
+            if pol.fun < J_best:
+                x_best, J_best = pol.x, float(pol.fun)
         wall = elapsed()
         return TuneResult(
-            gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
-            J=float(res.fun),
+            gains=Gains.from_vector(TUNED_CONTROLLER, x_best),
+            J=J_best,
+            polish=None
+            if pol is None
+            else {
+                "J_before": float(res.fun),
+                "J_after": min(float(res.fun), float(pol.fun)),
+                "gradient_evaluations": int(pol.nfev),
+                "cost": float(pol.cost),
+                "grad_cost": GRAD_COST,
+                "history": [float(v) for v in pol.history],
+                "message": pol.message,
+            },
             initial_J=float(initial_J),
             history=np.asarray(res.history, dtype=float),
             nfev=int(res.nfev),
@@ -684,6 +852,44 @@ def tune(
             ex.close()
 
 
+def _tune_peer(
+    scn: Scenario, settings: TuneSettings, executor, workers, backend, t_start: float
+) -> TuneResult:
+    """One run of a peer optimizer (:mod:`armsmc.peers`) in the same batched objective and
+    budget (``settings.total_budget`` rollouts, ``wolves`` per batch)."""
+    from .peers import minimize_peer
+
+    own = isinstance(executor, str)
+    ex = make_executor(executor, workers, backend=backend) if own else executor
+    try:
+        fun = ArmObjective(scn, ex)
+        t_loop = time.perf_counter()
+        res = minimize_peer(fun, settings.bounds_array, settings.method,
+                            budget=settings.total_budget, seed=settings.seed,
+                            popsize=settings.wolves)  # fmt: skip
+        loop = time.perf_counter() - t_loop
+        hist = np.asarray(res.history, dtype=float)
+        return TuneResult(
+            gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
+            J=float(res.fun),
+            initial_J=float(hist[0]) if hist.size else math.inf,
+            history=hist[1:],
+            nfev=int(res.nfev),
+            nit=int(res.nit),
+            success=bool(res.success),
+            message=str(res.message),
+            settings=settings,
+            scenario=scn,
+            wall_time=time.perf_counter() - t_start,
+            executor=ex.describe(),
+            evaluations_per_second=res.nfev / loop if loop > 0 else math.nan,
+            nfev_history=[int(v) for v in res.nfev_history],
+        )
+    finally:
+        if own:
+            ex.close()
+
+
 # --------------------------------------------------------------------------- CLI
 
 
@@ -698,7 +904,7 @@ def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
     if len(vals) != 3:
         raise ParameterError(
             f"--emphasis: expected three numbers alpha_F,beta_F,delta_F (e.g. 1.1,1.0,0.9); "
-            f"got {text!r}"
+            f"got {shorten(text)}"
         )
     return vals  # type: ignore[return-value]
 
@@ -719,7 +925,12 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     )
     add_scenario_args(p, gains=False)
     g = p.add_argument_group("optimizer")
-    g.add_argument("--optimizer", default="egwo", help="egwo (default, the paper's) or gwo")
+    g.add_argument(
+        "--optimizer",
+        default="egwo",
+        help="egwo (default, the paper's), gwo, or a peer in the same budget: de, de-polish "
+        "(scipy's differential_evolution without/with its polish), cma (CMA-ES), random",
+    )
     g.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
     g.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
     g.add_argument(
@@ -735,6 +946,18 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         help="search box as name=lo:hi pairs, e.g. kp1=1:500,mu=1:3 (default: the "
         "scenario's; names kp1 kd1 kp2 kd2 Ks gamma mu)",
     )
+    g.add_argument(
+        "--polish",
+        action="store_true",
+        help="after the optimizer, bounded L-BFGS-B on the exact gradient of J from the best "
+        f"wolf, with {POLISH_SHARE:.0%} of the budget",
+    )
+    g.add_argument(
+        "--budget",
+        type=int,
+        help="rollout equivalents of the whole run (default wolves x (iterations + 1); a "
+        f"gradient counts {GRAD_COST:g})",
+    )
     e = p.add_argument_group("execution")
     e.add_argument(
         "--executor",
@@ -748,7 +971,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "--out",
         type=output_file,
         default=DEFAULT_OUT,
-        help=f"result JSON (default {DEFAULT_OUT} in the current folder); the convergence "
+        help=f"result JSON (default {DEFAULT_OUT} under the current folder); the convergence "
         "plot goes beside it as <stem>.png",
     )
     o.add_argument(
@@ -764,10 +987,23 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
+    """``armsmc tune``, holding the lock of its checkpoint: a second ``armsmc tune`` on the
+    same checkpoint (with ``--resume`` or not) is refused while this one runs."""
+    out = Path(args.out)
+    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
+    busy = (
+        f"checkpoint {ckpt} is in use by another 'armsmc tune'; wait for it to finish, or "
+        "give another --out or --checkpoint"
+    )
+    with lock_beside(ckpt, busy):
+        return _tune_command(args)
+
+
+def _tune_command(args: argparse.Namespace) -> int:
     from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
 
     scn, _ = scenario_from_args(args)
-    check_choice("--optimizer", args.optimizer, METHODS)
+    check_choice("--optimizer", args.optimizer, OPTIMIZERS)
     check_choice("--executor", args.executor, EXECUTORS)
     settings = TuneSettings(
         method=args.optimizer,
@@ -776,11 +1012,18 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         seed=args.seed,
         emphasis=_parse_emphasis(args.emphasis),
         bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
+        polish=args.polish,
+        budget=args.budget,
     )
     out = Path(args.out)
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
     if ckpt.resolve() == out.resolve():
         raise UsageError(f"--checkpoint must differ from --out; both are {out}")
+    derived = [out.with_suffix(".png")] + ([ckpt] if args.checkpoint is None else [])
+    for path in derived:  # the files written beside --out (--out itself is checked by argparse)
+        problem = output_problem(path, folder=False)
+        if problem:
+            raise UsageError(problem)
     if not args.resume and ckpt.exists():
         try:
             old = read_checkpoint(ckpt)
@@ -833,7 +1076,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     s = result.settings
     print(
         f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
-        f"s): {s.wolves} wolves x {s.iterations} iterations, seed {s.seed}, executor "
+        f"s): "
+        + (
+            f"{s.total_budget} rollouts in batches of {s.wolves}"
+            if s.method in PEER_METHODS
+            else f"{s.wolves} wolves x {s.optimizer_iterations} iterations"
+        )
+        + f", seed {s.seed}, executor "
         f"{result.executor.get('executor')} ({result.executor.get('workers')})"
     )
     if math.isfinite(result.J):
@@ -849,7 +1098,22 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             else ""
         )
     )
+    if result.polish is not None:
+        p = result.polish
+        print(
+            f"  polish: J {p['J_before']:.10g} -> {p['J_after']:.10g} in "
+            f"{p['gradient_evaluations']} gradient evaluations ({p['cost']:g} rollout "
+            f"equivalents); whole run {result.rollout_equivalents:g} of budget "
+            f"{s.total_budget}"
+        )
     print("  gains: " + ", ".join(f"{k}={v:.6g}" for k, v in result.gains.as_dict().items()))
+    edge = result.at_bounds()
+    if edge:
+        print(
+            "  on the edge of the search box: "
+            + ", ".join(f"{k} at its {side} bound" for k, side in edge.items())
+            + " (widen --bounds to see whether J improves past it)"
+        )
     for f in files:
         print(f"  wrote {f}")
     print(f"  replay: armsmc simulate --gains-file {out} (with the same scenario options)")
