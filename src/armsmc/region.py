@@ -1624,6 +1624,8 @@ def cmd(args) -> int | None:
         return EXIT_OK if out["violates"] else EXIT_CHECK_FAILED
     if getattr(args, "region", None) is None:
         return None
+    if getattr(args, "check", False) or getattr(args, "table1", False):
+        raise UsageError("--region takes neither --check nor --table1 (it writes its own report)")
     scn, gains = scenario_from_args(args)
     try:
         region, settings = load_region(args.region, scn.arm)
