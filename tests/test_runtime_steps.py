@@ -72,15 +72,23 @@ def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
     )
 
     import os
+    import shutil
+    import tempfile
 
-    env = {**os.environ, "ARMSMC_CACHE": str(tmp_path / "cache")}  # its own, warmed here
+    # A cache of its own, warmed here, outside pytest's temporary folders (which another
+    # pytest session on the machine may prune while this one runs).
+    cache = tempfile.mkdtemp(prefix="armsmc-memtest-")
+    env = {**os.environ, "ARMSMC_CACHE": cache}
 
     def peak_mb(horizon: str) -> float:
         out = subprocess.run([sys.executable, "-c", code, horizon], capture_output=True,
                              text=True, cwd=ROOT, check=True, env=env)  # fmt: skip
         return int(out.stdout.split()[-1]) / 1024
 
-    peak_mb("0.01")  # fills the cache (model, compiled library)
-    short, long = peak_mb("1"), peak_mb("2000")
+    try:
+        peak_mb("0.01")  # fills the cache (model, compiled library)
+        short, long = peak_mb("1"), peak_mb("2000")
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
     assert long < 300, f"peak RSS {long:.0f} MB at 2e6 steps"
     assert long - short < 150, f"{short:.0f} MB at 1e3 steps, {long:.0f} MB at 2e6"
