@@ -57,17 +57,23 @@ def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
     """2·10⁶ steps (the most a scenario allows) with no trajectory kept: peak RSS of the
     Python process below 300 MB and within 150 MB of a 10³-step rollout (the step count is
     an input: only the disturbance input grows, 24 bytes a step). It was 7 GB when the
-    horizon was written into the source. Measured in fresh processes by ``getrusage`` (the
-    compiler is a child, not counted), after a first process has filled the cache (a cold
-    SymPy derivation alone peaks near 500 MB)."""
+    horizon was written into the source. Measured as ``VmHWM`` of fresh processes (the peak
+    since ``exec``: ``ru_maxrss`` would count the forked pytest process; the compiler is a
+    child, not counted), after a first process has filled the cache (a cold SymPy
+    derivation alone peaks near 500 MB)."""
     code = textwrap.dedent(
         """
         import resource, sys
         from armsmc.params import PAPER, preset
         from armsmc.simulate import rollout
-        r = rollout(PAPER.replace(horizon=float(sys.argv[1])), preset("pd"))
+        from armsmc.simulate import library
+        scn = PAPER.replace(horizon=float(sys.argv[1]))
+        r = rollout(scn, preset("pd"))
         assert r.J > 0
-        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        # VmHWM: this process's peak since exec (ru_maxrss would include the forked parent)
+        hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
+        kb = int(hwm[0].split()[1]) if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        print(library(scn, "pd").backend, kb)
         """
     )
 
@@ -83,7 +89,9 @@ def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
     def peak_mb(horizon: str) -> float:
         out = subprocess.run([sys.executable, "-c", code, horizon], capture_output=True,
                              text=True, cwd=ROOT, check=True, env=env)  # fmt: skip
-        return int(out.stdout.split()[-1]) / 1024
+        backend, kb = out.stdout.split()[-2:]
+        assert backend == "c", f"the compiled library did not load: {out.stderr[-500:]}"
+        return int(kb) / 1024
 
     try:
         peak_mb("0.01")  # fills the cache (model, compiled library)
