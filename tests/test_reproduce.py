@@ -67,13 +67,14 @@ def test_results_table_agrees_with_json(quick):
     for name, run in res["runs"].items():
         row = by_label[run["label"]]
         for cell, value in ((row[1], run["J"]), (row[2], run["ise"][0]), (row[3], run["ise"][1]),
-                            (row[6], run["peak_torque"][0])):  # fmt: skip
+                            (row[6], run["peak_torque"][0]), (row[8], run["effort_total"]),
+                            (row[9], sum(run["chattering"]))):  # fmt: skip
             v = _num(cell)
             if math.isinf(value):
                 assert math.isinf(v)
             else:
                 assert v == pytest.approx(value, rel=1e-3), name
-        assert row[8] == run["audit"]["verdict"]
+        assert row[10] == run["audit"]["verdict"]
 
 
 def test_claims_table_agrees_with_json(quick):

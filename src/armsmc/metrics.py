@@ -120,6 +120,8 @@ def run_metrics(sim) -> dict:
         "velocity_settling_time": [settling_time(t, de[:, j], SETTLE_BAND_V) for j in range(2)],
         "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(2)],
         "peak_torque": peak_torque(sim),
+        "effort_total": float(sum(control_effort(sim))),
+        "chattering": chattering(sim),
         "max_abs_error_last_second": [
             float(np.nanmax(np.abs(e[t >= t[-1] - 1.0, j]))) if not sim.diverged else math.inf
             for j in range(2)

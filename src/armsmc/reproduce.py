@@ -142,6 +142,10 @@ def iterations_to_optimum(history: list[float], rtol: float = OPTIMUM_RTOL) -> i
 # --------------------------------------------------------------------------- claims
 
 
+def _sum(v: list[float] | None) -> float | None:
+    return None if v is None else float(sum(v))
+
+
 def _worst(v: list[float]) -> float:
     return max(v) if all(math.isfinite(x) for x in v) else math.inf
 
@@ -803,8 +807,9 @@ def render_readme(results: dict) -> str:
         f"|e| ≤ {SETTLE_BAND} rad (|ė| ≤ {SETTLE_BAND_V} rad/s) from then on, worst joint.",
         "",
         "| controller | J | ISE₁ | ISE₂ | settling [s] | velocity settling [s] | "
-        "peak τ₁ [N m] | peak τ₂ [N m] | audit |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "peak τ₁ [N m] | peak τ₂ [N m] | effort Σ∫τ² dt [N² m² s] | "
+        "chattering Σ TV(τ)/T [N m/s] | audit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in list(runs.items()) + [(f"{k} (noise)", v) for k, v in
                                          res["noise_runs"].items()]:  # fmt: skip
@@ -812,7 +817,9 @@ def render_readme(results: dict) -> str:
         lines.append(
             f"| {label} | {_f(r['J'])} | {_f(r['ise'][0])} | {_f(r['ise'][1])} | "
             f"{_f(_worst(r['settling_time']))} | {_f(_worst(r['velocity_settling_time']))} | "
-            f"{_f(r['peak_torque'][0])} | {_f(r['peak_torque'][1])} | {r['audit']['verdict']} |"
+            f"{_f(r['peak_torque'][0])} | {_f(r['peak_torque'][1])} | "
+            f"{_f(r.get('effort_total'))} | {_f(_sum(r.get('chattering')))} | "
+            f"{r['audit']['verdict']} |"
         )
     lines += [
         "",

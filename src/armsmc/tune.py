@@ -155,6 +155,16 @@ class TuneSettings:
         the plain run. With ``polish`` the optimizer gets ``1 − POLISH_SHARE`` of it (its
         iterations are cut to fit) and the polish the rest; without, the budget fixes the
         iterations (``budget // wolves − 1``).
+    effort_weight, chattering_weight : float
+        Optional terms of the objective (>= 0, default 0): the tuned quantity becomes
+        ``J + effort_weight · Σ_j ∫τ_j² dt + chattering_weight · Σ_j TV(τ_j)/T`` (effort in
+        N² m² s, chattering the total variation of τ per second, as ``armsmc simulate``
+        prints them). Each candidate is then simulated with its torque (one trajectory per
+        row, serially), so a run is slower; the exact-gradient polish does not apply.
+    max_saturation : float or None
+        With a torque limit in the scenario: a candidate whose torque sits on the limit at
+        more than this fraction of the samples (any joint) is rejected (its objective is
+        ``inf``). None: no constraint.
     """
 
     method: str = "egwo"
@@ -165,6 +175,9 @@ class TuneSettings:
     bounds: Mapping[str, tuple[float, float]] | None = None
     polish: bool = False
     budget: int | None = None
+    effort_weight: float = 0.0
+    chattering_weight: float = 0.0
+    max_saturation: float | None = None
 
     def __post_init__(self) -> None:
         check_choice("method", self.method, OPTIMIZERS)
@@ -204,6 +217,21 @@ class TuneSettings:
             object.__setattr__(self, "bounds", b)
         if not isinstance(self.polish, bool):
             raise ParameterError(f"polish must be True or False; got {self.polish!r}")
+        for name in ("effort_weight", "chattering_weight"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < math.inf:
+                raise ParameterError(f"{name} must be a finite number >= 0; got {v!r}")
+            object.__setattr__(self, name, float(v))
+        m = self.max_saturation
+        if m is not None:
+            if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 <= m <= 1:
+                raise ParameterError(f"max_saturation must be a fraction in [0, 1]; got {m!r}")
+            object.__setattr__(self, "max_saturation", float(m))
+        if self.polish and self.has_costs:
+            raise ParameterError(
+                "polish needs the exact gradient of J, which the effort, chattering and "
+                "saturation terms do not have; drop --polish or the cost terms"
+            )
         if self.budget is not None:
             b = self.budget
             least = 2 * self.wolves + (math.ceil(GRAD_COST) if self.polish else 0)
@@ -213,6 +241,13 @@ class TuneSettings:
                     f"{' and one gradient' if self.polish else ''}); got {b!r}"
                 )
             object.__setattr__(self, "budget", int(b))
+
+    @property
+    def has_costs(self) -> bool:
+        """Whether the objective has terms beyond the tracking J (see the attributes)."""
+        return bool(self.effort_weight or self.chattering_weight) or (
+            self.max_saturation is not None
+        )
 
     @property
     def total_budget(self) -> int:
@@ -261,6 +296,12 @@ class TuneSettings:
             d["polish"] = True
         if self.budget is not None:
             d["budget"] = self.budget
+        if self.has_costs:
+            d["costs"] = {
+                "effort_weight": self.effort_weight,
+                "chattering_weight": self.chattering_weight,
+                "max_saturation": self.max_saturation,
+            }
         return d
 
     @property
@@ -330,6 +371,67 @@ def _fun_grad(scn: Scenario, backend: str) -> Callable[[np.ndarray], tuple[float
     return fg
 
 
+class CostObjective(ArmObjective):
+    """:class:`ArmObjective` with the optional terms of :class:`TuneSettings`: every row is
+    simulated with its torque (:func:`armsmc.simulate.simulate`, serially) and scored
+    ``J + w_e Σ∫τ² dt + w_c Σ TV(τ)/T``, or ``inf`` when it saturates more than allowed."""
+
+    def __init__(self, scn: Scenario, executor: Executor, settings: TuneSettings):
+        super().__init__(scn, executor)
+        self.settings = settings
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        out = np.array([cost_terms(self.scn, row, self.settings)["objective"] for row in X])
+        self.seconds += time.perf_counter() - t0
+        self.nfev += len(out)
+        return out
+
+
+def saturation_fraction(sim) -> float:
+    """Share of the samples at which the applied torque sits on the limit (any joint)."""
+    lim = sim.scenario.torque_limit
+    if lim is None:
+        return 0.0
+    on = np.abs(sim.tau) >= np.asarray(lim, float) * (1 - 1e-12)
+    return float(np.mean(np.any(on, axis=1)))
+
+
+def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto") -> dict:
+    """J, effort, chattering, peak torque and saturation of the gains ``x`` (one simulated
+    trajectory), and the objective ``tune`` minimises with ``settings``' weights."""
+    from .metrics import chattering, control_effort, peak_torque
+    from .simulate import simulate
+
+    x = np.asarray(x, float)
+    if not np.all(np.isfinite(x)) or x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:
+        return {"objective": math.inf, "J": math.inf}
+    sim = simulate(scn, Gains.from_vector(TUNED_CONTROLLER, x), backend=backend)
+    effort, chat = sum(control_effort(sim)), sum(chattering(sim))
+    sat = saturation_fraction(sim)
+    obj = sim.J + settings.effort_weight * effort + settings.chattering_weight * chat
+    if settings.max_saturation is not None and sat > settings.max_saturation:
+        obj = math.inf
+    if not math.isfinite(obj):
+        obj = math.inf
+    return {
+        "objective": obj,
+        "J": sim.J,
+        "effort_total": effort,
+        "chattering_total": chat,
+        "peak_torque": peak_torque(sim),
+        "saturation": sat,
+    }
+
+
+def _clean_costs(c: dict) -> dict:
+    return {k: (_finite_or_none(v) if isinstance(v, float) else v) for k, v in c.items()}
+
+
+def _objective(scn: Scenario, ex: Executor, settings: TuneSettings) -> ArmObjective:
+    return CostObjective(scn, ex, settings) if settings.has_costs else ArmObjective(scn, ex)
+
+
 # --------------------------------------------------------------------------- result
 
 
@@ -391,6 +493,7 @@ class TuneResult:
     evaluations_per_second: float = math.nan
     polish: dict | None = None
     nfev_history: list[int] | None = None
+    costs: dict | None = None
 
     @property
     def controller(self) -> str:
@@ -445,6 +548,7 @@ class TuneResult:
             "sessions": self.sessions,
             "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
             "at_bounds": self.at_bounds(),
+            **({"costs": _clean_costs(self.costs)} if self.costs is not None else {}),
             **({"nfev_history": self.nfev_history} if self.nfev_history is not None else {}),
             **(
                 {"polish": self.polish, "rollout_equivalents": self.rollout_equivalents}
@@ -605,6 +709,7 @@ def _check_resume(path: Path, ckpt: Mapping[str, Any], settings: TuneSettings, s
         bounds={k: tuple(v) for k, v in saved["bounds"].items()},
         polish=bool(saved.get("polish", False)),
         budget=saved.get("budget"),
+        **(saved.get("costs") or {}),
     )
 
 
@@ -746,7 +851,7 @@ def tune(
         )
     if progress is None:
         progress = sys.stderr.isatty()
-    fun = ArmObjective(scn, ex)
+    fun = _objective(scn, ex, settings)
     bar = None
     try:
         if saved is not None:
@@ -819,6 +924,7 @@ def tune(
                 x_best, J_best = pol.x, float(pol.fun)
         wall = elapsed()
         return TuneResult(
+            costs=cost_terms(scn, x_best, settings, backend=backend),
             gains=Gains.from_vector(TUNED_CONTROLLER, x_best),
             J=J_best,
             polish=None
@@ -862,7 +968,7 @@ def _tune_peer(
     own = isinstance(executor, str)
     ex = make_executor(executor, workers, backend=backend) if own else executor
     try:
-        fun = ArmObjective(scn, ex)
+        fun = _objective(scn, ex, settings)
         t_loop = time.perf_counter()
         res = minimize_peer(fun, settings.bounds_array, settings.method,
                             budget=settings.total_budget, seed=settings.seed,
@@ -870,6 +976,7 @@ def _tune_peer(
         loop = time.perf_counter() - t_loop
         hist = np.asarray(res.history, dtype=float)
         return TuneResult(
+            costs=cost_terms(scn, res.x, settings, backend=backend),
             gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
             J=float(res.fun),
             initial_J=float(hist[0]) if hist.size else math.inf,
@@ -953,6 +1060,24 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         f"wolf, with {POLISH_SHARE:.0%} of the budget",
     )
     g.add_argument(
+        "--effort-weight",
+        type=float,
+        default=0.0,
+        help="add this times the control effort sum_j int tau_j^2 dt to J (default 0)",
+    )
+    g.add_argument(
+        "--chattering-weight",
+        type=float,
+        default=0.0,
+        help="add this times the chattering sum_j TV(tau_j)/T to J (default 0)",
+    )
+    g.add_argument(
+        "--max-saturation",
+        type=float,
+        help="with --torque-limit: reject candidates whose torque is on the limit at more "
+        "than this fraction of the samples",
+    )
+    g.add_argument(
         "--budget",
         type=int,
         help="rollout equivalents of the whole run (default wolves x (iterations + 1); a "
@@ -1014,7 +1139,12 @@ def _tune_command(args: argparse.Namespace) -> int:
         bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
         polish=args.polish,
         budget=args.budget,
+        effort_weight=args.effort_weight,
+        chattering_weight=args.chattering_weight,
+        max_saturation=args.max_saturation,
     )
+    if settings.max_saturation is not None and scn.torque_limit is None:
+        raise UsageError("--max-saturation needs a --torque-limit (nothing saturates without)")
     out = Path(args.out)
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
     if ckpt.resolve() == out.resolve():
@@ -1086,7 +1216,17 @@ def _tune_command(args: argparse.Namespace) -> int:
         f"{result.executor.get('executor')} ({result.executor.get('workers')})"
     )
     if math.isfinite(result.J):
-        print(f"  J = {result.J:.10g}   (best initial wolf {result.initial_J:.6g})")
+        what = "objective" if s.has_costs else "J"
+        print(f"  {what} = {result.J:.10g}   (best initial wolf {result.initial_J:.6g})")
+        c = result.costs or {}
+        if c.get("peak_torque") is not None:
+            pk = ", ".join(f"{v:.4g}" for v in c["peak_torque"])
+            print(
+                f"  tracking J {c['J']:.6g}; peak |tau| {pk} N m; effort "
+                f"{c['effort_total']:.4g} N^2 m^2 s; chattering {c['chattering_total']:.4g} "
+                f"N m/s" + (f"; on the torque limit {c['saturation']:.1%} of the time"
+                            if scn.torque_limit is not None else "")
+            )  # fmt: skip
     else:
         print("  J = inf: every rollout diverged; try a smaller --dt or other --bounds")
     print(
