@@ -106,3 +106,45 @@ def test_peers_refuse_gwo_options():
         TuneSettings(method="cma", polish=True)
     with pytest.raises(ParameterError, match="gwo/egwo"):
         TuneSettings(method="de", emphasis=(1.1, 1.0, 0.9))
+
+
+def test_kill_9_during_the_polish_then_resume_equals_the_uninterrupted_run(tmp_path):
+    """A real ``kill -9`` of ``armsmc tune --polish`` after the optimizer's last checkpoint
+    (so during the polish): the resumed run ends with the uninterrupted run's result."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from armsmc.tune import default_checkpoint
+
+    armsmc = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+    args = ["tune", "--horizon", "10", "--wolves", "5", "--budget", "400", "--polish",
+            "--seed", "3", "--quiet", "--executor", "serial"]  # fmt: skip
+    ref, out = tmp_path / "ref.json", tmp_path / "run.json"
+    assert main([*args, "--out", str(ref)]) == 0
+    expected = json.loads(ref.read_text())
+    n_opt = TuneSettings(wolves=5, budget=400, polish=True).optimizer_iterations
+    ck = default_checkpoint(out)
+    killed = False
+    for _ in range(3):  # the polish lasts a fraction of a second: retry if it was missed
+        proc = subprocess.Popen([*armsmc, *args, "--out", str(out)], stderr=subprocess.DEVNULL)
+        while proc.poll() is None:
+            try:
+                if json.loads(ck.read_text())["solver"]["nit"] >= n_opt:
+                    proc.send_signal(signal.SIGKILL)
+                    break
+            except (OSError, ValueError, KeyError):
+                pass
+            time.sleep(0.001)
+        proc.wait(timeout=120)
+        if proc.returncode == -signal.SIGKILL and not out.exists():
+            killed = True
+            break
+        out.unlink(missing_ok=True)
+    assert killed, "the polished run finished before the kill three times"
+    assert main([*args, "--out", str(out), "--resume"]) == 0
+    got = json.loads(out.read_text())
+    for k in ("gains", "J", "history", "nfev", "polish", "rollout_equivalents"):
+        assert got[k] == expected[k], k
+    assert got["sessions"] == 2
