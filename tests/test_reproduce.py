@@ -238,3 +238,19 @@ def test_readme_findings_follow_the_numbers(quick):
     # PD's noise sentence follows its J ratio.
     r["noise_runs"]["pd"]["J"] = 3.0 * r["runs"]["pd"]["J"]
     assert "PD is hurt by the noise" in R.render_readme(r)
+
+
+def test_lyapunov_claim_quotes_the_region_check(repo_root):
+    """Claim 11 cites the committed region check of NSMC-EGWO (its verdict and volume), and
+    says nothing of a region when the results carry none."""
+    res = R.load_results(repo_root / "reports" / "paper" / "results.json")
+    reg = res["region"]
+    assert reg["source"].endswith("region-nsmc-egwo-decoupled.json")
+    on_disk = R.load_region(str(repo_root / reg["source"]))
+    assert {k: v for k, v in on_disk.items() if k != "source"} == {
+        k: v for k, v in reg.items() if k != "source"
+    }
+    ev = R.check_claims(res)[-1]["evidence"]
+    assert f"is {reg['verdict']}" in ev and "over a whole region" in ev
+    res_without = {**res, "region": None}
+    assert "region" not in R.check_claims(res_without)[-1]["evidence"]

@@ -64,10 +64,11 @@ class Settings:
     noise_seed: int = 29
     quick: bool = False
     campaign: str | None = "reports/campaign/paper-30/summary.json"
+    region: str | None = "reports/audit/region-nsmc-egwo-decoupled.json"
 
     @classmethod
     def quick_settings(cls) -> Settings:
-        return cls(wolves=6, iterations=6, horizon=1.0, quick=True, campaign=None)
+        return cls(wolves=6, iterations=6, horizon=1.0, quick=True, campaign=None, region=None)
 
     def scenario(self) -> Scenario:
         return PAPER.replace(horizon=self.horizon)
@@ -88,6 +89,7 @@ class Settings:
             "noise_std": self.noise_std,
             "quick": self.quick,
             "campaign": campaign_digest(self.campaign),
+            **({"region": region_digest(self.region)} if self.region else {}),
         }
 
 
@@ -115,6 +117,34 @@ def load_campaign(path: str | None) -> dict | None:
         "pvalue_two_sided": test["pvalue_two_sided"],
         "alpha": test["alpha"],
     }
+
+
+def load_region(path: str | None) -> dict | None:
+    """The verdict of a region check (``armsmc audit --region``'s JSON) that the Lyapunov
+    claim quotes, or None when there is none at ``path``."""
+    if not path or not Path(path).is_file():
+        return None
+    try:
+        r = json.loads(Path(path).read_text(encoding="utf-8"))["region"]
+        out = {k: r[k] for k in ("verdict", "certified_fraction", "refuted_fraction",
+                                 "unknown_fraction", "eta", "D")}  # fmt: skip
+        ks = r.get("min_Ks") or {}
+        out["min_Ks"] = ks.get("Ks")
+        out["min_Ks_why"] = ks.get("why")
+        out["n_counterexamples"] = len(r.get("counterexamples") or [])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ParameterError(f"region report {path} is not readable: {exc}") from None
+    return {"source": str(path), **out}
+
+
+def region_digest(path: str | None) -> str | None:
+    """Hash of the region verdict a reproduction quotes (None without one)."""
+    import hashlib
+
+    reg = load_region(path)
+    if reg is None:
+        return None
+    return hashlib.sha256(json.dumps(reg, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def campaign_digest(path: str | None) -> str | None:
@@ -309,12 +339,25 @@ def check_claims(results: dict) -> list[dict]:
     # 8. Lyapunov stability
     aud = results["lyapunov"]
     printed, fixed = aud["paper"], aud["decoupled"]
+    reg = results.get("region")
+    region_text = ""
+    if reg:
+        region_text = (
+            f"; over a whole region ({reg['source']}: errors, the reference, both masses, "
+            f"|d| <= {reg['D']:g}), the componentwise condition s_i ṡ_i <= -{reg['eta']:g}|s_i| "
+            f"with the decoupled law is {reg['verdict']} (certified "
+            f"{100 * reg['certified_fraction']:.3g} %, refuted "
+            f"{100 * reg['refuted_fraction']:.3g} % of the volume"
+            + (f"; no K_s certifies it: {reg['min_Ks_why']}" if reg.get("min_Ks_why") else "")
+            + ")"
+        )
     claims.append({
         "claim": "The NSMC is stable by Lyapunov's theory (eqs. 17-22)",
         "verdict": "fails" if printed != "pass" else "holds",
         "evidence": f"audit of NSMC-EGWO (Table 1) with eq. 22 as printed (u_s = +K_s sign s): "
         f"{printed}; with the reaching term sign-corrected and decoupled "
-        f"(-B K_v⁻¹ K_s sign s): {fixed}; with -K_s sign s as a torque: {aud['torque']}",
+        f"(-B K_v⁻¹ K_s sign s): {fixed}; with -K_s sign s as a torque: {aud['torque']}"
+        + region_text,
     })  # fmt: skip
     return claims
 
@@ -435,6 +478,7 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
         "lyapunov": lyap,
         "table1": {n: preset(n).as_dict() for n in ("pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")},
         "campaign": load_campaign(settings.campaign),
+        "region": load_region(settings.region),
     }
     results["claims"] = check_claims(results)
 
