@@ -433,3 +433,26 @@ def test_cli_region_bad_input_is_one_line(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("armsmc: error:") and message in err[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_region_check_is_fresh_ignores_timings_and_notices_changes(tmp_path, capsys):
+    """``audit --region … --check``: a fresh run matches its own report; a changed wall
+    time does not make it stale, a changed result does."""
+    from armsmc.cli import main
+
+    from .conftest import ROOT
+
+    args = ["audit", "--region", str(ROOT / "examples" / "region-paper.toml"), "--preset",
+            "nsmc-egwo", "--budget", "50", "--no-answers", "--out-dir", str(tmp_path)]  # fmt: skip
+    assert main(args) == 0
+    assert main([*args, "--check"]) == 0
+    path = tmp_path / "region-nsmc-egwo-decoupled.json"
+    data = json.loads(path.read_text())
+    data["seconds"] = 1e6  # a wall time
+    path.write_text(json.dumps(data))
+    assert main([*args, "--check"]) == 0
+    data["region"]["certified_fraction"] = 0.5  # a result
+    path.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main([*args, "--check"]) == 1
+    assert "certified_fraction" in capsys.readouterr().err

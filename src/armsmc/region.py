@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -1423,6 +1424,47 @@ class RegionReport:
         return paths
 
 
+_TIMING_MD = re.compile(r"\b\d+(?:\.\d+)?(?:e[-+]?\d+)? s(?=[.)])")
+
+
+def _without_timings(obj):
+    """``obj`` without the ``seconds`` entries (wall times differ from run to run)."""
+    if isinstance(obj, dict):
+        return {k: _without_timings(v) for k, v in obj.items() if k != "seconds"}
+    if isinstance(obj, list):
+        return [_without_timings(v) for v in obj]
+    return obj
+
+
+def check_report(rep: RegionReport, out_dir: str | Path) -> dict[str, list[str]]:
+    """Differences between a fresh region check and its files in ``out_dir`` (empty:
+    fresh): the JSON numbers within the audit's tolerance and the Markdown's words and
+    numbers, wall times ignored in both; the figures are not compared."""
+    from .audit import json_differences, text_differences
+
+    out = Path(out_dir)
+    stale: dict[str, list[str]] = {}
+    try:
+        old = json.loads((out / f"{rep.name}.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        stale[f"{rep.name}.json"] = [f"missing or unreadable ({exc})"]
+    else:
+        new = json.loads(json.dumps(_jsonable(rep.to_dict())))
+        diffs = json_differences(_without_timings(old), _without_timings(new))
+        if diffs:
+            stale[f"{rep.name}.json"] = diffs
+    try:
+        old_md = (out / f"{rep.name}.md").read_text(encoding="utf-8")
+    except OSError as exc:
+        stale[f"{rep.name}.md"] = [f"missing ({exc.strerror or exc})"]
+    else:
+        new_md = rep.to_markdown()
+        diffs = text_differences(_TIMING_MD.sub("# s", old_md), _TIMING_MD.sub("# s", new_md))
+        if diffs:
+            stale[f"{rep.name}.md"] = diffs
+    return stale
+
+
 def _f(x) -> str:
     return "—" if x is None else f"{x:.5g}"
 
@@ -1624,8 +1666,8 @@ def cmd(args) -> int | None:
         return EXIT_OK if out["violates"] else EXIT_CHECK_FAILED
     if getattr(args, "region", None) is None:
         return None
-    if getattr(args, "check", False) or getattr(args, "table1", False):
-        raise UsageError("--region takes neither --check nor --table1 (it writes its own report)")
+    if getattr(args, "table1", False):
+        raise UsageError("--region does not take --table1 (it writes its own report)")
     scn, gains = scenario_from_args(args)
     try:
         region, settings = load_region(args.region, scn.arm)
@@ -1646,6 +1688,19 @@ def cmd(args) -> int | None:
         )
     except ParameterError as exc:
         raise UsageError(str(exc)) from None
+    if getattr(args, "check", False):
+        stale = check_report(rep, args.out_dir)
+        if args.json:
+            emit_json({"check": "stale" if stale else "fresh", "stale": stale})
+        elif stale:
+            import sys
+
+            first = "; ".join(f"{k}: {v[0]}" for k, v in stale.items())
+            print(f"stale: {first}; rerun the same command without --check and commit "
+                  f"{args.out_dir}", file=sys.stderr)  # fmt: skip
+        else:
+            print(f"fresh: {rep.name} in {args.out_dir} matches a fresh region check")
+        return EXIT_CHECK_FAILED if stale else EXIT_OK
     paths = rep.write(args.out_dir)
     if args.json:
         emit_json({**rep.to_dict(), "written": [str(x) for x in paths]})
