@@ -423,7 +423,7 @@ def test_coupling_does_not_amplify_the_switching_gain():
         (["--region", "/nonexistent/r.toml"], "--region: cannot read"),
         (["--region", "examples/region-paper.toml", "--preset", "pd"], "sliding-mode"),
         (["--region", "examples/region-paper.toml", "--budget", "0"], "--budget must be"),
-        (["--region", "examples/region-paper.toml", "--check"], "neither --check"),
+        (["--region", "examples/region-paper.toml", "--table1"], "does not take --table1"),
     ],
 )
 def test_cli_region_bad_input_is_one_line(argv, message, tmp_path, capsys):
