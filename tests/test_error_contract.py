@@ -263,8 +263,9 @@ def test_dask_scheduler_killed_mid_run_is_one_line_and_keeps_the_runs(tmp_path):
         )  # fmt: skip
         out = tmp_path / "out"
         camp = subprocess.Popen(
-            [*_ARMSMC, *_DASK_RUNS, "--runs", "6", "--horizon", "0.3", "--scheduler", addr,
-             "--out-dir", str(out)],
+            # runs of about 0.4 s each, so that the scheduler dies while runs are left
+            [*_ARMSMC, *_DASK_RUNS, "--runs", "6", "--horizon", "2", "--iterations", "200",
+             "--scheduler", addr, "--out-dir", str(out)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         )  # fmt: skip
         runs = out / "d" / "runs.jsonl"
