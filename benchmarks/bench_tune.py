@@ -33,14 +33,14 @@ from pathlib import Path
 import numpy as np
 
 from armsmc import __version__
-from armsmc.executors import cpu_count, make_executor
 from armsmc.params import GAIN_NAMES, PAPER, preset
-from armsmc.simulate import rollout
-from armsmc.tune import TuneSettings, tune
+from armsmc.sim.executors import cpu_count, make_executor
+from armsmc.sim.simulate import rollout
+from armsmc.tuning.tune import TuneSettings, tune
 
 WOLVES, ITERATIONS = 20, 100
 BUDGET = WOLVES * (ITERATIONS + 1)
-ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; sys.exit(main())"]
 
 
 def log(msg: str) -> None:

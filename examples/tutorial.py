@@ -55,7 +55,7 @@ print(f"outputs go to {OUT}")
 # paper's Appendix A term by term. One term differs: the second entry of `C(q, q̇) q̇`.
 
 # %%
-from armsmc import model
+from armsmc.models import paper as model
 
 arm = model.derive()
 print("B(q) =", arm.B)
@@ -79,7 +79,7 @@ print("wrote", ", ".join(p.name for p in written))
 
 # %%
 from armsmc.params import PAPER, preset
-from armsmc.simulate import simulate
+from armsmc.sim.simulate import simulate
 
 scn = PAPER.replace(horizon=2.0)
 table1 = preset("nsmc-egwo")
@@ -95,7 +95,7 @@ res.plot(OUT / "table1.png", title="NSMC-EGWO, Table 1 gains")
 # checks it on the same 1 ms output grid; RK4 at 0.1 ms agrees.
 
 # %%
-from armsmc.cvodes import simulate_cvodes
+from armsmc.sim.cvodes import simulate_cvodes
 
 short = PAPER.replace(horizon=0.2)
 stiff = simulate(short, preset("nsmc"))
@@ -113,7 +113,7 @@ print(f"CVODES J = {ref.J:.6f}; RK4 at dt = 0.1 ms J = {fine.J:.6f}")
 # verdict line says. Eq. 22 as printed (`reaching="paper"`) fails from `t = 0`.
 
 # %%
-from armsmc.audit import audit, verdict_line
+from armsmc.analysis.audit import audit, verdict_line
 
 rep = audit(scn, table1, symbolic=False)
 print(verdict_line(rep))
@@ -131,20 +131,20 @@ print("eq. 22 as printed:", verdict_line(printed))
 # leave Table 1 far behind. The same seed gives the same result on every executor.
 
 # %%
-from armsmc.tune import TuneSettings, tune
+from armsmc.tuning.tune import TuneSettings, tune
 
 tuned = tune(scn, TuneSettings(method="egwo", wolves=20, iterations=8, seed=1))
 print(f"EGWO: J = {tuned.J:.4f} after {tuned.nfev} rollouts (Table 1: {res.J:.4f})")
 print("gains:", {k: round(v, 4) for k, v in tuned.gains.as_dict().items()})
 
 # %% [markdown]
-# `armsmc.optimize.minimize` is the optimizer itself and works on any objective; with
+# `armsmc.tuning.optimize.minimize` is the optimizer itself and works on any objective; with
 # `batch=True` it hands the whole population to the objective at once, which is how
 # `rollout_batch` evaluates 20 candidates in one call into C.
 
 # %%
-from armsmc.optimize import minimize
-from armsmc.simulate import rollout_batch
+from armsmc.sim.simulate import rollout_batch
+from armsmc.tuning.optimize import minimize
 
 names = ("kp1", "kd1", "kp2", "kd2", "Ks", "gamma", "mu")
 best = minimize(lambda X: rollout_batch(scn, "nsmc", X),

@@ -38,7 +38,7 @@ def test_failed_write_leaves_old_file_and_no_temporary(tmp_path, monkeypatch):
 
 def test_simulate_killed_at_random_moments_leaves_old_or_new_csv(tmp_path):
     out = tmp_path / "traj.csv"
-    cmd = [sys.executable, "-m", "armsmc.cli", "simulate", "--preset", "pd", "--horizon", "20",
+    cmd = [sys.executable, "-m", "armsmc.cli.main", "simulate", "--preset", "pd", "--horizon", "20",
            "--out", str(out)]  # fmt: skip
     env = dict(os.environ)
     # One full run: the reference for "new", and it warms the compiled-code cache.

@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc import audit as au
-from armsmc import laws
-from armsmc.cli import main
+from armsmc.analysis import audit as au
+from armsmc.cli.main import main
+from armsmc.control import laws
 from armsmc.errors import ParameterError
 from armsmc.params import PAPER, Gains, preset
-from armsmc.simulate import simulate
+from armsmc.sim.simulate import simulate
 
 SHORT = PAPER.replace(horizon=1.0)
 
@@ -305,8 +305,8 @@ def test_chain_rule_sdot_equals_automatic_differentiation_and_is_finite_at_zero_
     e = 0, and stays finite (with φ'(0) = γ for μ = 1) where AD is NaN or wrong."""
     import casadi as ca
 
-    from armsmc import laws
-    from armsmc.audit import sdot_function
+    from armsmc.analysis.audit import sdot_function
+    from armsmc.control import laws
 
     spec = laws.LawSpec("sliding", "decoupled", "tanh")
     cl = laws.closed_loop(spec)

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 from armsmc.errors import ExpressionError
 from armsmc.expr import parse
 

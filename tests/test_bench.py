@@ -7,9 +7,10 @@ import math
 
 import pytest
 
-from armsmc import bench, codegen
-from armsmc.cli import main
-from armsmc.laws import LawSpec
+from armsmc.cli.main import main
+from armsmc.control.laws import LawSpec
+from armsmc.experiments import bench
+from armsmc.sim import codegen
 
 
 @pytest.fixture(scope="module")

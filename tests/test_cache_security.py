@@ -19,16 +19,17 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from armsmc import codegen, model
-from armsmc.cli import main
+from armsmc.cli.main import main
+from armsmc.control.laws import LawSpec
 from armsmc.errors import BuildError, CacheError
-from armsmc.laws import LawSpec
+from armsmc.models import paper as model
 from armsmc.params import PAPER
+from armsmc.sim import codegen
 
 ROOT = Path(__file__).resolve().parents[1]
 OTHER_UID = 12345
 TINY = "int armsmc_tiny(void) { return 1; }\n"
-CLI = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+CLI = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; sys.exit(main())"]
 SIMULATE = ["simulate", "--preset", "pd", "--horizon", "0.1", "--json"]
 
 
@@ -143,7 +144,8 @@ def test_cache_folders_and_files_are_private_whatever_the_umask(tmp_path):
     cache = tmp_path / "parent" / "cache"
     code = (
         "import os; os.umask(0)\n"
-        "from armsmc import codegen, model\n"
+        "from armsmc.models import paper as model\n"
+        "from armsmc.sim import codegen\n"
         f"codegen.compile_library({TINY!r})\n"
         "import sympy as sp; s = model.symbols(); z = sp.ImmutableMatrix.eye(2)\n"
         "g = sp.ImmutableMatrix([s['q1'], 0])\n"

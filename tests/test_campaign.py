@@ -1,4 +1,4 @@
-"""Tests of armsmc.campaign (``armsmc campaign``) and of the Dask executor.
+"""Tests of armsmc.experiments.campaign (``armsmc campaign``) and of the Dask executor.
 
 Layers: every run of a small campaign against an independent path (``tune`` called
 directly, and a single ``rollout`` of the tuned gains; every Monte Carlo case against its
@@ -25,7 +25,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from armsmc.campaign import (
+from armsmc.cli.main import main
+from armsmc.errors import ParameterError
+from armsmc.experiments.campaign import (
     RETRIES,
     CampaignError,
     CampaignSpec,
@@ -38,12 +40,10 @@ from armsmc.campaign import (
     read_jsonl,
     run_campaign,
 )
-from armsmc.cli import main
-from armsmc.errors import ParameterError
-from armsmc.executors import EXECUTORS, SerialExecutor
 from armsmc.params import GAIN_NAMES, PAPER, Gains
-from armsmc.simulate import rollout
-from armsmc.tune import TuneSettings, tune
+from armsmc.sim.executors import EXECUTORS, SerialExecutor
+from armsmc.sim.simulate import rollout
+from armsmc.tuning.tune import TuneSettings, tune
 
 SHORT = PAPER.replace(horizon=0.5)
 VARIANTS = (Variant(), Variant.parse("noisy:noise_std=2,noise_seed=3"))
@@ -176,7 +176,7 @@ def test_summary_statistics_agree_with_numpy_on_the_results_file(local):
 
 def test_dask_local_cluster_gives_identical_results(local, tmp_path):
     pytest.importorskip("distributed")
-    from armsmc.executors import DaskExecutor
+    from armsmc.sim.executors import DaskExecutor
 
     _, folder = local
     with DaskExecutor(2) as ex:
@@ -204,7 +204,7 @@ def test_dask_local_cluster_gives_identical_results(local, tmp_path):
 # --------------------------------------------------------------------------- nothing lost
 
 
-_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; sys.exit(main())"]
 
 
 def test_sigkill_then_restart_completes_without_repeating_runs(tmp_path):
@@ -403,7 +403,7 @@ def test_variants_monte_carlo_and_seeds():
 
 def test_dask_executor_errors():
     pytest.importorskip("distributed")
-    from armsmc.executors import DaskExecutor, make_executor
+    from armsmc.sim.executors import DaskExecutor, make_executor
 
     with pytest.raises(ParameterError, match="workers must not be given"):
         make_executor("dask", 2, scheduler="tcp://127.0.0.1:1")

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from armsmc.cli import main
-from armsmc.codegen import check_generated
-from armsmc.simulate import CSV_COLUMNS
+from armsmc.cli.main import main
+from armsmc.sim.codegen import check_generated
+from armsmc.sim.simulate import CSV_COLUMNS
 
 
 def test_simulate_json_prints_the_objective(capsys):

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc import audit as au
-from armsmc import bench
-from armsmc import reproduce as R
-from armsmc.cli import main
-from armsmc.cvodes import simulate_cvodes
+from armsmc.analysis import audit as au
+from armsmc.cli.main import main
+from armsmc.experiments import bench
+from armsmc.experiments import reproduce as R
 from armsmc.params import PAPER, preset
-from armsmc.simulate import diagnose, rollout, simulate
+from armsmc.sim.cvodes import simulate_cvodes
+from armsmc.sim.simulate import diagnose, rollout, simulate
 
 # --------------------------------------------------------------------------- CVODES
 
@@ -137,7 +137,7 @@ def test_the_docs_exist_and_every_docs_link_resolves(repo_root):
 
 
 def test_audit_index_cites_the_docs_not_design():
-    from armsmc.laws import LawSpec
+    from armsmc.control.laws import LawSpec
 
     md = au.index_markdown([], [au.symbolic_audit(LawSpec("ct"), n_points=5)])
     assert "DESIGN" not in md and "docs/assumptions.md" in md

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from armsmc.cli import main
-from armsmc.simulate import _nice_dt
+from armsmc.cli.main import main
+from armsmc.sim.simulate import _nice_dt
 
 NOT_UTF8 = b'name = "paper\xff\xfe"\n'
 DEEP_TOML = "a = " + "[" * 5000
@@ -175,7 +175,7 @@ def test_lqr_weights_too_extreme_are_one_line(capsys, weights):
 # --------------------------------------------------------------------------- Dask
 
 
-_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; sys.exit(main())"]
 _DASK_RUNS = ["campaign", "--horizon", "0.1", "--wolves", "3", "--iterations", "1",
               "--mc", "0", "--executor", "dask", "--name", "d"]  # fmt: skip
 
@@ -217,8 +217,8 @@ def test_dask_executor_without_workers_times_out(capsys):
 
     import numpy as np
 
-    from armsmc.executors import DaskError, DaskExecutor
     from armsmc.params import PAPER, preset
+    from armsmc.sim.executors import DaskError, DaskExecutor
 
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None,

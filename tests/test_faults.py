@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from armsmc.optimize import minimize
 from armsmc.params import PAPER, ArmParams, preset
-from armsmc.simulate import rollout, rollout_batch, simulate
+from armsmc.sim.simulate import rollout, rollout_batch, simulate
+from armsmc.tuning.optimize import minimize
 
 SHORT = PAPER.replace(horizon=0.2)
 

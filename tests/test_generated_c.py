@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from armsmc import codegen
-from armsmc.codegen import BuildKey, compile_library, generate_source, library_path
-from armsmc.laws import LawSpec
+from armsmc.control.laws import LawSpec
 from armsmc.params import PAPER, preset
-from armsmc.simulate import rollout
+from armsmc.sim import codegen
+from armsmc.sim.codegen import BuildKey, compile_library, generate_source, library_path
+from armsmc.sim.simulate import rollout
 
 DATA = Path(__file__).parent / "data"
 N_SMALL = 300
@@ -124,7 +124,7 @@ def _build(args):
     import os
 
     os.environ["ARMSMC_CACHE"] = cache
-    from armsmc.codegen import compile_library as build
+    from armsmc.sim.codegen import compile_library as build
 
     return str(build(source))
 

@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from armsmc.params import PAPER, ArmParams, Gains, preset
-from armsmc.simulate import load_sensitivities, rollout, rollout_grad
+from armsmc.sim.simulate import load_sensitivities, rollout, rollout_grad
 
 #: Gains near our tuned optimum (the surface is reached within a second), a smooth law.
 TUNED = Gains("nsmc", 4.7, 1.5, 5.2, 1.4, 40.0, 0.5, 1.3)

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc import laws
+from armsmc.control import laws
 from armsmc.errors import ExpressionError, ParameterError
 from armsmc.params import PAPER, ArmParams, Gains, preset
-from armsmc.simulate import rollout, simulate
+from armsmc.sim.simulate import rollout, simulate
 
 from .conftest import ROOT
 
@@ -61,7 +61,7 @@ def test_decoupled_closed_loop_gives_sdot_minus_Ks_w(switching):
 def test_torque_and_paper_reaching_closed_form(reaching):
     """``paper``: ṡ = +K_s K_v B⁻¹ sign(s); ``torque``: ṡ = −K_s K_v B⁻¹ w(s). Neither makes
     sᵀṡ sign-definite in general (B⁻¹ is not diagonal); the audit decides along a run."""
-    from armsmc.model import derive
+    from armsmc.models.paper import derive
 
     f = sdot_function(laws.LawSpec("sliding", reaching, "sign"))
     arm = np.array(ArmParams().as_vector())

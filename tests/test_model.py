@@ -12,11 +12,11 @@ import pytest
 import sympy as sp
 from numpy.testing import assert_allclose
 
-from armsmc import model
-from armsmc.cli import main
+from armsmc.cli.main import main
 from armsmc.errors import ParameterError
+from armsmc.models import paper as model
+from armsmc.models.symcas import matrix_to_casadi, to_casadi
 from armsmc.params import ArmParams
-from armsmc.symcas import matrix_to_casadi, to_casadi
 
 RNG = np.random.default_rng(20261212)
 

@@ -26,11 +26,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc import audit as au
-from armsmc import reproduce as R
-from armsmc.campaign import CampaignSpec, MonteCarlo, describe_J, summarize
+from armsmc.analysis import audit as au
+from armsmc.experiments import reproduce as R
+from armsmc.experiments.campaign import CampaignSpec, MonteCarlo, describe_J, summarize
 from armsmc.params import GAIN_NAMES, PAPER, preset
-from armsmc.simulate import rollout, rollout_batch, simulate
+from armsmc.sim.simulate import rollout, rollout_batch, simulate
 
 from .conftest import ROOT
 

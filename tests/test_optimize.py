@@ -1,4 +1,4 @@
-"""Tests of armsmc.optimize: GWO / EGWO.
+"""Tests of armsmc.tuning.optimize: GWO / EGWO.
 
 Layers: the update equations against a literal transcription of GWO.m's loops; the leader
 rule on scripted objective values; published benchmark results (Mirjalili et al. 2014,
@@ -17,7 +17,7 @@ from numpy.testing import assert_array_equal
 from scipy.optimize import Bounds, OptimizeResult
 
 from armsmc.errors import ParameterError
-from armsmc.optimize import GreyWolfSolver, minimize
+from armsmc.tuning.optimize import GreyWolfSolver, minimize
 
 # --------------------------------------------------------------------------- objectives
 # Vectorised (batch=True) versions of the standard functions of Mirjalili et al. (2014).

@@ -1,4 +1,4 @@
-"""Peer optimizers (armsmc.peers): seeded reproducibility and the exact rollout budget."""
+"""Peer optimizers (armsmc.tuning.peers): seeded reproducibility and the exact rollout budget."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from armsmc.errors import ParameterError
-from armsmc.peers import PEER_METHODS, minimize_peer
+from armsmc.tuning.peers import PEER_METHODS, minimize_peer
 
 
 def sphere(X):
@@ -179,7 +179,7 @@ def test_bad_arguments(kwargs, match):
 
 def test_arm_objective_budget_and_seed():
     from armsmc.params import GAIN_NAMES, PAPER
-    from armsmc.simulate import rollout_batch
+    from armsmc.sim.simulate import rollout_batch
 
     scn = PAPER.replace(horizon=0.5)
     bounds = [PAPER.bounds_dict[n] for n in GAIN_NAMES]

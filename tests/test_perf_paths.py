@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc import codegen, laws
-from armsmc.codegen import BuildKey, build_functions, generate_source, load
+from armsmc.control import laws
+from armsmc.control.laws import LawSpec
 from armsmc.errors import ParameterError
-from armsmc.laws import LawSpec
 from armsmc.params import PAPER, ArmParams, Gains, preset
-from armsmc.simulate import library, rollout, rollout_batch, simulate
+from armsmc.sim import codegen
+from armsmc.sim.codegen import BuildKey, build_functions, generate_source, load
+from armsmc.sim.simulate import library, rollout, rollout_batch, simulate
 
 from .conftest import ROOT
 
@@ -167,7 +168,7 @@ def test_specialised_library_refuses_a_plant_it_was_not_built_for():
     scn = PAPER.replace(horizon=0.05)
     lib = library(scn, "nsmc")
     assert lib.key.spec.nominal_plant
-    from armsmc.simulate import _inputs
+    from armsmc.sim.simulate import _inputs
 
     x0, p, arm, plant, cfg, sc, U = _inputs(scn, preset("nsmc-egwo"), None)
     ok = lib.call("armsmc_rollout", x0, p, arm, plant, cfg, sc, U)
@@ -190,7 +191,7 @@ def test_rollout_and_trajectory_compute_the_same_bits(horizon):
     scn = PAPER.replace(horizon=horizon, noise_std=1.0, seed=2)
     g = preset("nsmc-egwo")
     lib = library(scn, "nsmc")
-    from armsmc.simulate import _inputs
+    from armsmc.sim.simulate import _inputs
 
     ins = _inputs(scn, g, None)
     xN = lib.call("armsmc_rollout", *ins)[4].ravel()
@@ -215,7 +216,7 @@ def test_compiled_loops_equal_casadi_loops_and_check_shapes():
     ``fold``, ``mapaccum`` and ``map`` over the same step, on the compiled and the VM
     library; inputs of the wrong size are refused."""
     scn = PAPER.replace(horizon=0.05, noise_std=1.0)
-    from armsmc.simulate import _inputs
+    from armsmc.sim.simulate import _inputs
 
     for backend in ("c", "vm"):
         lib = library(scn, "nsmc", backend=backend)

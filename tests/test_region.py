@@ -9,10 +9,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from armsmc import audit, laws
-from armsmc import region as R
+from armsmc.analysis import audit
+from armsmc.analysis import region as R
+from armsmc.analysis.interval import IntervalFunction
+from armsmc.control import laws
 from armsmc.errors import ParameterError
-from armsmc.interval import IntervalFunction
 from armsmc.params import PAPER, preset
 
 P_EGWO = np.array(preset("nsmc-egwo").as_vector(), float)
@@ -311,7 +312,7 @@ def test_region_file_parses_and_rejects_bad_input(tmp_path):
 
 
 def test_cli_region_json_and_replay(tmp_path, capsys):
-    from armsmc.cli import main
+    from armsmc.cli.main import main
 
     rf = tmp_path / "r.toml"
     rf.write_text('[region]\ne = ["-pi", "pi"]\n', encoding="utf-8")
@@ -427,7 +428,7 @@ def test_coupling_does_not_amplify_the_switching_gain():
     ],
 )
 def test_cli_region_bad_input_is_one_line(argv, message, tmp_path, capsys):
-    from armsmc.cli import main
+    from armsmc.cli.main import main
 
     assert main(["audit", *argv, "--out-dir", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -438,7 +439,7 @@ def test_cli_region_bad_input_is_one_line(argv, message, tmp_path, capsys):
 def test_region_check_is_fresh_ignores_timings_and_notices_changes(tmp_path, capsys):
     """``audit --region … --check``: a fresh run matches its own report; a changed wall
     time does not make it stale, a changed result does."""
-    from armsmc.cli import main
+    from armsmc.cli.main import main
 
     from .conftest import ROOT
 

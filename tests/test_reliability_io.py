@@ -23,13 +23,13 @@ from pathlib import Path
 import pytest
 
 from armsmc import io as aio
-from armsmc.campaign import check_campaign, run_campaign, spec_from_args
-from armsmc.cli import build_parser, main
+from armsmc.cli.main import build_parser, main
 from armsmc.errors import ArmsmcError, OutputError, shorten
+from armsmc.experiments.campaign import check_campaign, run_campaign, spec_from_args
 from armsmc.io import atomic_write_bytes, atomic_write_text, output_problem
-from armsmc.tune import default_checkpoint, read_checkpoint
+from armsmc.tuning.tune import default_checkpoint, read_checkpoint
 
-_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; sys.exit(main())"]
 SIM = ["simulate", "--preset", "pd", "--horizon", "0.01"]
 
 

@@ -9,8 +9,8 @@ import struct
 
 import pytest
 
-from armsmc import reproduce as R
-from armsmc.cli import main
+from armsmc.cli.main import main
+from armsmc.experiments import reproduce as R
 
 
 @pytest.fixture(scope="module")

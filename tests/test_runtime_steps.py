@@ -12,9 +12,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 from armsmc.params import PAPER, preset
-from armsmc.simulate import rollout, simulate
+from armsmc.sim.simulate import rollout, simulate
 
 from .conftest import ROOT
 
@@ -65,8 +65,8 @@ def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
         """
         import resource, sys
         from armsmc.params import PAPER, preset
-        from armsmc.simulate import rollout
-        from armsmc.simulate import library
+        from armsmc.sim.simulate import rollout
+        from armsmc.sim.simulate import library
         scn = PAPER.replace(horizon=float(sys.argv[1]))
         r = rollout(scn, preset("pd"))
         assert r.J > 0

@@ -1,4 +1,5 @@
-"""What ``armsmc simulate`` reports beyond J (armsmc.metrics), its plots, ``--compare``, and
+"""What ``armsmc simulate`` reports beyond J (armsmc.analysis.metrics), its plots, ``--compare``,
+and
 the readability of the report figures (scales, ticks, units, legends)."""
 
 from __future__ import annotations
@@ -10,8 +11,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from armsmc import metrics
-from armsmc.cli import main
+from armsmc.analysis import metrics
+from armsmc.cli.main import main
 from armsmc.params import PAPER, ArmParams, preset
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -49,7 +50,7 @@ def test_a_diverged_run_has_infinite_effort_and_chattering():
 
 
 def test_settling_and_overshoot_are_shared_with_reproduce():
-    from armsmc import reproduce
+    from armsmc.experiments import reproduce
 
     t = np.linspace(0, 1, 11)
     e = np.array([1, 0.5, 0.01, 0.2, 0.01, 0, 0, 0, 0, 0, 0.0])
@@ -79,7 +80,7 @@ def test_arm_independence_condition(changes, controller, expected):
 
 
 def test_the_arm_note_is_true_and_printed_only_when_it_applies(capsys):
-    from armsmc.simulate import simulate
+    from armsmc.sim.simulate import simulate
 
     scn = PAPER.replace(horizon=0.3)
     heavy = scn.replace(arm=ArmParams(M2=2.5, L1=1.5))
@@ -124,8 +125,8 @@ def test_printed_output_names_settling_and_overshoot(capsys):
 
 
 def test_plot_of_a_sliding_run_adds_s_and_the_phase_portrait():
-    from armsmc.report import simulation_figure
-    from armsmc.simulate import simulate
+    from armsmc.reports.figures import simulation_figure
+    from armsmc.sim.simulate import simulate
 
     scn = PAPER.replace(horizon=0.3)
     fig = simulation_figure(simulate(scn, preset("nsmc-egwo")))
@@ -188,8 +189,8 @@ def _tick_gaps_px(ax) -> float:
 
 
 def test_audit_figures_have_units_and_ticks_that_do_not_collide():
-    from armsmc import audit
-    from armsmc.simulate import simulate
+    from armsmc.analysis import audit
+    from armsmc.sim.simulate import simulate
 
     for g in (preset("nsmc-egwo"), preset("pdsmc"), preset("ctlqr")):
         rep = audit.audit_trajectory(simulate(PAPER.replace(horizon=1.0), g), symbolic=False)
@@ -205,7 +206,7 @@ def test_audit_figures_have_units_and_ticks_that_do_not_collide():
 
 
 def test_tune_convergence_is_on_a_log_axis():
-    from armsmc.tune import convergence_figure
+    from armsmc.tuning.tune import convergence_figure
 
     hist = [10.0, 5.0, 4.0] + [3.5] * 20 + [3.4999] * 70 + [3.49985] * 7
     fake = SimpleNamespace(
@@ -229,8 +230,8 @@ def _overlaps(fig, legend, ax) -> bool:
 
 
 def test_paper_signal_figures_are_small_multiples_with_legends_off_the_data():
-    from armsmc import reproduce as R
-    from armsmc.simulate import simulate
+    from armsmc.experiments import reproduce as R
+    from armsmc.sim.simulate import simulate
 
     scn = PAPER.replace(horizon=0.5)
     sims = {n: simulate(scn, preset(n)) for n in ("smc", "pdsmc", "nsmc", "nsmc-gwo",

@@ -1,4 +1,4 @@
-"""Tuner-comparison statistics (armsmc.stats) on synthetic data with a known answer."""
+"""Tuner-comparison statistics (armsmc.analysis.stats) on synthetic data with a known answer."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from armsmc.analysis.stats import NOTE_ALL_TIED, compare_tuners, holm, quantile, rollouts_to_reach
 from armsmc.errors import ParameterError
-from armsmc.stats import NOTE_ALL_TIED, compare_tuners, holm, quantile, rollouts_to_reach
 
 J_STAR = 3.3056
 

@@ -1,4 +1,4 @@
-"""Tests of armsmc.executors and armsmc.tune (``armsmc tune``).
+"""Tests of armsmc.sim.executors and armsmc.tuning.tune (``armsmc tune``).
 
 Layers: the objective against single rollouts and the independent NumPy reference; the
 executors against each other (bit for bit); the tuning result's internal consistency and
@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 from armsmc.errors import ParameterError
-from armsmc.executors import (
+from armsmc.params import GAIN_NAMES, PAPER, Gains, preset
+from armsmc.sim.executors import (
     EXECUTORS,
     ProcessExecutor,
     SerialExecutor,
@@ -31,9 +32,8 @@ from armsmc.executors import (
     make_executor,
     split_rows,
 )
-from armsmc.params import GAIN_NAMES, PAPER, Gains, preset
-from armsmc.simulate import rollout
-from armsmc.tune import (
+from armsmc.sim.simulate import rollout
+from armsmc.tuning.tune import (
     ArmObjective,
     TuneError,
     TuneSettings,
@@ -391,7 +391,7 @@ def test_bad_input_exits_2_with_one_line(args, needle, capsys, tmp_path, monkeyp
 
 # --------------------------------------------------------------------------- interruptions
 
-_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+_ARMSMC = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; sys.exit(main())"]
 
 
 def _wait_for_iteration(proc: subprocess.Popen, ck: Path, nit: int, timeout: float = 120) -> int:

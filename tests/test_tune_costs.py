@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 from armsmc.errors import ParameterError
 from armsmc.params import PAPER, preset
-from armsmc.simulate import simulate
-from armsmc.tune import TuneSettings, cost_terms, tune
+from armsmc.sim.simulate import simulate
+from armsmc.tuning.tune import TuneSettings, cost_terms, tune
 
 SCN = PAPER.replace(horizon=0.5)
 X = np.array(preset("nsmc-egwo").as_vector())

@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 from armsmc.params import PAPER
-from armsmc.polish import GRAD_COST, polish
-from armsmc.tune import TuneSettings, tune
+from armsmc.tuning.polish import GRAD_COST, polish
+from armsmc.tuning.tune import TuneSettings, tune
 
 SCN = PAPER.replace(horizon=0.5)
 
@@ -116,9 +116,13 @@ def test_kill_9_during_the_polish_then_resume_equals_the_uninterrupted_run(tmp_p
     import sys
     import time
 
-    from armsmc.tune import default_checkpoint
+    from armsmc.tuning.tune import default_checkpoint
 
-    armsmc = [sys.executable, "-c", "import sys; from armsmc.cli import main; sys.exit(main())"]
+    armsmc = [
+        sys.executable,
+        "-c",
+        "import sys; from armsmc.cli.main import main; sys.exit(main())",
+    ]
     args = ["tune", "--horizon", "10", "--wolves", "5", "--budget", "400", "--polish",
             "--seed", "3", "--quiet", "--executor", "serial"]  # fmt: skip
     ref, out = tmp_path / "ref.json", tmp_path / "run.json"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 
 
 def test_small_comparison_runs_checks_and_notices_tampering(tmp_path, capsys):

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from armsmc.cli import main
+from armsmc.cli.main import main
 
 
 def _run(argv, capsys):
@@ -61,7 +61,7 @@ def test_quickstart_leaves_a_clean_clone_clean(repo_root, tmp_path):
     subprocess.run(["git", "clone", "-q", str(repo_root), str(clone)], check=True)
     env = {**os.environ, "PYTHONPATH": str(clone / "src"), "MPLBACKEND": "Agg"}
     proc = subprocess.run(
-        [sys.executable, "-m", "armsmc.cli", "reproduce", "--quick", "--quiet"],
+        [sys.executable, "-m", "armsmc.cli.main", "reproduce", "--quick", "--quiet"],
         cwd=clone, env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -113,7 +113,7 @@ def test_check_still_checks_the_committed_reports(argv, committed, tmp_path, cap
 
 
 def _scenario(argv):
-    from armsmc.cli import build_parser, scenario_from_args
+    from armsmc.cli.main import build_parser, scenario_from_args
 
     return scenario_from_args(build_parser().parse_args(argv))[0]
 
@@ -221,7 +221,7 @@ def test_campaign_readme_shows_best_gains_in_full(repo_root, capsys):
     import json
     import shlex
 
-    from armsmc.campaign import render_readme
+    from armsmc.experiments.campaign import render_readme
 
     path = repo_root / "reports" / "campaign" / "paper-30" / "summary.json"
     summary = json.loads(path.read_text(encoding="utf-8"))
@@ -239,7 +239,7 @@ def test_campaign_readme_shows_best_gains_in_full(repo_root, capsys):
 
 
 def test_abbreviated_options_are_rejected(capsys):
-    from armsmc.cli import build_parser
+    from armsmc.cli.main import build_parser
 
     code, out, err = _run(["simulate", "--hor", "2"], capsys)
     assert code == 2 and "--hor" in err
@@ -281,8 +281,8 @@ def test_a_modified_scenario_is_not_called_paper(tmp_path, capsys):
 
 
 def test_campaign_default_name_of_a_modified_scenario():
-    from armsmc.campaign import spec_from_args
-    from armsmc.cli import build_parser
+    from armsmc.cli.main import build_parser
+    from armsmc.experiments.campaign import spec_from_args
 
     args = build_parser().parse_args(["campaign", "--horizon", "0.2", "--runs", "2"])
     assert spec_from_args(args).name == "paper-modified-horizon-2"

@@ -8,7 +8,7 @@ over a whole *region*, not along one trajectory: a box of tracking errors ``e`` 
 ``ė`` per joint, of the reference (a time window ``t``, or boxes for ``q_d, q̇_d, q̈_d``), of
 the plant parameters that may differ from the nominal model, and of the disturbance
 ``|d_i| ≤ D``. ``ṡ`` is the exact closed-loop derivative (the same expression as
-:func:`armsmc.audit.sdot_function`, rebuilt here in the region's coordinates
+:func:`armsmc.analysis.audit.sdot_function`, rebuilt here in the region's coordinates
 ``q = q_d + e``, ``q̇ = q̇_d + ė``; the tests check that the two agree).
 
 The discontinuous term is taken on each side of ``s_i = 0``: the switching value ``w`` is an
@@ -22,8 +22,8 @@ Three tools, each usable alone:
   Sobol sample, maximising the margin ``s_i ṡ_i + η |s_i|`` with ``σ s_i ≥ ε``; every
   counterexample carries ``q, q̇, t`` (or the reference values), the plant parameters, ``d``,
   the joint (1-based) and the margin, and :func:`replay` re-evaluates one with
-  :func:`armsmc.audit.sdot_function`.
-- :func:`certify` — branch and bound with the interval evaluator of :mod:`armsmc.interval`
+  :func:`armsmc.analysis.audit.sdot_function`.
+- :func:`certify` — branch and bound with the interval evaluator of :mod:`armsmc.analysis.interval`
   (natural extension intersected with the mean-value form when the graph is smooth in the
   region's variables), splitting the dimension with the largest smear (|∂g/∂z|·width; the
   widest scaled one where that is not finite); a box is *certified* when
@@ -63,12 +63,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__, laws
-from .errors import ParameterError
+from .. import __version__
+from ..control import laws
+from ..errors import ParameterError
+from ..io import atomic_write_text
+from ..io import jsonable as _jsonable
+from ..params import GAIN_NAMES, ArmParams, Gains, Scenario
 from .interval import IntervalFunction
-from .io import atomic_write_text
-from .io import jsonable as _jsonable
-from .params import GAIN_NAMES, ArmParams, Gains, Scenario
 
 VERDICTS = ("certified", "refuted", "unknown")
 #: Operations after which the graph is not Lipschitz in its inputs (no mean-value form).
@@ -362,7 +363,8 @@ def _ref_from_t(spec: laws.LawSpec):
 def sliding_sdot(e, de, qd, dqd, ddqd, p, arm, plant, d, w, reaching: str):
     """``(s, ṡ)`` of the sliding law with switching value ``w`` (2-joint arm).
 
-    The same closed loop as :func:`armsmc.laws.control` + :func:`armsmc.laws.plant_accel`
+    The same closed loop as :func:`armsmc.control.laws.control` +
+    :func:`armsmc.control.laws.plant_accel`
     (no torque limit), with ``q = q_d + e``, ``q̇ = q̇_d + ė`` and the switching term's
     ``w(s)`` replaced by the input ``w``; ``ṡ = K_e ė + K_v (q̈ − q̈_d) + φ'(e) ė``.
     """
@@ -393,7 +395,7 @@ def _model_differences(arm: ArmParams, varying: tuple[str, ...]):
     ``B_p⁻¹ (τ − C_p q̇ − G_p)``."""
     import sympy as sp
 
-    from . import model as mdl
+    from ..models import paper as mdl
 
     m = mdl.derive()
     P = [m.syms[k] for k in mdl.PARAM_NAMES]
@@ -439,8 +441,8 @@ def error_form_sdot(
     ``plant_sx`` maps each varying parameter name to its SX symbol (the others are
     nominal). ``q`` replaces ``q_d + e`` in the model terms (the *lifted* problem).
     """
-    from . import model as mdl
-    from .symcas import matrix_to_casadi, to_casadi
+    from ..models import paper as mdl
+    from ..models.symcas import matrix_to_casadi, to_casadi
 
     varying = [k for k in mdl.PARAM_NAMES if k in plant_sx]
     m, dl, dB, dC, dG, adj, det, gain = _model_differences(arm, tuple(varying))
@@ -1122,7 +1124,7 @@ def sampled_data(scn: Scenario, gains: Gains, region: Region, settings: Settings
     worst ``|s_{k+1,i}| − |s_{k,i}|`` among points outside the reference band, and how many
     points have it ``≥ 0``.
     """
-    from .simulate import simulate
+    from ..sim.simulate import simulate
 
     res = simulate(scn, gains)
     # the audit's band for sign switching on the nominal decoupled loop: 2 K_s dt
@@ -1184,7 +1186,7 @@ def sampled_data(scn: Scenario, gains: Gains, region: Region, settings: Settings
 
 
 def replay(cex: dict, *, eta: float | None = None) -> dict:
-    """Re-evaluate one counterexample with :func:`armsmc.audit.sdot_function`.
+    """Re-evaluate one counterexample with :func:`armsmc.analysis.audit.sdot_function`.
 
     ``cex`` is a counterexample record of a region report (it carries ``q, dq, t, plant,
     d, joint`` and the scenario keys ``gains, arm, reaching, switching, phi, reference,
@@ -1633,7 +1635,7 @@ def add_cli_args(g) -> None:
 
 def cmd(args) -> int | None:
     """Run ``--region`` / ``--replay`` if given (else ``None``: the plain audit runs)."""
-    from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
+    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
 
     if getattr(args, "replay", None) is not None:
         try:

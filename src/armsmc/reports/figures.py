@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_write_bytes
+from ..io import atomic_write_bytes
 
 
 def _plt():
@@ -133,7 +133,7 @@ def simulation_figure(res, title: str | None = None):
     """Tracking, tracking error and torque of both joints; for a sliding controller also
     ``s(t)`` (symmetric log) and the phase portrait ``(e, ė)`` with the line ``s = 0``.
     Returns the matplotlib figure."""
-    from .params import SLIDING
+    from ..params import SLIDING
 
     plt = _plt()
     sliding = res.gains.controller in SLIDING
@@ -193,8 +193,8 @@ RUN_KIND = "armsmc-simulate-run"
 def write_run(res, path) -> Path:
     """Write ``res`` as JSON, atomically: its summary, the scenario and the trajectory
     (``t``, ``q``, ``qd``, ``e``, ``de``, ``tau``, ``s``, one list per joint)."""
-    from . import __version__
-    from .io import atomic_write_json, jsonable
+    from .. import __version__
+    from ..io import atomic_write_json, jsonable
 
     scn = res.scenario.to_dict()
     # The run's gains are the top-level table; the scenario's default gains are left out
@@ -227,7 +227,7 @@ def read_run(path) -> dict:
     """
     import json
 
-    from .errors import ParameterError
+    from ..errors import ParameterError
 
     def num(v):
         if isinstance(v, list):

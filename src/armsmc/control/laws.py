@@ -25,11 +25,11 @@ from functools import lru_cache
 
 import casadi as ca
 
-from . import model
-from .errors import ParameterError, check_choice
-from .expr import reference_functions
-from .params import CONTROLLERS, REACHING, SLIDING, SWITCHING, Scenario
-from .symcas import matrix_to_casadi
+from ..errors import ParameterError, check_choice
+from ..expr import reference_functions
+from ..models import paper as model
+from ..models.symcas import matrix_to_casadi
+from ..params import CONTROLLERS, REACHING, SLIDING, SWITCHING, Scenario
 
 #: Which compiled law each controller uses.
 LAW_OF = {"pd": "pd", "smc": "sliding", "pdsmc": "sliding", "nsmc": "sliding", "ctlqr": "ct"}

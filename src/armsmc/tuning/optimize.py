@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import Bounds, OptimizeResult
 
-from .errors import ParameterError, check_choice
+from ..errors import ParameterError, check_choice
 
 __all__ = ["GreyWolfSolver", "minimize"]
 
@@ -772,7 +772,7 @@ def minimize(
     Notes
     -----
     Algorithm, random-number order, tie rule and the treatment of non-finite values are
-    documented in :mod:`armsmc.optimize`. With the paper's emphasis ``(1.1, 1.0, 0.9)`` the
+    documented in :mod:`armsmc.tuning.optimize`. With the paper's emphasis ``(1.1, 1.0, 0.9)`` the
     weights sum to 3, so the update ``(alpha_F X1 + beta_F X2 + delta_F X3) / 3`` is still an
     affine combination (weights 1.1/3 + 1/3 + 0.9/3 = 1): EGWO only biases towards alpha.
 
@@ -784,7 +784,7 @@ def minimize(
     Examples
     --------
     >>> import numpy as np
-    >>> from armsmc.optimize import minimize
+    >>> from armsmc.tuning.optimize import minimize
     >>> def sphere(X):
     ...     return np.sum(X**2, axis=1)
     >>> res = minimize(sphere, [(-100, 100)] * 5, method="gwo", n_agents=20,

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = ["compare_tuners", "holm", "quantile", "rollouts_to_reach"]
 
@@ -206,7 +206,7 @@ def compare_tuners(
     ----------
     runs : mapping tuner -> (mapping seed -> run, or list of runs indexed by seed)
         A run is a number ``J`` or a mapping with ``"J"`` (or ``"fun"``) and optionally
-        ``"history"`` and ``"nfev_history"`` (see :mod:`armsmc.peers`). Every tuner must have
+        ``"history"`` and ``"nfev_history"`` (see :mod:`armsmc.tuning.peers`). Every tuner must have
         the same seeds.
     rtol : float, default 1e-3
         Relative tolerance of a success: ``J <= J* + rtol |J*|``.

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import ParameterError
-from .io import atomic_write_json, atomic_write_text, jsonable, output_folder
-from .metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
-from .metrics import overshoot as overshoot  # re-exported
-from .metrics import settling_time as settling_time  # re-exported
-from .params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
+from .. import __version__
+from ..analysis.metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
+from ..analysis.metrics import overshoot as overshoot  # re-exported
+from ..analysis.metrics import settling_time as settling_time  # re-exported
+from ..errors import ParameterError
+from ..io import atomic_write_json, atomic_write_text, jsonable, output_folder
+from ..params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
 
 #: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
 NOISE_TOLERANCE = 1.10
@@ -158,7 +158,7 @@ def campaign_digest(path: str | None) -> str | None:
 
 
 # --------------------------------------------------------------------------- metrics
-# settling_time, overshoot and run_metrics live in armsmc.metrics (shared with simulate).
+# settling_time, overshoot and run_metrics live in armsmc.analysis.metrics (shared with simulate).
 
 
 def iterations_to_optimum(history: list[float], rtol: float = OPTIMUM_RTOL) -> int:
@@ -378,8 +378,8 @@ def _progress(enabled: bool) -> Callable[[str], None]:
 
 
 def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: int) -> dict:
-    """Tune the NSMC gains (the paper's X) with GWO/EGWO (:func:`armsmc.tune.tune`)."""
-    from .tune import TuneSettings, tune
+    """Tune the NSMC gains (the paper's X) with GWO/EGWO (:func:`armsmc.tuning.tune.tune`)."""
+    from ..tuning.tune import TuneSettings, tune
 
     res = tune(scn, TuneSettings(method=method, wolves=wolves, iterations=iterations, seed=seed))
     return {
@@ -396,8 +396,8 @@ def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: in
 
 
 def _audit(sim) -> dict:
-    """Audit verdict and headline figures of one run (armsmc.audit)."""
-    from . import audit
+    """Audit verdict and headline figures of one run (armsmc.analysis.audit)."""
+    from ..analysis import audit
 
     rep = audit.audit_trajectory(sim)
     return audit.summary(rep)
@@ -411,8 +411,8 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
     dict
         The content of ``results.json``.
     """
-    from .model import compare_appendix_a
-    from .simulate import simulate
+    from ..models.paper import compare_appendix_a
+    from ..sim.simulate import simulate
 
     settings = settings or Settings()
     say = _progress(progress)
@@ -554,7 +554,7 @@ def _figure_label(sim, name: str) -> str:
 
 def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False):
     """Write :func:`_signal_axes`' figure to ``path``."""
-    from .report import save_figure
+    from ..reports.figures import save_figure
 
     save_figure(_signal_axes(sims, names, signal, ylabel, title, reference=reference),
                 path, dpi=FIG_DPI)  # fmt: skip
@@ -565,7 +565,7 @@ def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
     ``names`` left out), one row per joint, the legend of each column under it, outside
     the data. A run that diverges is drawn but does not set the y range (its values
     before the divergence would squash the others). Returns the figure."""
-    from .report import _plt
+    from ..reports.figures import _plt
 
     plt = _plt()
     panels = [(head, [n for n in group if n in names]) for head, group in FIGURE_PANELS]
@@ -606,7 +606,7 @@ def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
 def _convergence_axes(tuning: dict):
     """Fig. 7: best J per iteration (log) and, below, J − J_final of each run (log), which
     shows the small late improvements that the first panel draws as a flat line."""
-    from .report import _plt, plain_log_axis
+    from ..reports.figures import _plt, plain_log_axis
 
     plt = _plt()
     fig, (ax, gap_ax) = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
@@ -638,7 +638,7 @@ def _convergence_axes(tuning: dict):
 
 def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]:
     """The PNGs of the report; returns their file names."""
-    from .report import _plt, save_figure
+    from ..reports.figures import _plt, save_figure
 
     names = [n for n in FIGURE_RUNS if n in sims]
     files = []
@@ -948,7 +948,7 @@ COMMITTED_OUT = Path("reports/paper")
 
 
 def register_cli(sub) -> None:
-    from .cli import EXIT_CHECK_FAILED, EXIT_OK, emit_json
+    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, emit_json
 
     p = sub.add_parser(
         "reproduce",

@@ -1,8 +1,8 @@
 """CasADi code generation: one RK4 step, a compiled loop over it, compile, cache, load.
 
-Stage 3 of the pipeline (``armsmc codegen``). For a :class:`~armsmc.laws.LawSpec`,
+Stage 3 of the pipeline (``armsmc codegen``). For a :class:`~armsmc.control.laws.LawSpec`,
 :func:`build_functions` makes two CasADi SX functions, and :func:`generate_source` writes
-them as C together with a small driver (:data:`armsmc.driver.DRIVER_C`) that loops over them:
+them as C together with a small driver (:data:`armsmc.sim.driver.DRIVER_C`) that loops over them:
 
 ``armsmc_step(X, p, arm, plant, cfg, sc, u) -> X+``
     One RK4 step of the state ``X = (q, q̇, z, diverged, t_div)`` (:class:`StateLayout`;
@@ -20,7 +20,8 @@ them as C together with a small driver (:data:`armsmc.driver.DRIVER_C`) that loo
     the thread count are arguments, so neither the source nor the memory of a run grows with
     the horizon (beyond the trajectory a caller asks for). ``J = Σ sqrt(z_i)``, or ``inf`` if
     the rollout diverged — never NaN for valid inputs. A library of a ``nominal_plant`` spec
-    (the closed loop with ``B⁻¹ B`` cancelled, :func:`armsmc.laws.nominal_accel`) returns NaN
+    (the closed loop with ``B⁻¹ B`` cancelled, :func:`armsmc.control.laws.nominal_accel`) returns
+    NaN
     everywhere when called with ``plant != arm`` or a finite torque limit, for which it is
     not valid. Python calls the driver through ``ctypes`` (:meth:`Library.call`) and the two
     CasADi functions through ``casadi.external``.
@@ -52,10 +53,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..control.laws import LawSpec, closed_loop
+from ..errors import BuildError, ParameterError, check_choice
+from ..io import atomic_write_text, private_cache_dir, read_private_bytes, write_private_bytes
 from .driver import driver_source
-from .errors import BuildError, ParameterError, check_choice
-from .io import atomic_write_text, private_cache_dir, read_private_bytes, write_private_bytes
-from .laws import LawSpec, closed_loop
 
 BACKENDS = ("auto", "c", "vm")
 #: Compiler flags of every library. ``-fno-semantic-interposition`` lets gcc inline CasADi's
@@ -71,7 +72,8 @@ class BuildKey:
     """What determines one generated library: the closed loop's structure, nothing else.
 
     The number of steps, the population size and the thread count are inputs of the
-    compiled loop (:data:`armsmc.driver.DRIVER_C`), so one library serves every horizon and batch.
+    compiled loop (:data:`armsmc.sim.driver.DRIVER_C`), so one library serves every horizon and
+    batch.
     ``sensitivities`` adds the forward sensitivities of the step with respect to the gains
     and the loop that carries them (:func:`sensitivity_step_function`); it is a library of
     its own, so the plain rollout does not pay for it.
@@ -202,7 +204,8 @@ def build_functions(key: BuildKey) -> dict[str, ca.Function]:
     """The CasADi functions of one library: ``armsmc_step`` and ``armsmc_signals1``.
 
     Neither depends on the horizon: the loops over steps, wolves and samples are the
-    compiled driver's (:data:`armsmc.driver.DRIVER_C`), or :meth:`Library.vm_functions` in the VM.
+    compiled driver's (:data:`armsmc.sim.driver.DRIVER_C`), or :meth:`Library.vm_functions` in the
+    VM.
     """
     fns = {"armsmc_step": step_function(key.spec), "armsmc_signals1": signals_function(key.spec)}
     if key.sensitivities:
@@ -267,7 +270,7 @@ def generate_source(key: BuildKey) -> str:
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import __version__
 
     return __version__
 
@@ -694,7 +697,7 @@ def paper_keys() -> list[BuildKey]:
     in its general form (any plant, torque limits) and, where it exists, in the specialised
     form the paper scenario's rollouts run (plant = nominal model, no limit; see
     :meth:`LawSpec.for_rollout`)."""
-    from .params import PAPER
+    from ..params import PAPER
 
     keys = []
     for c in ("nsmc", "pd", "ctlqr"):

@@ -1,4 +1,5 @@
-"""Peer optimizers for the tuner comparison, in the harness of :func:`armsmc.optimize.minimize`.
+"""Peer optimizers for the tuner comparison, in the harness of
+:func:`armsmc.tuning.optimize.minimize`.
 
 One public function, :func:`minimize_peer`, runs one of
 
@@ -54,7 +55,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from .errors import ParameterError, check_choice
+from ..errors import ParameterError, check_choice
 from .optimize import BoundsLike, SeedLike, _check_bounds, _make_rng
 
 __all__ = ["PEER_METHODS", "minimize_peer"]

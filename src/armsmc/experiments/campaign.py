@@ -1,7 +1,7 @@
 """Campaigns: many tuning runs, their statistics and a robustness sweep (``armsmc campaign``).
 
 A campaign tunes the NSMC gains once per optimizer × seed × scenario variant (each *run* is
-one :func:`armsmc.tune.tune` of its own, computed entirely inside one worker), then sweeps
+one :func:`armsmc.tuning.tune.tune` of its own, computed entirely inside one worker), then sweeps
 each run's best gains over ``--mc M`` Monte Carlo cases (disturbance seed, σ and plant
 parameters perturbed around the nominal model), and writes statistics the way
 metaheuristic papers report them: best, worst, mean, median and standard deviation of ``J``
@@ -15,7 +15,7 @@ Executors
     run per worker process at a time; a pool whose worker died is rebuilt and the lost
     tasks are submitted again (at most :data:`RETRIES` times each).
 ``dask``
-    A Dask distributed cluster (:class:`armsmc.executors.DaskExecutor`): the scheduler at
+    A Dask distributed cluster (:class:`armsmc.sim.executors.DaskExecutor`): the scheduler at
     ``--scheduler tcp://HOST:PORT``, or a ``LocalCluster`` on loopback. Tasks are submitted
     with ``retries``; a task whose worker dies is rescheduled by the scheduler. A lost
     scheduler, or a cluster with no worker and no finished task for ``--dask-timeout``
@@ -23,7 +23,7 @@ Executors
 
 Every worker builds or loads the compiled library itself from the generated source through
 the content-hash cache (nothing binary is shipped) and evaluates its populations serially
-(``executor="serial"`` of :func:`~armsmc.tune.tune`: no oversubscription when several runs
+(``executor="serial"`` of :func:`~armsmc.tuning.tune.tune`: no oversubscription when several runs
 share a machine). The same seeds give the same numbers on every executor.
 
 Files (``<out-dir>/<name>/``)
@@ -71,9 +71,11 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .errors import ArmsmcError, ParameterError, check_choice, shorten
-from .executors import (
+from .. import __version__
+from ..errors import ArmsmcError, ParameterError, check_choice, shorten
+from ..io import atomic_write_json, atomic_write_text, output_folder, try_lock
+from ..params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
+from ..sim.executors import (
     DASK_TIMEOUT,
     START_METHODS,
     DaskError,
@@ -82,9 +84,7 @@ from .executors import (
     cpu_count,
     dask_failure,
 )
-from .io import atomic_write_json, atomic_write_text, output_folder, try_lock
-from .optimize import METHODS
-from .params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
+from ..tuning.optimize import METHODS
 
 __all__ = [
     "ALPHA",
@@ -320,7 +320,7 @@ class RunTask:
     optimizer: str
     seed: int
     scenario: Scenario
-    settings: Any  # a resolved armsmc.tune.TuneSettings
+    settings: Any  # a resolved armsmc.tuning.tune.TuneSettings
     settings_hash: str
     backend: str = "auto"
 
@@ -363,7 +363,7 @@ class CampaignSpec:
     scenario : Scenario
         The tuning scenario (the paper's by default); variants change it.
     optimizers : tuple of str
-        Names of :data:`armsmc.optimize.METHODS` (``gwo``, ``egwo``).
+        Names of :data:`armsmc.tuning.optimize.METHODS` (``gwo``, ``egwo``).
     seeds : tuple of int
         Optimizer seeds; a run per optimizer × seed × variant.
     wolves, iterations : int
@@ -387,7 +387,7 @@ class CampaignSpec:
     mc: MonteCarlo = field(default_factory=MonteCarlo)
 
     def __post_init__(self) -> None:
-        from .tune import TuneSettings
+        from ..tuning.tune import TuneSettings
 
         if not isinstance(self.name, str) or not _NAME_RE.match(self.name):
             raise ParameterError(
@@ -434,8 +434,8 @@ class CampaignSpec:
         return next(v for v in self.variants if v.label == label).apply(self.scenario)
 
     def tune_settings(self, variant: str, optimizer: str, seed: int):
-        """The resolved :class:`~armsmc.tune.TuneSettings` of one run."""
-        from .tune import TuneSettings
+        """The resolved :class:`~armsmc.tuning.tune.TuneSettings` of one run."""
+        from ..tuning.tune import TuneSettings
 
         scn = self.variant_scenario(variant)
         return TuneSettings(
@@ -527,7 +527,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
     The worker loads (or generates and compiles, once) the library through the content-hash
     cache and evaluates every population serially.
     """
-    from .tune import tune
+    from ..tuning.tune import tune
 
     r = tune(task.scenario, task.settings, executor="serial", backend=task.backend)
     return {
@@ -549,9 +549,9 @@ def run_task(task: RunTask) -> dict[str, Any]:
 def robustness_task(task: RobustnessTask) -> dict[str, Any]:
     """One run's sweep over the Monte Carlo cases → its line of ``robustness.jsonl``.
 
-    Each case is one :func:`armsmc.simulate.rollout` of the run's best gains.
+    Each case is one :func:`armsmc.sim.simulate.rollout` of the run's best gains.
     """
-    from .simulate import rollout
+    from ..sim.simulate import rollout
 
     t0 = time.perf_counter()
     gains = Gains.from_vector("nsmc", task.gains)
@@ -833,7 +833,7 @@ def _worker_profiler() -> bool:
 
 
 class _DaskRunner:
-    """Tasks on a Dask cluster (an :class:`~armsmc.executors.DaskExecutor`'s client)."""
+    """Tasks on a Dask cluster (an :class:`~armsmc.sim.executors.DaskExecutor`'s client)."""
 
     def __init__(self, executor: DaskExecutor, own: bool, retries: int = RETRIES) -> None:
         from distributed import as_completed
@@ -857,7 +857,7 @@ class _DaskRunner:
         self._ac.add(fut)
 
     def completed(self) -> Iterator[tuple[Any, Any]]:
-        """Finished tasks as they come; :class:`~armsmc.executors.DaskError` when the
+        """Finished tasks as they come; :class:`~armsmc.sim.executors.DaskError` when the
         scheduler is lost or the cluster has had no worker for the executor's
         ``progress_timeout`` (what finished before is already in the results files)."""
         from distributed import KilledWorker
@@ -916,7 +916,7 @@ def _check_executor(executor: Any, workers: int | None, scheduler: str | None) -
         return
     check_choice("executor", executor, (*EXECUTOR_NAMES, "inline"))
     if executor == "dask":
-        from .executors import _distributed
+        from ..sim.executors import _distributed
 
         _distributed()  # the one-line install hint when the dask extra is missing
     if scheduler is not None and executor != "dask":
@@ -1211,8 +1211,8 @@ def code_fingerprints(spec: CampaignSpec) -> dict[str, dict[str, str]]:
     tuning runs use and the general one of the robustness sweep (the source does not depend
     on the machine, the horizon or the thread count). It changes with the laws, the model,
     code generation or the CasADi version."""
-    from .codegen import BuildKey, generate_source
-    from .laws import LawSpec
+    from ..control.laws import LawSpec
+    from ..sim.codegen import BuildKey, generate_source
 
     out = {}
     for v in spec.variants:
@@ -1465,7 +1465,7 @@ def run_campaign(
         Write ``convergence.png`` and ``robustness.png``.
     dask_timeout : float, default 300
         ``executor="dask"``: seconds with no worker in the cluster and no task finished
-        before the campaign gives up (:class:`~armsmc.executors.DaskError`).
+        before the campaign gives up (:class:`~armsmc.sim.executors.DaskError`).
 
     Returns
     -------
@@ -1492,7 +1492,7 @@ def run_campaign(
     """
     import scipy
 
-    from .codegen import BACKENDS
+    from ..sim.codegen import BACKENDS
 
     t0 = time.perf_counter()
     load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
@@ -1684,7 +1684,7 @@ def write_figures(
     """
     from matplotlib.figure import Figure
 
-    from .report import save_figure
+    from ..reports.figures import save_figure
 
     groups = summary["results"]["groups"]
     variants = list(dict.fromkeys(g["variant"] for g in groups))
@@ -2214,7 +2214,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``armsmc campaign`` to the subcommands of the ``armsmc`` parser."""
-    from .cli import add_scenario_args
+    from ..cli.main import add_scenario_args
 
     p = sub.add_parser(
         "campaign",
@@ -2236,7 +2236,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     )
     r.add_argument(
         "--tuners",
-        help="a tuner comparison instead (armsmc.tuners): comma list of gwo, egwo, "
+        help="a tuner comparison instead (armsmc.experiments.tuners): comma list of gwo, egwo, "
         "egwo-polish, de, de-polish, cma, random, each given the budget wolves x "
         "(iterations + 1); success rates, Friedman and Holm-corrected Wilcoxon tests",
     )
@@ -2304,8 +2304,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     """The :class:`CampaignSpec` of the ``armsmc campaign`` options."""
-    from .cli import UsageError, scenario_from_args
-    from .tune import parse_bounds
+    from ..cli.main import UsageError, scenario_from_args
+    from ..tuning.tune import parse_bounds
 
     scn, _ = scenario_from_args(args)
     if args.runs is not None:
@@ -2348,7 +2348,7 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
+    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
 
     if args.out_dir is None:
         args.out_dir = DEFAULT_OUT_DIR if args.check else RUNS_OUT_DIR
@@ -2460,7 +2460,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _check_any(folder: Path) -> list[str]:
-    """:func:`check_campaign`, or :func:`armsmc.tuners.check_tuners` for a comparison."""
+    """:func:`check_campaign`, or :func:`armsmc.experiments.tuners.check_tuners` for a
+    comparison."""
     try:
         fmt = json.loads((folder / "summary.json").read_text(encoding="utf-8")).get("format")
     except (OSError, ValueError, AttributeError, RecursionError):
@@ -2473,8 +2474,8 @@ def _check_any(folder: Path) -> list[str]:
 
 
 def _cmd_tuners(args: argparse.Namespace) -> int:
-    """``armsmc campaign --tuners ...``: a tuner comparison (:mod:`armsmc.tuners`)."""
-    from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
+    """``armsmc campaign --tuners ...``: a tuner comparison (:mod:`armsmc.experiments.tuners`)."""
+    from ..cli.main import EXIT_OK, UsageError, emit_json, scenario_from_args
     from .tuners import TunerSpec, run_tuners
 
     if args.executor != "local" or args.scheduler is not None:

@@ -13,10 +13,10 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
-from . import __version__
-from .errors import ECHO_LIMIT, ArmsmcError, shorten
-from .io import is_stream, output_file, output_folder, output_stream_file
-from .io import jsonable as _jsonable
+from .. import __version__
+from ..errors import ECHO_LIMIT, ArmsmcError, shorten
+from ..io import is_stream, output_file, output_folder, output_stream_file
+from ..io import jsonable as _jsonable
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -65,7 +65,7 @@ def _add_derive(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_derive(args: argparse.Namespace) -> int:
-    from . import model
+    from ..models import paper as model
 
     rows = model.compare_appendix_a()
     mismatches = [r for r in rows if not r["matches"]]
@@ -185,7 +185,7 @@ def _parse_pairs(text: str) -> dict[str, float]:
 
 def _numbers(opt: str, text: str, counts: tuple[int, ...], *, constants: bool = False):
     """Comma-separated numbers of ``opt`` (``pi``-style constants when ``constants``)."""
-    from .params import _constant
+    from ..params import _constant
 
     items = [t.strip() for t in text.split(",")]
     want = " or ".join(map(str, counts))
@@ -212,8 +212,8 @@ def _numbers(opt: str, text: str, counts: tuple[int, ...], *, constants: bool = 
 
 def _arm_params(opt: str, text: str, start):
     """``start`` (an ArmParams) with the ``NAME=VALUE`` pairs of ``opt`` applied."""
-    from .errors import closest
-    from .params import ArmParams
+    from ..errors import closest
+    from ..params import ArmParams
 
     names = ArmParams.names()
     values: dict[str, float] = {}
@@ -316,7 +316,7 @@ def read_gains_file(path: Path) -> tuple[str, dict[str, float], dict]:
 
 
 def _pick(path: Path, pick: str | None, names: list[str], what: str) -> str:
-    from .errors import closest
+    from ..errors import closest
 
     if pick is None:
         raise UsageError(
@@ -332,7 +332,7 @@ def _pick(path: Path, pick: str | None, names: list[str], what: str) -> str:
 
 
 def _replay(controller: str, gains: dict, scenario: dict, version, where: str) -> tuple:
-    from .params import scenario_from_dict
+    from ..params import scenario_from_dict
 
     try:
         digest = scenario_from_dict(scenario).digest()
@@ -357,7 +357,7 @@ def _gains_from_reproduce(path: Path, data: dict, pick: str | None) -> tuple:
 
 def _gains_from_campaign(path: Path, data: dict, pick: str | None) -> tuple:
     """The best run of an ``armsmc campaign`` (of all, or of one group)."""
-    from .campaign import CampaignSpec
+    from ..experiments.campaign import CampaignSpec
 
     groups = [g for g in data["results"].get("groups", []) if g.get("best_run")]
     variants = {g["variant"] for g in groups}
@@ -397,7 +397,7 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
 
 def scenario_from_args(args: argparse.Namespace):
     """``(Scenario, Gains)`` from the options of :func:`add_scenario_args`."""
-    from .params import (
+    from ..params import (
         GAIN_NAMES,
         PAPER,
         Gains,
@@ -488,7 +488,7 @@ def _add_codegen(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
-    from . import codegen
+    from ..sim import codegen
 
     if args.check:
         stale = codegen.check_generated(args.out)
@@ -579,8 +579,8 @@ def _fmt_pair(v, unit: str, *, inf: str = "inf", nan: str = "n/a") -> str:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from .report import plot_comparison, read_run, write_run
-    from .simulate import simulate
+    from ..reports.figures import plot_comparison, read_run, write_run
+    from ..sim.simulate import simulate
 
     to_stdout = args.out is not None and is_stream(args.out)
     if to_stdout and args.json:
@@ -595,7 +595,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             raise UsageError(f"--compare: {exc}") from None
     scn, gains = scenario_from_args(args)
     if args.integrator == "cvodes":
-        from .cvodes import simulate_cvodes
+        from ..sim.cvodes import simulate_cvodes
 
         res = simulate_cvodes(scn, gains)
     else:
@@ -661,10 +661,16 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_simulate,
 ]
 
-#: Subcommands owned by a pipeline module: ``armsmc.<module>.register_cli(sub)`` adds the
-#: parser and sets ``func``; it may use :func:`add_scenario_args`, :func:`scenario_from_args`
-#: and :func:`emit_json` from here.
-_MODULE_COMMANDS = ("audit", "tune", "campaign", "reproduce", "bench")
+#: Subcommands owned by a pipeline module: ``<module>.register_cli(sub)`` adds the parser
+#: and sets ``func``; it may use :func:`add_scenario_args`, :func:`scenario_from_args` and
+#: :func:`emit_json` from here.
+_MODULE_COMMANDS = (
+    "analysis.audit",
+    "tuning.tune",
+    "experiments.campaign",
+    "experiments.reproduce",
+    "experiments.bench",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -681,13 +687,7 @@ def build_parser() -> argparse.ArgumentParser:
     import importlib
 
     for name in _MODULE_COMMANDS:
-        try:
-            mod = importlib.import_module(f"armsmc.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"armsmc.{name}":
-                raise
-            continue  # not written yet
-        mod.register_cli(sub)
+        importlib.import_module(f"armsmc.{name}").register_cli(sub)
     return parser
 
 

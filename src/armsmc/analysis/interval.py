@@ -38,7 +38,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 #: ``nextafter`` steps applied to each bound after a libm function.
 LIBM_ULPS = 4

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import sympy as sp
 
-from . import __version__
-from .io import atomic_write_text
+from .. import __version__
+from ..io import atomic_write_text
 
 #: Symbol names of the exported model, in the order the compiled code takes them.
 STATE_NAMES = ("q1", "q2", "dq1", "dq2")
@@ -116,7 +116,7 @@ def derive() -> ArmModel:
     """
     import hashlib
 
-    from .io import private_cache_dir, read_private_bytes, write_private_bytes
+    from ..io import private_cache_dir, read_private_bytes, write_private_bytes
 
     key = hashlib.sha256(Path(__file__).read_bytes() + sp.__version__.encode()).hexdigest()
     try:

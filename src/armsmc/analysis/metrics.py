@@ -1,4 +1,4 @@
-"""Numbers computed from one simulated trajectory (a :class:`armsmc.simulate.SimResult`).
+"""Numbers computed from one simulated trajectory (a :class:`armsmc.sim.simulate.SimResult`).
 
 Used by ``armsmc simulate`` (its printed summary and ``--json``) and by ``armsmc
 reproduce`` (the report's tables), so both quote the same definitions:
@@ -74,8 +74,8 @@ def arm_independent(scn, controller: str | None = None) -> bool:
     """Whether the error dynamics of ``controller`` in ``scn`` do not depend on the arm's
     parameters: the plant is the nominal model with no torque limit and the law cancels it
     completely (sliding family with ``decoupled`` reaching, or computed torque; see
-    :func:`armsmc.laws.nominal_accel`). Then changing ``[arm]`` changes only the torque."""
-    from .laws import LawSpec
+    :func:`armsmc.control.laws.nominal_accel`). Then changing ``[arm]`` changes only the torque."""
+    from ..control.laws import LawSpec
 
     spec = LawSpec.for_rollout(scn, controller)
     return spec.nominal_plant and (spec.law == "ct" or spec.reaching == "decoupled")

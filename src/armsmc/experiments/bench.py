@@ -18,11 +18,11 @@ EGWO gains of Table 1, T = 10 s, dt = 1 ms, RK4, no disturbance):
 ``vm``
     The same CasADi functions in CasADi's virtual machine (no C compiler).
 ``c``
-    The generated C (the libraries :func:`armsmc.simulate.rollout` uses): one rollout,
+    The generated C (the libraries :func:`armsmc.sim.simulate.rollout` uses): one rollout,
     through the Python API and as the bare library call; the general closed loop (without
     the nominal-plant specialisation) for comparison; a batch of 20 candidates in one call
     (``armsmc_batch``) on one core and on all cores; the wall time of a full 20 × 100 EGWO
-    tuning (``optimize.minimize(..., batch=True)`` over :func:`~armsmc.simulate.rollout_batch`).
+    tuning (``optimize.minimize(..., batch=True)`` over :func:`~armsmc.sim.simulate.rollout_batch`).
 
 Also: the same library compiled with ``-march=native`` (and with ``-ffp-contract=off``) to
 show what per-machine flags would buy and what FMA contraction does to the results; the
@@ -56,8 +56,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError
-from .io import output_folder
+from ..errors import ParameterError
+from ..io import output_folder
 
 __all__ = [
     "BenchConfig",
@@ -186,7 +186,8 @@ def machine(cc: str | None = None) -> dict[str, Any]:
     import casadi as ca
     import scipy
 
-    from . import __version__, codegen
+    from .. import __version__
+    from ..sim import codegen
 
     info = _cpuinfo()
     flags = set(info.get("flags", "").split())
@@ -266,7 +267,7 @@ def _rel(a: float, b: float) -> float | None:
 
 def _numpy_reference():
     """``benchmarks/numpy_reference.py`` of the source tree, or None if not present."""
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "numpy_reference.py"
+    path = Path(__file__).resolve().parents[3] / "benchmarks" / "numpy_reference.py"
     if not path.is_file():
         return None
     spec = importlib.util.spec_from_file_location("armsmc_bench_numpy_reference", path)
@@ -441,7 +442,7 @@ def libm_costs(n: int = 2_000_000) -> dict[str, float]:
     floating-point operation (throughput of independent operations, and the latency of a
     dependent chain), measured by a small C program built with the same compiler and
     optimisation flags as the rollouts (best of 5 runs of ``n`` iterations)."""
-    from . import codegen
+    from ..sim import codegen
 
     cc = codegen.compiler()
     if cc is None:
@@ -561,7 +562,7 @@ def simd_costs(reps: int = 200) -> dict[str, float] | None:
     from the scalar ``pow`` on the test arguments. None when the CPU, the compiler or the C
     library cannot do it. An estimate for the floor section only: the rollouts do not use it.
     """
-    from . import codegen
+    from ..sim import codegen
 
     cc = codegen.compiler()
     if cc is None or "avx2" not in _cpuinfo().get("flags", "").split():
@@ -693,10 +694,12 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     """
     import casadi as ca
 
-    from . import codegen, laws, optimize, simulate
-    from .codegen import BuildKey, Library
-    from .laws import LawSpec
-    from .params import GAIN_NAMES, PAPER, Gains, preset
+    from ..control import laws
+    from ..control.laws import LawSpec
+    from ..params import GAIN_NAMES, PAPER, Gains, preset
+    from ..sim import codegen, simulate
+    from ..sim.codegen import BuildKey, Library
+    from ..tuning import optimize
 
     cfg = config or BenchConfig.make()
     say = progress or (lambda msg: None)
@@ -1015,7 +1018,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
 
 def _cold_compile(source: str) -> float:
     """Seconds to compile ``source`` into an empty cache (a temporary ``$ARMSMC_CACHE``)."""
-    from . import codegen
+    from ..sim import codegen
 
     old = os.environ.get("ARMSMC_CACHE")
     with tempfile.TemporaryDirectory(prefix="armsmc-bench-cache-") as tmp:
@@ -1062,7 +1065,7 @@ def _linearity(hz: list[dict], pop: list[dict]) -> dict:
 
 def plot_scaling(result: dict, path: Path) -> Path:
     """Cost against horizon (one rollout) and against population (one batch call)."""
-    from .report import _plt, save_figure
+    from ..reports.figures import _plt, save_figure
 
     plt = _plt()
     sc = result["results"]["scaling"]
@@ -1423,8 +1426,8 @@ def render_markdown(result: dict) -> str:
 
 def write(result: dict, out_dir: Path) -> list[Path]:
     """Write ``bench.json``, ``README.md`` and ``scaling.png`` to ``out_dir`` (atomically)."""
-    from .cli import _jsonable
-    from .io import atomic_write_json, atomic_write_text
+    from ..cli.main import _jsonable
+    from ..io import atomic_write_json, atomic_write_text
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1467,7 +1470,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .cli import EXIT_OK, emit_json
+    from ..cli.main import EXIT_OK, emit_json
 
     cfg = BenchConfig.make(quick=args.quick, repeats=args.repeats)
     out_dir = (

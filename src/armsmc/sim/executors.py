@@ -46,8 +46,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import ArmsmcError, ParameterError, check_choice
-from .params import Scenario
+from ..errors import ArmsmcError, ParameterError, check_choice
+from ..params import Scenario
 
 __all__ = [
     "EXECUTORS",
@@ -95,7 +95,7 @@ def evaluate_rows(
 ) -> np.ndarray:
     """Objective ``J`` of every row of ``X`` in one call into the compiled batch map.
 
-    A thin, picklable wrapper of :func:`armsmc.simulate.rollout_batch` for workers in
+    A thin, picklable wrapper of :func:`armsmc.sim.simulate.rollout_batch` for workers in
     other processes (or on other machines): it loads the library for ``(scn, controller,
     len(X), threads)`` from the content-hash cache, compiling it once if needed.
 
@@ -146,7 +146,7 @@ class Executor(ABC):
     workers : int, optional
         Degree of parallelism (its meaning depends on the executor); None for its default.
     backend : {"auto", "c", "vm"}, default "auto"
-        Compiled C or the CasADi virtual machine (see :func:`armsmc.codegen.load`).
+        Compiled C or the CasADi virtual machine (see :func:`armsmc.sim.codegen.load`).
 
     Notes
     -----

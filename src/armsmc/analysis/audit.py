@@ -2,9 +2,10 @@
 
 Stage 5 of the pipeline. Four parts, each usable on its own:
 
-- :func:`audit_trajectory` — along a simulated trajectory (:class:`~armsmc.simulate.SimResult`),
+- :func:`audit_trajectory` — along a simulated trajectory (:class:`~armsmc.sim.simulate.SimResult`),
   the exact ``s`` and ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` (CasADi derivatives of the closed loop of
-  :func:`armsmc.laws.closed_loop`, ``ẋ`` its actual right-hand side with the plant, the torque
+  :func:`armsmc.control.laws.closed_loop`, ``ẋ`` its actual right-hand side with the plant, the
+  torque
   limit and the disturbance held over the step; never finite differences), ``V = ½ sᵀs`` and
   ``V̇ = sᵀṡ``; samples classified as on the surface (``‖s‖∞ ≤ band``) or off it; the
   fraction of off-surface samples with ``V̇ < 0``, the worst ``V̇``, the η-reachability
@@ -60,11 +61,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__, laws
-from .errors import ParameterError
-from .io import atomic_write_text, output_folder
-from .io import jsonable as _jsonable
-from .params import (
+from .. import __version__
+from ..control import laws
+from ..errors import ParameterError
+from ..io import atomic_write_text, output_folder
+from ..io import jsonable as _jsonable
+from ..params import (
     DEFAULT_BOUNDS,
     GAIN_NAMES,
     PAPER,
@@ -75,7 +77,7 @@ from .params import (
     Scenario,
     lqr_gains,
 )
-from .simulate import SimResult, simulate
+from ..sim.simulate import SimResult, simulate
 
 #: Version of the JSON schema written by :meth:`AuditReport.to_dict`.
 SCHEMA = 1
@@ -337,7 +339,7 @@ def _numeric_B(arm: ArmParams):
     """``q2 → B`` lambdified from the SymPy derivation (independent of the CasADi path)."""
     import sympy as sp
 
-    from .model import derive
+    from ..models.paper import derive
 
     m = derive()
     Bn = m.B.subs({m.syms[k]: v for k, v in arm.as_dict().items()})
@@ -354,8 +356,9 @@ def symbolic_audit(
 ) -> dict:
     """Check the control law of ``spec`` against its intended closed loop.
 
-    With ``τ = τ_eq + τ_s`` (from ``control``, default :func:`armsmc.laws.control`, looked up
-    at call time so a test may monkeypatch it or :func:`armsmc.laws.dphi_de`) on the nominal
+    With ``τ = τ_eq + τ_s`` (from ``control``, default :func:`armsmc.control.laws.control`, looked
+    up
+    at call time so a test may monkeypatch it or :func:`armsmc.control.laws.dphi_de`) on the nominal
     model, ``ṡ = ∂s/∂x · ẋ + ∂s/∂t`` is evaluated by CasADi at ``n_points`` random points and
     compared with the intended form computed independently in NumPy (``s`` from its
     definition, ``B`` from the SymPy derivation): the equivalent control alone must give
@@ -859,7 +862,7 @@ def audit_trajectory(
     Parameters
     ----------
     res : SimResult
-        From :func:`armsmc.simulate.simulate` (any controller and scenario).
+        From :func:`armsmc.sim.simulate.simulate` (any controller and scenario).
     band : float, optional
         Half-width of the surface band (``‖s‖∞ ≤ band`` is on the surface); default
         ``φ`` for ``sat``/``tanh`` and ``2·dt·max‖K_v B_p⁻¹ τ_s‖∞`` for ``sign`` (see the
@@ -876,7 +879,7 @@ def audit_trajectory(
     Examples
     --------
     >>> from armsmc.params import PAPER, preset
-    >>> from armsmc.simulate import simulate
+    >>> from armsmc.sim.simulate import simulate
     >>> rep = audit_trajectory(simulate(PAPER.replace(horizon=0.5), preset("smc")))
     >>> rep.verdict, rep.figures["fraction_vdot_negative"]
     ('pass', 1.0)
@@ -1106,7 +1109,7 @@ def audit(
 
 
 def _plt():
-    from .report import _plt as plt
+    from ..reports.figures import _plt as plt
 
     return plt()
 
@@ -1119,7 +1122,7 @@ def _shade(ax, t, mask, color, label, alpha=0.25):
 
 def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
     """Write :func:`lyapunov_figure` of ``rep`` as PNG; returns the path."""
-    from .report import save_figure
+    from ..reports.figures import save_figure
 
     return save_figure(lyapunov_figure(rep), path)
 
@@ -1127,8 +1130,8 @@ def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
 def lyapunov_figure(rep: AuditReport):
     """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
     violations shaded red and band exits orange; units on every axis (``k_d`` taken as
-    dimensionless, see :data:`armsmc.report.UNIT_NOTE`). Returns the figure."""
-    from .report import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
+    dimensionless, see :data:`armsmc.reports.figures.UNIT_NOTE`). Returns the figure."""
+    from ..reports.figures import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
 
     plt = _plt()
     sg = rep.signals
@@ -1174,7 +1177,7 @@ def lyapunov_figure(rep: AuditReport):
 
 def plot_phase(rep: AuditReport, path: Path) -> Path:
     """Write :func:`phase_figure` of ``rep`` as PNG; returns the path."""
-    from .report import save_figure
+    from ..reports.figures import save_figure
 
     return save_figure(phase_figure(rep), path)
 
@@ -1456,7 +1459,7 @@ def _sliding_lines(sld: dict) -> list[str]:
 
 def table1_reports(*, backend: str = "auto") -> list[AuditReport]:
     """Audit every entry of :data:`TABLE1` under the paper scenario (``sign`` switching)."""
-    from .params import preset
+    from ..params import preset
 
     out = []
     for name, reaching in TABLE1:
@@ -1493,7 +1496,7 @@ def index_markdown(reports: list[AuditReport], symbolic_rows: list[dict]) -> str
         "exits 1 when these files differ from a fresh run.",
         "",
         "Definitions (band, norms, causes, verdict): see any report's *Assumptions* and the "
-        "docstring of `armsmc.audit`.",
+        "docstring of `armsmc.analysis.audit`.",
         "",
         "| report | controller | reaching | verdict | off-surface V̇ < 0 | worst V̇ | η | "
         "surface reached [s] | bound ‖s(0)‖∞/η_c [s] | violations | J |",
@@ -1668,7 +1671,7 @@ COMMITTED_OUT_DIR = Path("reports/audit")
 
 def register_cli(sub) -> None:
     """Add the ``audit`` subcommand to the ``armsmc`` parser."""
-    from .cli import add_scenario_args
+    from ..cli.main import add_scenario_args
 
     p = sub.add_parser(
         "audit",
@@ -1712,8 +1715,8 @@ _SCENARIO_OPTS = ("config", "preset", "controller", "gains", "gains_file", "reac
 
 
 def _cmd_audit(args) -> int:
+    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
     from . import region
-    from .cli import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
 
     if args.out_dir is None:
         args.out_dir = COMMITTED_OUT_DIR if args.check else RUNS_OUT_DIR
@@ -1757,7 +1760,7 @@ def _cmd_audit(args) -> int:
 
 
 def _cmd_table1(args) -> int:
-    from .cli import EXIT_CHECK_FAILED, EXIT_OK, emit_json
+    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, emit_json
 
     if args.check:
         reports, files = render_table1(backend=args.backend)

@@ -3,7 +3,7 @@
 The objective is ``J`` of eq. 27 (``sqrt(∫e1²) + sqrt(∫e2²)`` over the horizon) of the NSMC
 closed loop, for the tuning vector ``X = [kp1, kd1, kp2, kd2, Ks, gamma, mu]``; a diverged
 rollout has ``J = inf`` and ranks last. A whole population is evaluated per call into the
-compiled library, by an executor of :mod:`armsmc.executors` (serial, threads or processes:
+compiled library, by an executor of :mod:`armsmc.sim.executors` (serial, threads or processes:
 the same seed gives the same result on every one).
 
 Files
@@ -19,7 +19,7 @@ Files
     The convergence plot, beside the result.
 checkpoint (``--checkpoint``, default ``<out stem>.checkpoint.json``)
     Written atomically after the initial population and after every iteration: the solver
-    state (:meth:`armsmc.optimize.GreyWolfSolver.get_state`: positions, leaders, iteration,
+    state (:meth:`armsmc.tuning.optimize.GreyWolfSolver.get_state`: positions, leaders, iteration,
     RNG state), the tuning settings and the scenario. ``--resume`` continues from it and
     ends with exactly the result of an uninterrupted run (Ctrl-C or ``kill -9`` at any
     moment). The default checkpoint is deleted when the run completes; one named with
@@ -40,16 +40,16 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .errors import ArmsmcError, ParameterError, check_choice, shorten
-from .executors import EXECUTORS, Executor, make_executor
-from .io import atomic_write_json, lock_beside, output_file, output_problem
+from .. import __version__
+from ..errors import ArmsmcError, ParameterError, check_choice, shorten
+from ..io import atomic_write_json, lock_beside, output_file, output_problem
+from ..params import GAIN_NAMES, Gains, Scenario, validate_bounds
+from ..sim.executors import EXECUTORS, Executor, make_executor
 from .optimize import METHODS, GreyWolfSolver
-from .params import GAIN_NAMES, Gains, Scenario, validate_bounds
 from .peers import PEER_METHODS
 from .polish import GRAD_COST, polish
 
-#: Every ``--optimizer``: the paper's two and the peers of :mod:`armsmc.peers`.
+#: Every ``--optimizer``: the paper's two and the peers of :mod:`armsmc.tuning.peers`.
 OPTIMIZERS = (*METHODS, *PEER_METHODS)
 
 __all__ = [
@@ -148,10 +148,10 @@ class TuneSettings:
         scenario's bounds; None for the scenario's.
     polish : bool
         Follow the GWO/EGWO run by bounded L-BFGS-B on the exact gradient
-        (:mod:`armsmc.polish`), from the best wolf. Off: today's run, bit for bit.
+        (:mod:`armsmc.tuning.polish`), from the best wolf. Off: today's run, bit for bit.
     budget : int or None
         Rollout equivalents of the whole run (a gradient costs
-        :data:`armsmc.polish.GRAD_COST`); default ``wolves * (iterations + 1)``, the cost of
+        :data:`armsmc.tuning.polish.GRAD_COST`); default ``wolves * (iterations + 1)``, the cost of
         the plain run. With ``polish`` the optimizer gets ``1 − POLISH_SHARE`` of it (its
         iterations are cut to fit) and the polish the rest; without, the budget fixes the
         iterations (``budget // wolves − 1``).
@@ -336,7 +336,7 @@ class ArmObjective:
     Examples
     --------
     >>> import numpy as np
-    >>> from armsmc.executors import make_executor
+    >>> from armsmc.sim.executors import make_executor
     >>> from armsmc.params import PAPER, preset
     >>> fun = ArmObjective(PAPER.replace(horizon=0.2), make_executor("serial"))
     >>> fun(np.array([preset("nsmc-egwo").as_vector()])).shape
@@ -360,7 +360,7 @@ class ArmObjective:
 
 def _fun_grad(scn: Scenario, backend: str) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
     """``x -> (J, dJ/dx)`` of the tuned controller under ``scn`` (compiled sensitivities)."""
-    from .simulate import rollout_grad
+    from ..sim.simulate import rollout_grad
 
     def fg(x: np.ndarray) -> tuple[float, np.ndarray]:
         if x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:  # outside what the law accepts
@@ -373,7 +373,7 @@ def _fun_grad(scn: Scenario, backend: str) -> Callable[[np.ndarray], tuple[float
 
 class CostObjective(ArmObjective):
     """:class:`ArmObjective` with the optional terms of :class:`TuneSettings`: every row is
-    simulated with its torque (:func:`armsmc.simulate.simulate`, serially) and scored
+    simulated with its torque (:func:`armsmc.sim.simulate.simulate`, serially) and scored
     ``J + w_e Σ∫τ² dt + w_c Σ TV(τ)/T``, or ``inf`` when it saturates more than allowed."""
 
     def __init__(self, scn: Scenario, executor: Executor, settings: TuneSettings):
@@ -400,8 +400,8 @@ def saturation_fraction(sim) -> float:
 def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto") -> dict:
     """J, effort, chattering, peak torque and saturation of the gains ``x`` (one simulated
     trajectory), and the objective ``tune`` minimises with ``settings``' weights."""
-    from .metrics import chattering, control_effort, peak_torque
-    from .simulate import simulate
+    from ..analysis.metrics import chattering, control_effort, peak_torque
+    from ..sim.simulate import simulate
 
     x = np.asarray(x, float)
     if not np.all(np.isfinite(x)) or x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:
@@ -470,7 +470,7 @@ class TuneResult:
     sessions : int
         1 for an uninterrupted run, plus one per resume.
     executor : dict
-        :meth:`armsmc.executors.Executor.describe` of the last session.
+        :meth:`armsmc.sim.executors.Executor.describe` of the last session.
     evaluations_per_second : float
         Rollouts per second over the iterations of the last session (start-up, compiling
         and the initial population not counted; checkpoint writes counted); ``nan`` if it
@@ -560,7 +560,7 @@ class TuneResult:
 
 def plot_convergence(result: TuneResult, path: str | Path) -> Path:
     """Write :func:`convergence_figure` of ``result`` as PNG; returns the path."""
-    from .report import save_figure
+    from ..reports.figures import save_figure
 
     return save_figure(convergence_figure(result), path)
 
@@ -571,7 +571,7 @@ def convergence_figure(result: TuneResult):
     plot of ``J`` alone draws as a flat line. Returns the matplotlib figure."""
     from matplotlib.figure import Figure
 
-    from .report import plain_log_axis
+    from ..reports.figures import plain_log_axis
 
     y = np.array([result.initial_J, *result.history], dtype=float)
     it = np.arange(y.size)
@@ -787,7 +787,7 @@ def tune(
     settings : TuneSettings, optional
         Method, wolves, iterations, seed, emphasis, bounds (default: EGWO, 20 × 100).
     executor : str or Executor, default "threads"
-        A name of :data:`armsmc.executors.EXECUTORS` (created here with ``workers`` and
+        A name of :data:`armsmc.sim.executors.EXECUTORS` (created here with ``workers`` and
         ``backend`` and closed at the end) or an executor object (left open).
     workers : int, optional
         Threads or processes of a named executor (default: all cores).
@@ -961,7 +961,7 @@ def tune(
 def _tune_peer(
     scn: Scenario, settings: TuneSettings, executor, workers, backend, t_start: float
 ) -> TuneResult:
-    """One run of a peer optimizer (:mod:`armsmc.peers`) in the same batched objective and
+    """One run of a peer optimizer (:mod:`armsmc.tuning.peers`) in the same batched objective and
     budget (``settings.total_budget`` rollouts, ``wolves`` per batch)."""
     from .peers import minimize_peer
 
@@ -1018,7 +1018,7 @@ def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``armsmc tune`` to the subcommands of the ``armsmc`` parser."""
-    from .cli import add_scenario_args
+    from ..cli.main import add_scenario_args
 
     p = sub.add_parser(
         "tune",
@@ -1125,7 +1125,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _tune_command(args: argparse.Namespace) -> int:
-    from .cli import EXIT_OK, UsageError, emit_json, scenario_from_args
+    from ..cli.main import EXIT_OK, UsageError, emit_json, scenario_from_args
 
     scn, _ = scenario_from_args(args)
     check_choice("--optimizer", args.optimizer, OPTIMIZERS)

@@ -3,15 +3,15 @@
 The compiled rollouts integrate with fixed-step RK4; for a stiff closed loop (Table 1's
 NSMC row, ``γ = 800, μ = 5`` from ``e = π``) RK4 at ``dt = 1 ms`` leaves its stability
 region and diverges. This module integrates the *same* closed-loop ODE, the one
-:func:`armsmc.laws.closed_loop` builds, with CasADi's interface to SUNDIALS CVODES (BDF,
+:func:`armsmc.control.laws.closed_loop` builds, with CasADi's interface to SUNDIALS CVODES (BDF,
 adaptive step and order, error control), so that such a case can be checked without
 guessing a step:
 
 - the disturbance ``d_k`` is held constant over each interval ``[t_k, t_k + dt)`` exactly as
   in the RK4 rollout, and the integrator is restarted at every interval boundary (the
   right-hand side jumps there);
-- the state is reported on the same ``dt`` grid, so a :class:`~armsmc.simulate.SimResult`
-  from here has the shapes of one from :func:`armsmc.simulate.simulate`;
+- the state is reported on the same ``dt`` grid, so a :class:`~armsmc.sim.simulate.SimResult`
+  from here has the shapes of one from :func:`armsmc.sim.simulate.simulate`;
 - ``J`` (eq. 27) comes from the same two quadrature states ``ż = e∘e``, integrated with the
   arm under the same error control;
 - a rollout has diverged when CVODES fails on an interval or when, at the end of an
@@ -30,9 +30,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError
-from .laws import LawSpec, closed_loop, reference
-from .params import SLIDING, Gains, Scenario
+from ..control.laws import LawSpec, closed_loop, reference
+from ..errors import ParameterError
+from ..params import SLIDING, Gains, Scenario
 from .simulate import SimResult
 
 #: Default tolerances of the reference run (tight: it is the yardstick for RK4).
@@ -81,7 +81,7 @@ def simulate_cvodes(
 ) -> SimResult:
     """Simulate ``gains`` (default the scenario's) under ``scn`` with CVODES.
 
-    The result has the fields and shapes of :func:`armsmc.simulate.simulate` (``backend``
+    The result has the fields and shapes of :func:`armsmc.sim.simulate.simulate` (``backend``
     is ``"cvodes"``); after a divergence the samples from the failing interval's end on are
     NaN and ``J = inf``.
 

@@ -1,7 +1,7 @@
 """Local polish on the exact gradient, and the hybrid tuner built on it.
 
 :func:`polish` runs bounded L-BFGS-B (``scipy.optimize.minimize``) on ``J`` and its exact
-gradient (:func:`armsmc.simulate.rollout_grad`), in box-scaled coordinates ``u ∈ [0, 1]``
+gradient (:func:`armsmc.sim.simulate.rollout_grad`), in box-scaled coordinates ``u ∈ [0, 1]``
 (the gains span four orders of magnitude), under a budget counted in *rollout
 equivalents*: a rollout costs 1, a gradient evaluation (which returns ``J`` too) costs
 :data:`GRAD_COST`. The budget is a hard cap: the evaluation that would exceed it is not

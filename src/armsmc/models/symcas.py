@@ -12,7 +12,7 @@ from collections.abc import Mapping
 import casadi as ca
 import sympy as sp
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 _FUNCS = {
     sp.sin: ca.sin,

@@ -16,11 +16,11 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ..control.laws import LawSpec, reference
+from ..errors import ParameterError
+from ..io import write_output_text
+from ..params import SLIDING, Gains, Scenario
 from .codegen import BuildKey, Library, load
-from .errors import ParameterError
-from .io import write_output_text
-from .laws import LawSpec, reference
-from .params import SLIDING, Gains, Scenario
 
 #: Classic RK4's stability limit on the negative real axis, |λ dt| <= 2.785.
 RK4_LIMIT = 2.785
@@ -56,7 +56,7 @@ def library(
 
     With ``specialise`` (the default) the library is the one of
     :meth:`LawSpec.for_rollout`: when ``scn`` simulates the nominal model without a torque
-    limit, the closed loop with ``B⁻¹ B`` cancelled (see :func:`armsmc.laws.nominal_accel`);
+    limit, the closed loop with ``B⁻¹ B`` cancelled (see :func:`armsmc.control.laws.nominal_accel`);
     its compiled functions must then be called with ``plant == arm`` and infinite limits
     (they return NaN otherwise). ``specialise=False`` gives the general closed loop.
     """
@@ -133,7 +133,7 @@ def rollout_grad(
     """``J`` of one rollout and its exact gradient with respect to the gain vector.
 
     The gradient is carried through the same RK4 steps as forward sensitivities generated
-    by CasADi's AD (:func:`armsmc.codegen.sensitivity_step_function`) and compiled into a
+    by CasADi's AD (:func:`armsmc.sim.codegen.sensitivity_step_function`) and compiled into a
     library of its own (cached like the rollout's). It is the derivative of the discrete
     map: exact for smooth switching (``tanh``, and ``sat`` away from its corners); with
     ``sign`` switching it holds the side of ``sign(s)`` taken at each stage, so it is the
@@ -260,8 +260,9 @@ class SimResult:
         return np.hstack([self.q, self.dq])
 
     def summary(self) -> dict:
-        """The headline numbers (for ``--json``), with :func:`armsmc.metrics.simulation_metrics`."""
-        from .metrics import simulation_metrics
+        """The headline numbers (for ``--json``), with
+        :func:`armsmc.analysis.metrics.simulation_metrics`."""
+        from ..analysis.metrics import simulation_metrics
 
         return {
             "controller": self.gains.controller,
@@ -291,7 +292,7 @@ class SimResult:
 
     def plot(self, path, title: str | None = None) -> None:
         """Tracking, error and torque per joint in one PNG (atomically)."""
-        from .report import plot_simulation
+        from ..reports.figures import plot_simulation
 
         plot_simulation(self, path, title=title)
 

@@ -3,16 +3,17 @@
 ``armsmc campaign --tuners gwo,egwo,egwo-polish,de,de-polish,cma,random --name tuners-30``
 runs one tuning of the paper scenario per tuner and seed, each given the same budget of
 rollout equivalents (``wolves × (iterations + 1)``, 2,020 at the paper's 20 × 100), through
-the same batched objective (:class:`armsmc.tune.ArmObjective` via :func:`armsmc.tune.tune`):
+the same batched objective (:class:`armsmc.tuning.tune.ArmObjective` via
+:func:`armsmc.tuning.tune.tune`):
 
 - ``gwo``, ``egwo``: the paper's optimizers;
 - ``egwo-polish``: EGWO on 80 % of the budget, then bounded L-BFGS-B on the exact
-  gradient (:mod:`armsmc.polish`) with the rest;
-- ``de``, ``de-polish``, ``cma``, ``random``: the peers of :mod:`armsmc.peers`.
+  gradient (:mod:`armsmc.tuning.polish`) with the rest;
+- ``de``, ``de-polish``, ``cma``, ``random``: the peers of :mod:`armsmc.tuning.peers`.
 
 Runs are appended to ``runs.jsonl`` (one line each, a restart skips what is there; the
 store and the process pool are the campaign's). ``summary.json`` holds the statistics of
-:func:`armsmc.stats.compare_tuners` — success rate within 0.1 % of the best J any run
+:func:`armsmc.analysis.stats.compare_tuners` — success rate within 0.1 % of the best J any run
 found, median and quartiles, rollouts to reach that target, a Friedman test and
 Holm-corrected pairwise Wilcoxon signed-rank tests paired by seed — and ``README.md`` and
 ``convergence.png`` (median best J against rollouts, log axis) are rendered from it.
@@ -30,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .errors import ParameterError, check_choice
-from .io import atomic_write_json, atomic_write_text
-from .params import PAPER, Scenario, scenario_from_dict
+from .. import __version__
+from ..errors import ParameterError, check_choice
+from ..io import atomic_write_json, atomic_write_text
+from ..params import PAPER, Scenario, scenario_from_dict
 
 TUNER_FORMAT = "armsmc.tuners.run/1"
 SUMMARY_FORMAT = "armsmc.tuners.summary/1"
@@ -69,7 +70,7 @@ class TunerSpec:
         return self.wolves * (self.iterations + 1)
 
     def settings(self, tuner: str, seed: int):
-        from .tune import TuneSettings
+        from ..tuning.tune import TuneSettings
 
         method = "egwo" if tuner == "egwo-polish" else tuner
         return TuneSettings(
@@ -114,8 +115,8 @@ class TunerTask:
 
 def run_tuner(task: TunerTask) -> dict[str, Any]:
     """One tuning run inside a worker → its line of ``runs.jsonl``."""
-    from .polish import GRAD_COST
-    from .tune import tune
+    from ..tuning.polish import GRAD_COST
+    from ..tuning.tune import tune
 
     r = tune(task.scenario, task.settings, executor="serial")
     s = task.settings
@@ -155,8 +156,9 @@ def _inf(v: float | None) -> float:
 
 
 def summarize(spec: TunerSpec, records: list[dict[str, Any]]) -> dict[str, Any]:
-    """Statistics of the runs (:func:`armsmc.stats.compare_tuners`), in a JSON-safe dict."""
-    from .stats import compare_tuners
+    """Statistics of the runs (:func:`armsmc.analysis.stats.compare_tuners`), in a JSON-safe
+    dict."""
+    from ..analysis.stats import compare_tuners
 
     by = {(r["tuner"], r["seed"]): r for r in records}
     runs = {
@@ -196,8 +198,8 @@ def inputs(spec: TunerSpec) -> dict[str, Any]:
 
     import casadi
 
-    from .codegen import BuildKey, generate_source
-    from .laws import LawSpec
+    from ..control.laws import LawSpec
+    from ..sim.codegen import BuildKey, generate_source
 
     law = LawSpec.for_rollout(spec.scenario, "nsmc")
     code = {
@@ -293,7 +295,7 @@ def write_figure(summary: dict[str, Any], path: Path) -> Path:
     """Median best J against rollout equivalents, one line per tuner, log axis."""
     import matplotlib
 
-    from .report import save_figure
+    from ..reports.figures import save_figure
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -1,6 +1,6 @@
 """The compiled loop appended to CasADi's generated source (the "driver").
 
-CasADi generates one RK4 step and the signals at one sample (:mod:`armsmc.codegen`); the
+CasADi generates one RK4 step and the signals at one sample (:mod:`armsmc.sim.codegen`); the
 driver below loops over them in plain C: one rollout (optionally writing every state), a
 population on POSIX threads, the signals at many samples, and — in a sensitivities library —
 the rollout with its forward sensitivities. The number of steps, the population and the

@@ -1,0 +1,1 @@
+"""What is computed from a closed loop: the Lyapunov audits, metrics, statistics."""

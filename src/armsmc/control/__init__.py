@@ -1,0 +1,1 @@
+"""Sliding surfaces and control laws, built symbolically with CasADi."""

@@ -1,0 +1,1 @@
+"""Whole experiments: the paper reproduction, campaigns, tuner comparisons, benchmarks."""

@@ -1,0 +1,1 @@
+"""Arm descriptions and their equations of motion (SymPy, and the translation to CasADi)."""

@@ -1,0 +1,1 @@
+"""Gain tuning: GWO/EGWO, the gradient polish, peer optimisers, and `armsmc tune`."""
