@@ -7,7 +7,7 @@ Each dataclass checks its fields in ``__post_init__`` and raises
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,58 +45,160 @@ def finite(owner: str, name: str, value: object) -> float:
     return _real(owner, name, value)
 
 
-@dataclass(frozen=True)
+#: Most joints of a ``planar-N`` arm.
+PLANAR_MAX = 6
+
+#: Arm models known by name: the paper's arm and the planar point-mass family.
+ARM_MODELS = ("paper", *(f"planar-{n}" for n in range(1, PLANAR_MAX + 1)))
+
+
+def arm_joints(model: object) -> int:
+    """Number of joints of the arm model ``model`` (``paper``: 2, ``planar-N``: N).
+
+    >>> arm_joints("planar-3")
+    3
+    """
+    from .errors import closest
+
+    if isinstance(model, str) and model in ARM_MODELS:
+        return 2 if model == "paper" else int(model.split("-")[1])
+    hint = closest(model, ARM_MODELS) if isinstance(model, str) else ""
+    raise ParameterError(
+        f"arm model {shorten(model)} is not known{hint}; allowed: paper, planar-1 … "
+        f"planar-{PLANAR_MAX}"
+    )
+
+
+def arm_param_names(model: str) -> tuple[str, ...]:
+    """Parameter names of ``model`` in the order of the compiled input:
+    ``M1 … Mn, L1 … Ln, g`` (tip masses, link lengths, gravity).
+
+    >>> arm_param_names("paper")
+    ('M1', 'M2', 'L1', 'L2', 'g')
+    """
+    n = arm_joints(model)
+    return (*(f"M{i}" for i in range(1, n + 1)), *(f"L{i}" for i in range(1, n + 1)), "g")
+
+
+#: Defaults of every arm parameter (the paper gives none: our assumption, in every report).
+ARM_DEFAULTS = {"M": 1.0, "L": 1.0, "g": 9.81}
+
+
+def _arm_from(model: str, values: dict) -> ArmParams:
+    return ArmParams(model, **values)
+
+
 class ArmParams:
-    """Physical parameters of the 2-DOF arm (point masses at the link tips).
+    """Physical parameters of a point-mass arm (masses at the link tips).
 
-    The paper gives no values; the defaults are our assumption (M1 = M2 = 1 kg,
-    L1 = L2 = 1 m, g = 9.81 m/s²) and every report says so.
-
-    Attributes
-    ----------
-    M1, M2 : float
-        Tip masses of link 1 and link 2 in kg, > 0.
-    L1, L2 : float
-        Link lengths in m, > 0.
-    g : float
-        Gravitational acceleration in m/s², >= 0.
+    ``model`` names the arm (:data:`ARM_MODELS`: ``paper`` is the seed paper's 2-DOF arm,
+    ``planar-N`` its N-link generalisation); the parameters are ``M1 … Mn`` (tip masses,
+    kg, > 0), ``L1 … Ln`` (link lengths, m, > 0) and ``g`` (m/s², >= 0). The paper gives no
+    values; the defaults are our assumption (1 kg, 1 m, 9.81 m/s²) and every report says so.
+    Immutable; parameters are read as attributes (``arm.M2``).
 
     Examples
     --------
     >>> ArmParams(M1=2.0).as_vector()
     [2.0, 1.0, 1.0, 1.0, 9.81]
+    >>> ArmParams("planar-3", L3=0.5).n
+    3
     """
 
-    M1: float = 1.0
-    M2: float = 1.0
-    L1: float = 1.0
-    L2: float = 1.0
-    g: float = 9.81
+    __slots__ = ("model", "_values")
 
-    def __post_init__(self) -> None:
-        for name in ("M1", "M2", "L1", "L2"):
-            object.__setattr__(self, name, positive("arm", name, getattr(self, name)))
-        object.__setattr__(self, "g", nonnegative("arm", "g", self.g))
+    def __init__(self, model: str = "paper", **values: float) -> None:
+        from .errors import closest
 
-    @classmethod
-    def names(cls) -> tuple[str, ...]:
-        """Field names in the order of :meth:`as_vector`."""
-        return tuple(f.name for f in fields(cls))
+        names = arm_param_names(model)
+        for k in values:
+            if k not in names:
+                raise ParameterError(
+                    f"arm.{shorten(k)} is not a parameter of the {model} arm"
+                    f"{closest(k, names)}; allowed: {', '.join(names)}"
+                )
+        vals = {}
+        for nm in names:
+            v = values.get(nm, ARM_DEFAULTS[nm[0]])
+            vals[nm] = nonnegative("arm", nm, v) if nm == "g" else positive("arm", nm, v)
+        object.__setattr__(self, "model", model)
+        object.__setattr__(self, "_values", vals)
+
+    def __getattr__(self, name: str) -> float:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(f"the {self.model} arm has no parameter {name!r}") from None
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError("ArmParams is immutable; use replace()")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ArmParams):
+            return NotImplemented
+        return self.model == other.model and self._values == other._values
+
+    def __hash__(self) -> int:
+        return hash((self.model, tuple(self._values.items())))
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
+        return f"ArmParams({self.model!r}, {body})"
+
+    def __reduce__(self):
+        return (_arm_from, (self.model, dict(self._values)))
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return arm_joints(self.model)
+
+    def names(self) -> tuple[str, ...]:
+        """Parameter names in the order of :meth:`as_vector`."""
+        return tuple(self._values)
 
     def as_vector(self) -> list[float]:
-        """Values in the order ``M1, M2, L1, L2, g`` (the order of the compiled inputs)."""
-        return [getattr(self, n) for n in self.names()]
+        """Values in the order ``M1 … Mn, L1 … Ln, g`` (the order of the compiled inputs)."""
+        return list(self._values.values())
 
     def as_dict(self) -> dict[str, float]:
-        """Plain dict of the fields."""
-        return asdict(self)
+        """The parameters by name."""
+        return dict(self._values)
+
+    def replace(self, **changes: float) -> ArmParams:
+        """A copy with parameters changed (validated again)."""
+        return ArmParams(self.model, **{**self._values, **changes})
 
 
 # --------------------------------------------------------------------------- gains
 
-#: The tuning vector of the paper, ``X = [kp1, kd1, kp2, kd2, K_s, γ, μ]``; it is also the
-#: gain input of every compiled law (PD and computed torque read the first four).
-GAIN_NAMES = ("kp1", "kd1", "kp2", "kd2", "Ks", "gamma", "mu")
+def gain_names(n: int) -> tuple[str, ...]:
+    """Names of the gain vector of an ``n``-joint arm, in the order of the compiled input:
+    ``kp1, kd1, …, kpn, kdn`` (per joint) then ``Ks, gamma, mu`` (shared by the joints).
+
+    >>> gain_names(2)
+    ('kp1', 'kd1', 'kp2', 'kd2', 'Ks', 'gamma', 'mu')
+    """
+    per = [f"{k}{i}" for i in range(1, n + 1) for k in ("kp", "kd")]
+    return (*per, "Ks", "gamma", "mu")
+
+
+def _joints_of_vector(size: int) -> int:
+    n, rem = divmod(size - 3, 2)
+    if size < 5 or rem:
+        raise ParameterError(
+            f"a gain vector has 2n + 3 entries for n joints (kp1, kd1, …, kpn, kdn, Ks, gamma, "
+            f"mu); got {size}"
+        )
+    return n
+
+
+#: The tuning vector of the paper, ``X = [kp1, kd1, kp2, kd2, K_s, γ, μ]``; for n joints
+#: :func:`gain_names`. It is also the gain input of every compiled law (PD and computed
+#: torque read the per-joint part).
+GAIN_NAMES = gain_names(2)
 
 #: Controllers: the sliding family shares one compiled law (SMC and PDSMC are NSMC with
 #: γ = 0), PD and the computed-torque/LQR baseline have their own.
@@ -105,119 +207,205 @@ SLIDING = ("smc", "pdsmc", "nsmc")
 REACHING = ("decoupled", "torque", "paper")
 SWITCHING = ("sign", "sat", "tanh")
 
-#: Names each controller accepts in ``--gains`` / ``[gains]`` (besides the defaults).
-GAIN_KEYS = {
-    "pd": ("kp1", "kd1", "kp2", "kd2"),
-    "smc": ("lam1", "lam2", "Ks"),
-    "pdsmc": ("kp1", "kd1", "kp2", "kd2", "Ks"),
-    "nsmc": GAIN_NAMES,
-    "ctlqr": ("qe", "qv", "r"),
-}
+
+def gain_keys(controller: str, n: int) -> tuple[str, ...]:
+    """The gain names ``controller`` accepts for an ``n``-joint arm (``--gains``,
+    ``[gains]``): PD ``kp_i, kd_i``; SMC ``lam_i, Ks``; PDSMC ``kp_i, kd_i, Ks``; NSMC
+    :func:`gain_names`; CT/LQR the LQR weights ``qe, qv, r`` (shared by the joints)."""
+    per = gain_names(n)[: 2 * n]
+    return {
+        "pd": per,
+        "smc": (*(f"lam{i}" for i in range(1, n + 1)), "Ks"),
+        "pdsmc": (*per, "Ks"),
+        "nsmc": gain_names(n),
+        "ctlqr": ("qe", "qv", "r"),
+    }[controller]
 
 
-@dataclass(frozen=True)
+#: Names each controller accepts in ``--gains`` / ``[gains]`` on the paper's arm.
+GAIN_KEYS = {c: gain_keys(c, 2) for c in CONTROLLERS}
+
+#: Default value of each gain name without its joint index.
+_GAIN_DEFAULTS = {"kp": 200.0, "kd": 30.0, "Ks": 10.0, "gamma": 800.0, "mu": 5.0}
+
+
+def _gains_from(controller: str, values: dict) -> Gains:
+    return Gains(controller, n=_joints_of_vector(len(values)), **values)
+
+
 class Gains:
-    """Gains of one controller, as the 7-vector the compiled laws take.
+    """Gains of one controller, as the vector the compiled laws take.
 
-    For SMC, ``s = ė + λ e`` is stored as ``kp = λ, kd = 1``; for PDSMC, ``γ = 0, μ = 1``;
-    PD uses ``kp, kd`` as ``τ = −kp e − kd ė``; the computed-torque/LQR baseline stores the
-    LQR gains of the error double integrator in ``kp, kd``.
+    The vector is ``kp1, kd1, …, kpn, kdn, Ks, gamma, mu`` (:func:`gain_names`): per-joint
+    surface (or PD) gains and the shared reaching gain and NSMC term. For SMC, ``s = ė + λ e``
+    is stored as ``kp = λ, kd = 1``; for PDSMC, ``γ = 0, μ = 1``; PD uses ``kp, kd`` as
+    ``τ = −kp e − kd ė``; the computed-torque/LQR baseline stores the LQR gains of the error
+    double integrator in ``kp, kd``. Gains are read as attributes (``g.kp1``, ``g.Ks``).
 
-    Attributes
+    Parameters
     ----------
     controller : str
         One of :data:`CONTROLLERS`.
-    kp1, kd1, kp2, kd2 : float
-        Per-joint surface (or PD) gains; ``kd > 0`` and ``kp > 0``.
-    Ks : float
-        Reaching gain, > 0 for the sliding family.
-    gamma : float
-        NSMC gain of ``sig(e)^μ``, >= 0.
-    mu : float
-        NSMC exponent, >= 1 (for μ < 1 the equivalent control is singular at e = 0).
+    *values : float
+        The whole vector, positionally (its length gives the joint count).
+    n : int, optional
+        Joint count; by default from the values given, else 2 (the paper's arm).
+    **named : float
+        Gains by name; names not given take defaults (kp 200, kd 30, Ks 10, γ 800, μ 5).
+
+    ``kp, kd > 0``; for the sliding family ``Ks > 0``, ``γ >= 0`` and ``μ >= 1`` (for
+    μ < 1 the equivalent control is singular at e = 0).
     """
 
-    controller: str = "nsmc"
-    kp1: float = 200.0
-    kd1: float = 30.0
-    kp2: float = 200.0
-    kd2: float = 30.0
-    Ks: float = 10.0
-    gamma: float = 800.0
-    mu: float = 5.0
+    __slots__ = ("controller", "_values")
 
-    def __post_init__(self) -> None:
-        from .errors import check_choice
+    def __init__(self, controller: str = "nsmc", *values: float, n: int | None = None,
+                 **named: float) -> None:  # fmt: skip
+        from .errors import check_choice, closest
 
-        check_choice("controller", self.controller, CONTROLLERS)
-        for n in ("kp1", "kd1", "kp2", "kd2"):
-            object.__setattr__(self, n, positive("gains", n, getattr(self, n)))
-        if self.controller in SLIDING:
-            object.__setattr__(self, "Ks", positive("gains", "Ks", self.Ks))
-            object.__setattr__(self, "gamma", nonnegative("gains", "gamma", self.gamma))
-            mu = finite("gains", "mu", self.mu)
+        check_choice("controller", controller, CONTROLLERS)
+        if values:
+            nv = _joints_of_vector(len(values))
+            if n is not None and n != nv:
+                raise ParameterError(f"gains: {len(values)} values are not a {n}-joint vector")
+            n = nv
+        elif n is None:
+            idx = [int(k[2:]) for k in named if k[:2] in ("kp", "kd") and k[2:].isdigit()]
+            n = max([2, *idx])
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ParameterError(f"gains: the joint count must be an integer >= 1; got {n!r}")
+        names = gain_names(n)
+        vals = dict(zip(names, values, strict=False))
+        for k, v in named.items():
+            if k not in names:
+                raise ParameterError(
+                    f"gains.{shorten(k)} is not a gain of an {n}-joint arm{closest(k, names)}; "
+                    f"allowed: {', '.join(names)}"
+                )
+            if k in vals:
+                raise ParameterError(f"gains.{k} given twice")
+            vals[k] = v
+        out = {}
+        for k in names:
+            v = vals.get(k, _GAIN_DEFAULTS[k.rstrip("0123456789")])
+            out[k] = positive("gains", k, v) if k[:2] in ("kp", "kd") else v
+        if controller in SLIDING:
+            out["Ks"] = positive("gains", "Ks", out["Ks"])
+            out["gamma"] = nonnegative("gains", "gamma", out["gamma"])
+            mu = finite("gains", "mu", out["mu"])
             if mu < 1.0:
                 raise ParameterError(
                     f"gains.mu must be >= 1 (for mu < 1 the equivalent control is singular "
-                    f"at e = 0); got {self.mu!r}"
+                    f"at e = 0); got {out['mu']!r}"
                 )
-            object.__setattr__(self, "mu", mu)
+            out["mu"] = mu
         else:
-            for n in ("Ks", "gamma", "mu"):
-                object.__setattr__(self, n, finite("gains", n, getattr(self, n)))
+            for k in ("Ks", "gamma", "mu"):
+                out[k] = finite("gains", k, out[k])
+        object.__setattr__(self, "controller", controller)
+        object.__setattr__(self, "_values", out)
+
+    def __getattr__(self, name: str) -> float:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(f"gains of {self.n} joints have no {name!r}") from None
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError("Gains is immutable; use replace()")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Gains):
+            return NotImplemented
+        return self.controller == other.controller and self._values == other._values
+
+    def __hash__(self) -> int:
+        return hash((self.controller, tuple(self._values.items())))
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
+        return f"Gains({self.controller!r}, {body})"
+
+    def __reduce__(self):
+        return (_gains_from, (self.controller, dict(self._values)))
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return (len(self._values) - 3) // 2
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The names of :meth:`as_vector`, in order (:func:`gain_names`)."""
+        return tuple(self._values)
+
+    @property
+    def kp(self) -> np.ndarray:
+        """``kp1 … kpn`` as an array."""
+        return np.array([self._values[f"kp{i}"] for i in range(1, self.n + 1)])
+
+    @property
+    def kd(self) -> np.ndarray:
+        """``kd1 … kdn`` as an array."""
+        return np.array([self._values[f"kd{i}"] for i in range(1, self.n + 1)])
 
     def as_vector(self) -> list[float]:
-        """The 7-vector ``[kp1, kd1, kp2, kd2, Ks, gamma, mu]``."""
-        return [getattr(self, n) for n in GAIN_NAMES]
+        """The vector ``[kp1, kd1, …, kpn, kdn, Ks, gamma, mu]``."""
+        return list(self._values.values())
 
     def as_dict(self) -> dict[str, float]:
         """The gains by name (the tuning-vector names)."""
-        return {n: getattr(self, n) for n in GAIN_NAMES}
+        return dict(self._values)
+
+    def replace(self, **changes: float) -> Gains:
+        """A copy with gains changed (validated again)."""
+        return Gains(self.controller, n=self.n, **{**self._values, **changes})
 
     @classmethod
     def from_vector(cls, controller: str, x) -> Gains:
-        """Gains from a tuning vector in the order of :data:`GAIN_NAMES`."""
+        """Gains from a vector in the order of :func:`gain_names` (2n + 3 entries)."""
         vals = [float(v) for v in x]
-        if len(vals) != len(GAIN_NAMES):
-            raise ParameterError(
-                f"gain vector must have {len(GAIN_NAMES)} entries ({', '.join(GAIN_NAMES)}); "
-                f"got {len(vals)}"
-            )
-        return cls(controller, **dict(zip(GAIN_NAMES, vals, strict=True)))
+        return cls(controller, *vals, n=_joints_of_vector(len(vals)))
 
     @classmethod
-    def from_user(cls, controller: str, values: dict[str, float], base: Gains | None = None):
-        """Gains from user-given names (the keys of :data:`GAIN_KEYS`), over ``base``."""
+    def from_user(
+        cls, controller: str, values: dict[str, float], base: Gains | None = None,
+        n: int | None = None,
+    ) -> Gains:  # fmt: skip
+        """Gains from user-given names (:func:`gain_keys`) over ``base``, for ``n`` joints
+        (default: ``base``'s, else 2)."""
         from .errors import check_choice
 
         check_choice("controller", controller, CONTROLLERS)
-        allowed = GAIN_KEYS[controller]
+        n = n if n is not None else (base.n if base is not None else 2)
+        allowed = gain_keys(controller, n)
         for k in values:
             if k not in allowed:
                 raise ParameterError(
                     f"gain {shorten(k)} is not a gain of {controller}{_hint(k, allowed)}; "
                     f"allowed: {', '.join(allowed)}"
                 )
-        start = base.as_dict() if base is not None and base.controller == controller else {}
-        if not start:
-            start = PRESETS[_DEFAULT_PRESET[controller]].as_dict()
+        usable = base is not None and base.controller == controller and base.n == n
+        start = base.as_dict() if usable else default_gains(controller, n).as_dict()
         vals = dict(start)
         if controller == "smc":
-            for i in (1, 2):
+            for i in range(1, n + 1):
                 if f"lam{i}" in values:
                     vals[f"kp{i}"] = values[f"lam{i}"]
             if "Ks" in values:
                 vals["Ks"] = values["Ks"]
-            vals.update(kd1=1.0, kd2=1.0, gamma=0.0, mu=1.0)
+            vals.update({f"kd{i}": 1.0 for i in range(1, n + 1)}, gamma=0.0, mu=1.0)
         elif controller == "ctlqr":
             weights = {"qe": 1.0e4, "qv": 1.0, "r": 1.0}
             weights.update(values)
-            return lqr_gains(**weights)
+            return lqr_gains(**weights, n=n)
         else:
             vals.update(values)
             if controller == "pdsmc":
                 vals.update(gamma=0.0, mu=1.0)
-        return cls(controller, **vals)
+        return cls(controller, n=n, **vals)
 
 
 def _hint(name: str, allowed) -> str:
@@ -226,7 +414,7 @@ def _hint(name: str, allowed) -> str:
     return closest(name, allowed)
 
 
-def lqr_gains(qe: float = 1.0e4, qv: float = 1.0, r: float = 1.0) -> Gains:
+def lqr_gains(qe: float = 1.0e4, qv: float = 1.0, r: float = 1.0, n: int = 2) -> Gains:
     """Computed-torque outer-loop gains from LQR on the error double integrator.
 
     With ``τ = B(q̈_d − kp e − kd ė) + C q̇ + G`` each joint's error obeys ``ë = v``; the
@@ -252,7 +440,8 @@ def lqr_gains(qe: float = 1.0e4, qv: float = 1.0, r: float = 1.0) -> Gains:
             f"gains qe={qe:g}, qv={qv:g}, r={r:g}: the LQR solver finds no stabilising gains "
             "for weights this extreme; use less extreme ratios qe/r and qv/r"
         )
-    return Gains("ctlqr", kp1=kp, kd1=kd, kp2=kp, kd2=kd, Ks=0.0, gamma=0.0, mu=1.0)
+    per = {k: (kp if k.startswith("kp") else kd) for k in gain_names(n)[: 2 * n]}
+    return Gains("ctlqr", n=n, **per, Ks=0.0, gamma=0.0, mu=1.0)
 
 
 #: Gain presets: section 6 and Table 1 of the paper (and the LQR baseline beyond it).
@@ -267,18 +456,43 @@ PRESETS: dict[str, Gains] = {
 _DEFAULT_PRESET = {"pd": "pd", "smc": "smc", "pdsmc": "pdsmc", "nsmc": "nsmc", "ctlqr": "pd"}
 
 
-def preset(name: str) -> Gains:
+def default_gains(controller: str, n: int = 2) -> Gains:
+    """The default gains of ``controller`` for ``n`` joints: each joint takes the paper's
+    default preset's joint values (PD ``kp = 200, kd = 30``; SMC ``λ = 0.1, Ks = 10``; PDSMC
+    ``200, 30, Ks = 10``; NSMC ``200, 30, Ks = 10, γ = 800, μ = 5``), CT/LQR the LQR gains of
+    ``qe = 1e4, qv = 1, r = 1``. For ``n = 2`` these are the presets ``pd``, ``smc``, ….
+    """
+    from .errors import check_choice
+
+    check_choice("controller", controller, CONTROLLERS)
+    if controller == "ctlqr":
+        return lqr_gains(n=n)
+    base = PRESETS[_DEFAULT_PRESET[controller]].as_dict()
+    per = {f"{k}{i}": base[f"{k}1"] for i in range(1, n + 1) for k in ("kp", "kd")}
+    return Gains(controller, n=n, **per, Ks=base["Ks"], gamma=base["gamma"], mu=base["mu"])
+
+
+def preset(name: str, n: int = 2) -> Gains:
     """The gains of a named preset (``pd``, ``smc``, ``pdsmc``, ``nsmc``, ``nsmc-gwo``,
-    ``nsmc-egwo``, ``ctlqr``)."""
+    ``nsmc-egwo``, ``ctlqr``). For an ``n``-joint arm the controller presets are
+    :func:`default_gains`; the paper's tuned presets exist for its 2-joint arm only."""
     from .errors import check_choice
 
     check_choice("preset", name, [*PRESETS, "ctlqr"])
+    if n != 2 and name in CONTROLLERS:
+        return default_gains(name, n)
+    if n != 2:
+        raise ParameterError(
+            f"preset {name} holds the paper's gains for its 2-joint arm; an arm of {n} joints "
+            f"takes one of {', '.join(CONTROLLERS)}"
+        )
     return lqr_gains() if name == "ctlqr" else PRESETS[name]
 
 
 # --------------------------------------------------------------------------- bounds
 
-#: Default tuning bounds (our assumption; they contain Table 1).
+#: Default tuning bounds (our assumption; they contain Table 1). Every joint of an n-joint
+#: arm takes the same per-joint box (:func:`default_bounds`).
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "kp1": (1.0, 500.0),
     "kd1": (1.0, 50.0),
@@ -290,14 +504,25 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 }
 
 
-def validate_bounds(bounds: dict) -> dict[str, tuple[float, float]]:
-    """Check a name → (lo, hi) mapping over :data:`GAIN_NAMES`; missing names default."""
-    out = dict(DEFAULT_BOUNDS)
+def default_bounds(n: int = 2) -> dict[str, tuple[float, float]]:
+    """The default tuning box of an ``n``-joint arm: ``kp_i ∈ [1, 500]``, ``kd_i ∈ [1, 50]``,
+    ``Ks ∈ [0.1, 50]``, ``γ ∈ [0, 1000]``, ``μ ∈ [1, 5]``."""
+    per = {"kp": DEFAULT_BOUNDS["kp1"], "kd": DEFAULT_BOUNDS["kd1"]}
+    out = {k: per[k[:2]] for k in gain_names(n)[: 2 * n]}
+    out.update({k: DEFAULT_BOUNDS[k] for k in ("Ks", "gamma", "mu")})
+    return out
+
+
+def validate_bounds(bounds: dict, n: int = 2) -> dict[str, tuple[float, float]]:
+    """Check a name → (lo, hi) mapping over :func:`gain_names` of ``n`` joints; missing
+    names default (:func:`default_bounds`)."""
+    names = gain_names(n)
+    out = default_bounds(n)
     for k, v in bounds.items():
-        if k not in GAIN_NAMES:
+        if k not in names:
             raise ParameterError(
-                f"bounds: {shorten(k)} is not a tuning parameter{_hint(k, GAIN_NAMES)}; "
-                f"allowed: {', '.join(GAIN_NAMES)}"
+                f"bounds: {shorten(k)} is not a tuning parameter{_hint(k, names)}; "
+                f"allowed: {', '.join(names)}"
             )
         try:
             lo, hi = v
@@ -309,7 +534,7 @@ def validate_bounds(bounds: dict) -> dict[str, tuple[float, float]]:
         out[k] = (lo, hi)
     if out["mu"][0] < 1.0:
         raise ParameterError(f"bounds.mu must lie in [1, inf) (mu >= 1); got {out['mu']}")
-    for k in ("kp1", "kd1", "kp2", "kd2", "Ks"):
+    for k in (*names[: 2 * n], "Ks"):
         if out[k][0] <= 0:
             raise ParameterError(f"bounds.{k} must be > 0 (the law needs it positive)")
     if out["gamma"][0] < 0:
@@ -370,9 +595,9 @@ class Scenario:
     name: str = "paper"
     arm: ArmParams = ArmParams()
     plant: ArmParams | None = None
-    reference: tuple[str, str] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
-    q0: tuple[float, float] = (math.pi, -math.pi)
-    dq0: tuple[float, float] = (0.0, 0.0)
+    reference: tuple[str, ...] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
+    q0: tuple[float, ...] = (math.pi, -math.pi)
+    dq0: tuple[float, ...] = (0.0, 0.0)
     horizon: float = 10.0
     dt: float = 1e-3
     controller: str = "nsmc"
@@ -382,7 +607,7 @@ class Scenario:
     phi: float = 0.05
     noise_std: float = 0.0
     seed: int = 0
-    torque_limit: tuple[float, float] | None = None
+    torque_limit: tuple[float, ...] | None = None
     divergence_bound: float = 1e6
     bounds: tuple = tuple(DEFAULT_BOUNDS.items())
 
@@ -396,8 +621,17 @@ class Scenario:
             raise ParameterError(f"scenario.arm must be ArmParams; got {type(self.arm).__name__}")
         if self.plant is not None and not isinstance(self.plant, ArmParams):
             raise ParameterError("scenario.plant must be ArmParams or None")
-        if len(self.reference) != 2:
-            raise ParameterError(f"scenario.reference needs 2 expressions; got {self.reference}")
+        n = self.arm.n
+        if self.plant is not None and self.plant.model != self.arm.model:
+            raise ParameterError(
+                f"scenario.plant must be the same arm model as scenario.arm ({self.arm.model}); "
+                f"got {self.plant.model}"
+            )
+        if isinstance(self.reference, str) or len(self.reference) != n:
+            raise ParameterError(
+                f"scenario.reference needs {n} expressions (one per joint of the "
+                f"{self.arm.model} arm); got {shorten(self.reference)}"
+            )
         import casadi as ca
 
         tsym = ca.SX.sym("t")
@@ -407,20 +641,22 @@ class Scenario:
         for fld in ("q0", "dq0"):
             vals = getattr(self, fld)
             v = tuple(finite("scenario", f"{fld}[{i}]", x) for i, x in enumerate(vals))
-            if len(v) != 2:
-                raise ParameterError(f"scenario.{fld} needs 2 values; got {len(v)}")
+            if len(v) != n:
+                raise ParameterError(
+                    f"scenario.{fld} needs {n} values (one per joint); got {len(v)}"
+                )
             object.__setattr__(self, fld, v)
         object.__setattr__(self, "horizon", positive("scenario", "horizon", self.horizon))
         object.__setattr__(self, "dt", positive("scenario", "dt", self.dt))
-        n = self.horizon / self.dt
-        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        steps = self.horizon / self.dt
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise ParameterError(
                 f"scenario.horizon/dt must be a whole number of steps; got "
-                f"{self.horizon:g}/{self.dt:g} = {n:g}"
+                f"{self.horizon:g}/{self.dt:g} = {steps:g}"
             )
-        if round(n) > MAX_STEPS:
+        if round(steps) > MAX_STEPS:
             raise ParameterError(
-                f"scenario.horizon/dt = {round(n)} steps is more than the {MAX_STEPS} allowed "
+                f"scenario.horizon/dt = {round(steps)} steps is more than the {MAX_STEPS} allowed "
                 "(memory); use a larger dt or a shorter horizon"
             )
         check_choice("scenario.controller", self.controller, CONTROLLERS)
@@ -428,6 +664,10 @@ class Scenario:
         check_choice("scenario.switching", self.switching, SWITCHING)
         if not isinstance(self.gains, Gains):
             raise ParameterError("scenario.gains must be Gains")
+        if self.gains.n != n:
+            raise ParameterError(
+                f"scenario.gains are for {self.gains.n} joints; the {self.arm.model} arm has {n}"
+            )
         object.__setattr__(self, "phi", positive("scenario", "phi", self.phi))
         object.__setattr__(self, "noise_std", nonnegative("scenario", "noise_std", self.noise_std))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -437,15 +677,25 @@ class Scenario:
                 positive("scenario", f"torque_limit[{i}]", x)
                 for i, x in enumerate(self.torque_limit)
             )
-            if len(lim) != 2:
-                raise ParameterError("scenario.torque_limit needs 2 values (one per joint)")
+            if len(lim) != n:
+                raise ParameterError(f"scenario.torque_limit needs {n} values (one per joint)")
             object.__setattr__(self, "torque_limit", lim)
         bound = positive("scenario", "divergence_bound", self.divergence_bound)
         object.__setattr__(self, "divergence_bound", bound)
         b = dict(self.bounds) if not isinstance(self.bounds, dict) else self.bounds
-        object.__setattr__(self, "bounds", tuple(validate_bounds(b).items()))
+        object.__setattr__(self, "bounds", tuple(validate_bounds(b, n).items()))
 
     # ----------------------------------------------------------------- derived values
+    @property
+    def n(self) -> int:
+        """Number of joints of the arm."""
+        return self.arm.n
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        """Names of the gain vector (:func:`gain_names` of the arm's joint count)."""
+        return gain_names(self.n)
+
     @property
     def n_steps(self) -> int:
         """Number of RK4 steps, ``round(horizon/dt)``."""
@@ -467,13 +717,13 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def disturbance(self, seed: int | None = None) -> np.ndarray:
-        """The per-step disturbance, shape (n_steps, 2): ``σ N(0, 1)`` from a seeded
+        """The per-step disturbance, shape (n_steps, n joints): ``σ N(0, 1)`` from a seeded
         ``numpy.random.Generator`` (zeros when σ = 0)."""
-        n = self.n_steps
+        shape = (self.n_steps, self.n)
         if self.noise_std == 0.0:
-            return np.zeros((n, 2))
+            return np.zeros(shape)
         rng = np.random.default_rng(self.seed if seed is None else seed)
-        return self.noise_std * rng.standard_normal((n, 2))
+        return self.noise_std * rng.standard_normal(shape)
 
     def to_dict(self) -> dict:
         """Plain, TOML-compatible description (the inverse of :func:`scenario_from_dict`)."""
@@ -488,14 +738,14 @@ class Scenario:
             "noise_std": self.noise_std,
             "seed": self.seed,
             "divergence_bound": self.divergence_bound,
-            "arm": self.arm.as_dict(),
-            "reference": {"qd1": self.reference[0], "qd2": self.reference[1]},
+            "arm": _arm_table(self.arm),
+            "reference": {f"qd{i + 1}": r for i, r in enumerate(self.reference)},
             "initial": {"q": list(self.q0), "dq": list(self.dq0)},
             "gains": self.gains.as_dict(),
             "bounds": {k: list(v) for k, v in self.bounds},
         }
         if self.plant is not None:
-            d["plant"] = self.plant.as_dict()
+            d["plant"] = _arm_table(self.plant)
         if self.torque_limit is not None:
             d["torque_limit"] = list(self.torque_limit)
         return d
@@ -513,6 +763,13 @@ class Scenario:
         d["name"] = unmarked_name(self.name)  # "(modified: ...)" labels, it does not define
         text = json.dumps(d, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _arm_table(arm: ArmParams) -> dict:
+    """The ``[arm]`` table of ``arm`` (the model named unless it is the paper's, so the
+    paper scenario's description and digest are those of earlier versions)."""
+    d = arm.as_dict()
+    return d if arm.model == "paper" else {"model": arm.model, **d}
 
 
 _TOP_KEYS = (
@@ -551,12 +808,58 @@ def _constant(where: str, value: object) -> float:
     return finite("scenario", where, value)
 
 
-def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
-    """Build a :class:`Scenario` from a parsed TOML table (unknown keys are rejected)."""
+def default_scenario(model: str = "paper") -> Scenario:
+    """The scenario an arm model runs on when nothing else is given.
+
+    ``paper``: :data:`PAPER`. ``planar-N`` (our choice, README "Arms"): the arm's default
+    parameters (1 kg, 1 m, g = 9.81), the reference ``q_di = 0.5 sin((i + 1) t)`` rad, the
+    initial state at rest in the upright configuration (``q = q̇ = 0``), NSMC with
+    :func:`default_gains` and :func:`default_bounds` per joint, and otherwise the paper's
+    settings (T = 10 s, dt = 1 ms, decoupled reaching, ``sign`` switching).
+    """
+    n = arm_joints(model)
+    if model == "paper":
+        return PAPER
+    return Scenario(
+        name=model,
+        arm=ArmParams(model),
+        reference=tuple(f"0.5*sin({i + 1}*t)" for i in range(1, n + 1)),
+        q0=(0.0,) * n,
+        dq0=(0.0,) * n,
+        gains=default_gains("nsmc", n),
+        bounds=tuple(default_bounds(n).items()),
+    )
+
+
+def _joint_list(where: str, vals: object, n: int, convert) -> tuple:
     from .errors import ConfigError
+
+    if not isinstance(vals, list) or len(vals) != n:
+        raise ConfigError(
+            f"{where} must be a list of {n} values (one per joint); got {shorten(vals)}"
+        )
+    return tuple(convert(f"{where}[{i}]", v) for i, v in enumerate(vals))
+
+
+def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML table (unknown keys are rejected).
+
+    ``[arm] model = "planar-3"`` selects the arm; a model other than ``base``'s starts from
+    :func:`default_scenario` of that model (its reference, initial state, gains and box),
+    and the file's other tables apply over it. Per-joint values take one entry per joint
+    (``[reference] qd = [...]`` or ``qd1 … qdn``, ``[initial] q = [...]``,
+    ``torque_limit`` a number or a list).
+    """
+    from .errors import ConfigError, check_choice
 
     base = base or Scenario()
     data = _check_keys("", data, _TOP_KEYS)
+    if "arm" in data and isinstance(data["arm"], dict) and "model" in data["arm"]:
+        model = data["arm"]["model"]
+        arm_joints(model)  # a clear error for an unknown model
+        if model != base.arm.model:
+            base = default_scenario(model)
+    n, model = base.n, base.arm.model
     kw: dict = {}
     for k in ("name", "controller", "reaching", "switching"):
         if k in data:
@@ -568,47 +871,50 @@ def scenario_from_dict(data: dict, base: Scenario | None = None) -> Scenario:
         kw["seed"] = data["seed"]
     if "torque_limit" in data:
         tl = data["torque_limit"]
-        kw["torque_limit"] = (tl, tl) if isinstance(tl, (int, float)) else tuple(tl)
+        if isinstance(tl, (int, float)) and not isinstance(tl, bool):
+            kw["torque_limit"] = (tl,) * n
+        else:
+            kw["torque_limit"] = _joint_list("torque_limit", tl, n, lambda w, v: v)
     for k in ("arm", "plant"):
         if k in data:
-            tab = _check_keys(k, data[k], ArmParams.names())
+            tab = dict(_check_keys(k, data[k], ("model", *arm_param_names(model))))
+            if tab.pop("model", model) != model:
+                raise ConfigError(f"{k}.model must be the arm's model ({model})")
             try:
-                kw[k] = ArmParams(**{**base.arm.as_dict(), **tab})
+                kw[k] = ArmParams(model, **{**base.arm.as_dict(), **tab})
             except ParameterError as exc:
                 raise ParameterError(str(exc).replace("arm.", f"{k}.", 1)) from None
     if "reference" in data:
-        tab = _check_keys("reference", data["reference"], ("qd1", "qd2"))
-        kw["reference"] = (tab.get("qd1", base.reference[0]), tab.get("qd2", base.reference[1]))
+        keys = tuple(f"qd{i}" for i in range(1, n + 1))
+        tab = _check_keys("reference", data["reference"], ("qd", *keys))
+        ref = list(base.reference)
+        if "qd" in tab:
+            if set(tab) & set(keys):
+                raise ConfigError("reference: give either qd = [...] or qd1 … qdn, not both")
+            ref = list(_joint_list("reference.qd", tab["qd"], n, lambda w, v: v))
+        for i, k in enumerate(keys):
+            if k in tab:
+                ref[i] = tab[k]
+        kw["reference"] = tuple(ref)
     if "initial" in data:
         tab = _check_keys("initial", data["initial"], ("q", "dq"))
         for key, fld in (("q", "q0"), ("dq", "dq0")):
             if key in tab:
-                vals = tab[key]
-                if not isinstance(vals, list) or len(vals) != 2:
-                    raise ConfigError(
-                        f"initial.{key} must be a list of 2 values; got {shorten(vals)}"
-                    )
-                kw[fld] = tuple(_constant(f"initial.{key}[{i}]", v) for i, v in enumerate(vals))
-    from .errors import check_choice
-
+                kw[fld] = _joint_list(f"initial.{key}", tab[key], n, _constant)
     controller = check_choice("controller", kw.get("controller", base.controller), CONTROLLERS)
     if "preset" in data:
-        g = preset(data["preset"])
+        g = preset(data["preset"], n)
         controller = g.controller
         kw["controller"] = controller
         kw["gains"] = g
     if "gains" in data:
-        tab = _check_keys("gains", data["gains"], GAIN_KEYS[controller])
-        kw["gains"] = Gains.from_user(controller, tab, kw.get("gains", base.gains))
+        tab = _check_keys("gains", data["gains"], gain_keys(controller, n))
+        kw["gains"] = Gains.from_user(controller, tab, kw.get("gains", base.gains), n=n)
     elif "controller" in kw and "gains" not in kw and kw["controller"] != base.gains.controller:
-        kw["gains"] = (
-            preset(_DEFAULT_PRESET[kw["controller"]])
-            if kw["controller"] != "ctlqr"
-            else lqr_gains()
-        )
+        kw["gains"] = default_gains(kw["controller"], n)
     if "bounds" in data:
-        tab = _check_keys("bounds", data["bounds"], GAIN_NAMES)
-        kw["bounds"] = tuple(validate_bounds(tab).items())
+        tab = _check_keys("bounds", data["bounds"], gain_names(n))
+        kw["bounds"] = tuple(validate_bounds(tab, n).items())
     return base.replace(**kw)
 
 

@@ -67,14 +67,14 @@ from ..errors import ParameterError
 from ..io import atomic_write_text, output_folder
 from ..io import jsonable as _jsonable
 from ..params import (
-    DEFAULT_BOUNDS,
-    GAIN_NAMES,
     PAPER,
     PRESETS,
     SLIDING,
     ArmParams,
     Gains,
     Scenario,
+    default_bounds,
+    gain_names,
     lqr_gains,
 )
 from ..sim.simulate import SimResult, simulate
@@ -218,15 +218,15 @@ def sdot_function(spec: laws.LawSpec) -> ca.Function:
     ['x', 't', 'p', 'arm', 'plant', 'cfg', 'd']
     """
     cl = laws.closed_loop(spec)
-    de_dt = cl.xdot[0:2] - cl.ref.dqd
-    dde = cl.xdot[2:4] - cl.ref.ddqd
-    Ke_, Kv_ = ca.vertcat(cl.p[0], cl.p[2]), ca.vertcat(cl.p[1], cl.p[3])
+    lay = spec.layout
+    de_dt = cl.xdot[lay.q] - cl.ref.dqd
+    dde = cl.xdot[lay.dq] - cl.ref.ddqd
+    Ke_, Kv_, _, _, _ = laws.unpack_gains(cl.p)
     sdot = Ke_ * de_dt + Kv_ * dde
     if spec.law == "sliding":
         sdot = sdot + laws.dphi_de(cl.e, cl.p) * de_dt
     _, _, _, tau_s = laws.control(spec, cl.x, cl.ref, cl.p, cl.arm, cl.cfg, parts=True)
-    Kv = ca.vertcat(cl.p[1], cl.p[3])
-    sw = Kv * laws.solve2(laws.arm_sx(cl.x, cl.plant).B, tau_s)
+    sw = Kv_ * laws.solve_spd(laws.arm_sx(cl.x, cl.plant, spec.arm).B, tau_s)
     return ca.Function(
         "armsmc_sdot",
         [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
@@ -280,10 +280,10 @@ def trajectory_signals(res: SimResult, n: int | None = None) -> dict[str, np.nda
     spec = laws.LawSpec.for_scenario(scn, gains.controller)
     f = sdot_function(spec)
     if res.disturbance is None:
-        d = np.zeros((len(res.t), 2))
+        d = np.zeros((len(res.t), scn.n))
     else:
         d = np.vstack([res.disturbance, res.disturbance[-1:]])
-    lim = scn.torque_limit or (math.inf, math.inf)
+    lim = scn.torque_limit or (math.inf,) * scn.n
     cfg = np.array([scn.phi, *lim], float)
     args = (
         np.array(gains.as_vector(), float),
@@ -293,13 +293,13 @@ def trajectory_signals(res: SimResult, n: int | None = None) -> dict[str, np.nda
     )
     out = {"t": res.t[:n], "d": d[:n], "e": res.e[:n], "de": res.de[:n]}
     if n == 0:
-        z = np.zeros((0, 2))
+        z = np.zeros((0, scn.n))
         out.update(s=z, sdot=z, sdot_switch=z, sdot_nominal=z)
         return out
     F = f.map(n)
     X, T = res.x[:n].T, res.t[None, :n]
     s, sdot, sw = (np.array(v, float).T for v in F(X, T, *args, d[:n].T))
-    _, sdot0, _ = (np.array(v, float).T for v in F(X, T, *args, np.zeros((2, n))))
+    _, sdot0, _ = (np.array(v, float).T for v in F(X, T, *args, np.zeros((scn.n, n))))
     out.update(s=s, sdot=sdot, sdot_switch=sw, sdot_nominal=sdot0)
     return out
 
@@ -336,14 +336,20 @@ RANDOM_POINTS = (
 
 
 def _numeric_B(arm: ArmParams):
-    """``q2 → B`` lambdified from the SymPy derivation (independent of the CasADi path)."""
+    """``(q1, …, qn) → B`` lambdified from the SymPy derivation (independent of the CasADi
+    path)."""
     import sympy as sp
 
-    from ..models.paper import derive
+    if arm.model == "paper":
+        from ..models.paper import derive
 
-    m = derive()
+        m = derive()
+    else:
+        from ..models.arm import load_arm
+
+        m = load_arm(arm.model).model()
     Bn = m.B.subs({m.syms[k]: v for k, v in arm.as_dict().items()})
-    return sp.lambdify([m.syms["q1"], m.syms["q2"]], Bn, "numpy")
+    return sp.lambdify([m.syms[f"q{i}"] for i in range(1, arm.n + 1)], Bn, "numpy")
 
 
 def symbolic_audit(
@@ -383,7 +389,10 @@ def symbolic_audit(
     """
     if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
         raise ParameterError(f"n_points must be an integer >= 1; got {n_points!r}")
-    arm = arm or ArmParams()
+    arm = arm or ArmParams(spec.arm)
+    if arm.model != spec.arm:
+        raise ParameterError(f"symbolic_audit: arm is {arm.model}, the law's is {spec.arm}")
+    nj = spec.n
     base = {
         "law": spec.law,
         "reaching": spec.reaching if spec.law == "sliding" else None,
@@ -408,26 +417,27 @@ def symbolic_audit(
         }
     control = control or laws.control
     ref = laws.reference(spec.reference)
-    x = ca.SX.sym("x", 4)
-    p = ca.SX.sym("p", laws.N_P)
-    a = ca.SX.sym("arm", laws.N_ARM)
-    cfg = ca.SX.sym("cfg", laws.N_CFG)
-    d = ca.SX.sym("d", 2)
+    lay = spec.layout
+    x = ca.SX.sym("x", 2 * nj)
+    p = ca.SX.sym("p", lay.n_p)
+    a = ca.SX.sym("arm", len(arm.names()))
+    cfg = ca.SX.sym("cfg", lay.n_cfg)
+    d = ca.SX.sym("d", nj)
     _, s, tau_eq, tau_s = control(spec, x, ref, p, a, cfg, parts=True)
-    nom = laws.arm_sx(x, a)
+    nom = laws.arm_sx(x, a, spec.arm)
     Js, st = ca.jacobian(s, x), ca.jacobian(s, ref.t)
 
     def closed(tau):
-        ddq = laws.solve2(nom.B, tau - nom.Cq - nom.G) + d
-        xdot = ca.vertcat(x[2:4], ddq)
+        ddq = laws.solve_spd(nom.B, tau - nom.Cq - nom.G) + d
+        xdot = ca.vertcat(x[lay.dq], ddq)
         sd = ca.mtimes(Js, xdot) + st
         scale = 1 + ca.mtimes(ca.fabs(Js), ca.fabs(xdot)) + ca.fabs(st)
         return ddq, sd, scale
 
     ddq_eq, sd_eq, sc_eq = closed(tau_eq)
     ddq, sd, sc = closed(tau_eq + tau_s)
-    e = x[0:2] - ref.qd
-    de = x[2:4] - ref.dqd
+    e = x[lay.q] - ref.qd
+    de = x[lay.dq] - ref.dqd
     f = ca.Function(
         "symaudit",
         [x, ref.t, p, a, cfg, d],
@@ -436,17 +446,18 @@ def symbolic_audit(
 
     rng = np.random.default_rng(seed)
     N = n_points
-    X = np.vstack([rng.uniform(-math.pi, math.pi, (2, N)), rng.uniform(-5, 5, (2, N))])
+    X = np.vstack([rng.uniform(-math.pi, math.pi, (nj, N)), rng.uniform(-5, 5, (nj, N))])
     T = rng.uniform(0, 10, (1, N))
-    P = np.vstack([rng.uniform(*DEFAULT_BOUNDS[k], N) for k in GAIN_NAMES])
+    box = default_bounds(nj)
+    P = np.vstack([rng.uniform(*box[k], N) for k in gain_names(nj)])
     A = np.tile(np.array(arm.as_vector(), float)[:, None], (1, N))
     phi = rng.uniform(0.01, 1.0, N)
-    CFG = np.vstack([phi, np.full(N, math.inf), np.full(N, math.inf)])
-    D = rng.normal(0.0, 2.0, (2, N))
+    CFG = np.vstack([phi, *(np.full(N, math.inf) for _ in range(nj))])
+    D = rng.normal(0.0, 2.0, (nj, N))
     out = [np.array(v, float) for v in f.map(N)(X, T, P, A, CFG, D)]
     s_c, sd_eq_c, sc_eq_c, sd_c, sc_c, e_n, de_n, eddot, sc_e = out
-    kp, kd = P[[0, 2]], P[[1, 3]]
-    Ks, gam, mu = P[4], P[5], P[6]
+    kp, kd = P[lay.kp], P[lay.kd]
+    Ks, gam, mu = P[lay.Ks], P[lay.gamma], P[lay.mu]
     Kvd = kd * D
 
     if spec.law == "ct":
@@ -473,7 +484,7 @@ def symbolic_audit(
     # independent NumPy side
     s_n = kp * e_n + kd * de_n + gam * np.sign(e_n) * np.abs(e_n) ** mu
     fB = _numeric_B(arm)
-    Binv = np.array([np.linalg.inv(np.array(fB(X[0, k], X[1, k]), float)) for k in range(N)])
+    Binv = np.array([np.linalg.inv(np.array(fB(*X[:nj, k]), float)) for k in range(N)])
     if spec.reaching == "paper":
         w = np.sign(s_n)
     elif spec.switching == "sign":
@@ -583,7 +594,7 @@ def sliding_dynamics(gains: Gains, e0) -> dict:
             "the state: there is no fixed linear model to analyse.",
         }
     joints = []
-    for j in range(2):
+    for j in range(gains.n):
         kp = float(getattr(gains, f"kp{j + 1}"))
         kd = float(getattr(gains, f"kd{j + 1}"))
         if c == "ctlqr":
@@ -933,14 +944,14 @@ def audit_trajectory(
         worst = t_worst = eta = None
     comp_off = np.abs(s) > band
     eta_c = float(np.min(-np.sign(s[comp_off]) * sdot[comp_off])) if comp_off.any() else None
-    s0 = s[0] if m else np.full(2, math.nan)
+    s0 = s[0] if m else np.full(s.shape[1], math.nan)
     s0_inf, s0_l2 = float(np.max(np.abs(s0))), float(np.sqrt(np.sum(s0**2)))
     bound_l2 = s0_l2 / eta if eta is not None and eta > 0 else None
     bound_inf = s0_inf / eta_c if eta_c is not None and eta_c > 0 else None
     k_reach = int(np.argmax(on)) if on.any() else None
     t_reach = float(raw["t"][k_reach]) if k_reach is not None else None
     t_reach_joint = []
-    for j in range(2):
+    for j in range(s.shape[1]):
         onj = np.abs(s[:, j]) <= band
         t_reach_joint.append(float(raw["t"][int(np.argmax(onj))]) if onj.any() else None)
     exits = np.zeros(m, bool)
@@ -1137,9 +1148,10 @@ def lyapunov_figure(rep: AuditReport):
     sg = rep.signals
     band = rep.figures["band"]
     band = float(band) if band is not None and math.isfinite(band) else 0.0  # extreme gains
-    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    nj = sg.s.shape[1]
+    fig, ax = plt.subplots(nj + 2, 1, figsize=(9, 2.5 * (nj + 2)), sharex=True)
     t = sg.t
-    for j in range(2):
+    for j in range(nj):
         a = ax[j]
         a.plot(t, sg.s[:, j], lw=0.9)
         if band > 0:
@@ -1150,18 +1162,19 @@ def lyapunov_figure(rep: AuditReport):
         top = 2.0 * max(smax if np.isfinite(smax) else 1.0, band, lin)
         symlog_axis(a, lin, top)  # symmetric: 0 and the band in the middle
         a.set_ylabel(f"s{j + 1} [{S_UNIT}]")
-    ax[2].plot(t, np.maximum(sg.V, 1e-300), lw=0.9)
-    ax[2].set_yscale("log")
-    ax[2].set_ylabel(f"V = ½ sᵀs [{V_UNIT}]")
-    ax[3].plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
+    av_, avd = ax[nj], ax[nj + 1]
+    av_.plot(t, np.maximum(sg.V, 1e-300), lw=0.9)
+    av_.set_yscale("log")
+    av_.set_ylabel(f"V = ½ sᵀs [{V_UNIT}]")
+    avd.plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
     if rep.sim.scenario.noise_std > 0:
-        ax[3].plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
+        avd.plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
     av = np.abs(sg.Vdot)
     vmax = float(np.max(av[np.isfinite(av)], initial=1.0))  # V̇ may overflow to inf
-    symlog_axis(ax[3], max(1e-9, 1e-4 * vmax), 2.0 * vmax)
-    ax[3].axhline(0, color="k", lw=0.6)
-    ax[3].set_ylabel(f"V̇ [{VDOT_UNIT}]")
-    ax[3].set_xlabel("t [s]")
+    symlog_axis(avd, max(1e-9, 1e-4 * vmax), 2.0 * vmax)
+    avd.axhline(0, color="k", lw=0.6)
+    avd.set_ylabel(f"V̇ [{VDOT_UNIT}]")
+    avd.set_xlabel("t [s]")
     for a in ax:
         _shade(a, t, sg.violation, "red", "violation (V̇ ≥ 0 off the surface)")
         _shade(a, t, sg.band_exit, "orange", "band exit")
@@ -1187,8 +1200,10 @@ def phase_figure(rep: AuditReport):
     plt = _plt()
     sg = rep.signals
     g = rep.sim.gains
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
-    for j in range(2):
+    nj = sg.e.shape[1]
+    fig, ax = plt.subplots(1, nj, figsize=(5 * nj, 4.5), squeeze=False)
+    ax = ax[0]
+    for j in range(nj):
         a = ax[j]
         e, de = sg.e[:, j], sg.de[:, j]
         a.plot(e, de, lw=0.9, label="trajectory")
@@ -1247,12 +1262,12 @@ def _markdown(rep: AuditReport) -> str:
          f"{_fmt(f['t_worst_vdot'])} s"),
         ("η = min −V̇/‖s‖₂ (Euclidean)", _fmt(f["eta"])),
         ("η_c = min −sign(s_i) ṡ_i (componentwise)", _fmt(f["eta_componentwise"])),
-        ("s(0); ‖s(0)‖∞", f"({_fmt(f['s0'][0])}, {_fmt(f['s0'][1])}); {_fmt(f['s0_inf'])}"),
+        ("s(0); ‖s(0)‖∞", f"({', '.join(_fmt(v) for v in f['s0'])}); {_fmt(f['s0_inf'])}"),
         ("reaching-time bound ‖s(0)‖∞/η_c", _seconds(f["t_reach_bound_inf"], "η_c ≤ 0")),
         ("reaching-time bound ‖s(0)‖₂/η", _seconds(f["t_reach_bound_l2"], "η ≤ 0")),
         ("surface reached at", "not within the audited samples" if not f["reached"] else
-         f"t = {_fmt(f['t_reach'])} s (joint 1: {_fmt(f['t_reach_joint'][0])} s, "
-         f"joint 2: {_fmt(f['t_reach_joint'][1])} s)"),
+         f"t = {_fmt(f['t_reach'])} s (" + ", ".join(
+             f"joint {j + 1}: {_fmt(v)} s" for j, v in enumerate(f["t_reach_joint"])) + ")"),
         ("stays in the band afterwards", {None: "—", True: "yes", False:
          f"no ({f['n_band_exit_samples']} samples outside)"}[f["stays_in_band"]]),
         ("violation intervals (samples)", f"{f['n_violations']} ({f['n_violation_samples']})"),
@@ -1322,9 +1337,9 @@ def _markdown(rep: AuditReport) -> str:
         f"- plant: {plant}" + (" (model mismatch)" if a["model_mismatch"] else " (= nominal)"),
         f"- law: {spec.law}{law_txt}",
         f"- gains: {gains}",
-        f"- reference q_d = ({a['reference'][0]}, {a['reference'][1]}); q(0) = "
-        f"({_fmt(a['q0'][0], 6)}, {_fmt(a['q0'][1], 6)}), q̇(0) = ({_fmt(a['dq0'][0])}, "
-        f"{_fmt(a['dq0'][1])})",
+        f"- reference q_d = ({', '.join(a['reference'])}); q(0) = "
+        f"({', '.join(_fmt(v, 6) for v in a['q0'])}), q̇(0) = "
+        f"({', '.join(_fmt(v) for v in a['dq0'])})",
         f"- T = {_fmt(a['horizon'])} s, dt = {_fmt(a['dt'])} s, {a['integrator']}",
         f"- disturbance σ = {_fmt(a['noise_std'])}, seed {a['seed']}; torque limit: {lim}",
         f"- ṡ: {a['sdot']}",

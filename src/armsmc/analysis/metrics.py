@@ -46,17 +46,17 @@ def peak_torque(sim) -> list[float]:
     """``max_t |τ_j(t)|`` per joint [N m] over the finite samples (NaN if there are none)."""
     return [
         float(np.nanmax(np.abs(sim.tau[:, j]))) if np.isfinite(sim.tau[:, j]).any() else math.nan
-        for j in range(2)
+        for j in range(sim.tau.shape[1])
     ]
 
 
 def control_effort(sim) -> list[float]:
     """``∫ τ_j² dt`` per joint [N² m² s] (trapezoidal rule; ``inf`` if the run diverged)."""
     if sim.diverged:
-        return [math.inf, math.inf]
+        return [math.inf] * sim.tau.shape[1]
     tau2 = np.asarray(sim.tau, float) ** 2
     dt = np.diff(np.asarray(sim.t, float))
-    return [float(np.sum(0.5 * (tau2[1:, j] + tau2[:-1, j]) * dt)) for j in range(2)]
+    return [float(np.sum(0.5 * (tau2[1:, j] + tau2[:-1, j]) * dt)) for j in range(sim.tau.shape[1])]
 
 
 def chattering(sim) -> list[float]:
@@ -97,8 +97,8 @@ def simulation_metrics(sim) -> dict:
         "effort_total": float(sum(effort)),
         "chattering": chattering(sim),
         "settle_band": SETTLE_BAND,
-        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(2)],
-        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(2)],
+        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(sim.tau.shape[1])],
+        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(sim.tau.shape[1])],
         "arm_independent": indep,
         "arm_note": ARM_NOTE if indep else "",
     }
@@ -116,14 +116,16 @@ def run_metrics(sim) -> dict:
         "t_diverged": sim.t_diverged,
         "diagnosis": sim.diagnosis,
         "dt": sim.scenario.dt,
-        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(2)],
-        "velocity_settling_time": [settling_time(t, de[:, j], SETTLE_BAND_V) for j in range(2)],
-        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(2)],
+        "settling_time": [settling_time(t, e[:, j], SETTLE_BAND) for j in range(sim.tau.shape[1])],
+        "velocity_settling_time": [
+            settling_time(t, de[:, j], SETTLE_BAND_V) for j in range(sim.tau.shape[1])
+        ],
+        "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(sim.tau.shape[1])],
         "peak_torque": peak_torque(sim),
         "effort_total": float(sum(control_effort(sim))),
         "chattering": chattering(sim),
         "max_abs_error_last_second": [
             float(np.nanmax(np.abs(e[t >= t[-1] - 1.0, j]))) if not sim.diverged else math.inf
-            for j in range(2)
+            for j in range(sim.tau.shape[1])
         ],
     }

@@ -168,10 +168,10 @@ class Region:
             if r is not None and len(r) != n:
                 raise ParameterError("region.qd, dqd, ddqd need one pair per joint")
         for k in self.plant:
-            if k not in ArmParams.names():
+            if k not in ArmParams().names():
                 raise ParameterError(
                     f"region.plant: {k!r} is not a parameter; allowed: "
-                    f"{', '.join(ArmParams.names())}"
+                    f"{', '.join(ArmParams().names())}"
                 )
         if not (math.isfinite(self.D) and self.D >= 0):
             raise ParameterError(f"region.D must be a finite number >= 0; got {self.D!r}")
@@ -527,7 +527,7 @@ def build_problem(
     nominal = scn.arm.as_dict()
     plant_vals = []
     plant_sx = {}
-    for k in ArmParams.names():
+    for k in ArmParams().names():
         box = region.plant.get(k, (nominal[k], nominal[k]))
         if box[0] < box[1] or box[0] != nominal[k]:
             plant_sx[k] = var(f"plant.{k}", box) if box[0] < box[1] else ca.SX(box[0])
@@ -563,7 +563,7 @@ def build_problem(
         else:
             rec["t"] = None
         rec["reference"] = {"qd": qd_.tolist(), "dqd": dqd_.tolist(), "ddqd": ddqd_.tolist()}
-        rec["plant"] = dict(zip(ArmParams.names(), pl_.tolist(), strict=True))
+        rec["plant"] = dict(zip(ArmParams().names(), pl_.tolist(), strict=True))
         rec["d"] = d_.tolist()
         return rec
 
@@ -1197,8 +1197,8 @@ def replay(cex: dict, *, eta: float | None = None) -> dict:
 
     try:
         gains = [float(cex["gains"][k]) for k in GAIN_NAMES]
-        arm = [float(cex["arm"][k]) for k in ArmParams.names()]
-        plant = [float(cex["plant"][k]) for k in ArmParams.names()]
+        arm = [float(cex["arm"][k]) for k in ArmParams().names()]
+        plant = [float(cex["plant"][k]) for k in ArmParams().names()]
         q, dq, d = (np.asarray(cex[k], float) for k in ("q", "dq", "d"))
         i = int(cex["joint"]) - 1
         eta = float(cex["eta"] if eta is None else eta)

@@ -109,6 +109,11 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     """Options shared by every command that runs the closed loop."""
     g = p.add_argument_group("scenario")
     g.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
+    g.add_argument(
+        "--arm",
+        help="arm model: paper (default) or planar-1 … planar-6, on its default scenario "
+        "(README 'Arms'); with --config the file's [arm] model must agree",
+    )
     if gains:
         g.add_argument(
             "--preset",
@@ -141,13 +146,13 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     g.add_argument("--horizon", type=float, help="T [s] (default 10)")
     g.add_argument(
         "--torque-limit",
-        help="|tau| limit [N m]: one number for both joints or one per joint, e.g. 50,80",
+        help="|tau| limit [N m]: one number for every joint or one per joint, e.g. 50,80",
     )
     g.add_argument(
         "--arm-param",
         metavar="NAME=VALUE,...",
-        help="the controller's nominal model ([arm]), e.g. M2=2.5,L1=1.5 (names M1 M2 L1 L2 "
-        "g); the simulated plant follows it unless --plant-param or [plant] sets it",
+        help="the controller's nominal model ([arm]), e.g. M2=2.5,L1=1.5 (names M1 … Mn, "
+        "L1 … Ln, g); the simulated plant follows it unless --plant-param or [plant] sets it",
     )
     g.add_argument(
         "--plant-param",
@@ -157,8 +162,9 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     )
     g.add_argument(
         "--reference",
-        metavar="QD1;QD2",
-        help="q_d(t) per joint, two expressions in t separated by ';', e.g. 'sin(t); 0.5*cos(t)'",
+        metavar="QD1;QD2;...",
+        help="q_d(t) per joint, one expression in t per joint separated by ';', e.g. "
+        "'sin(t); 0.5*cos(t)'",
     )
     g.add_argument("--q0", metavar="A,B", help="initial joint angles [rad], e.g. pi,-pi")
     g.add_argument("--dq0", metavar="A,B", help="initial joint velocities [rad/s], e.g. 0,0")
@@ -215,7 +221,7 @@ def _arm_params(opt: str, text: str, start):
     from ..errors import closest
     from ..params import ArmParams
 
-    names = ArmParams.names()
+    names = start.names()
     values: dict[str, float] = {}
     for item in text.split(","):
         item = item.strip()
@@ -237,7 +243,7 @@ def _arm_params(opt: str, text: str, start):
     if not values:
         raise UsageError(f"{opt}: expected NAME=VALUE pairs, e.g. M2=2.5; got {text!r}")
     try:
-        return ArmParams(**{**start.as_dict(), **values})
+        return ArmParams(start.model, **{**start.as_dict(), **values})
     except ArmsmcError as exc:
         raise UsageError(f"{opt}: {exc}") from None
 
@@ -245,10 +251,11 @@ def _arm_params(opt: str, text: str, start):
 def _scenario_option_changes(args: argparse.Namespace, scn) -> dict:
     """The Scenario fields set by the arm, plant, reference and initial-state options."""
     changes: dict = {}
+    n = scn.n
     tl = getattr(args, "torque_limit", None)
     if tl is not None:
-        lim = _numbers("--torque-limit", tl, (1, 2))
-        changes["torque_limit"] = lim * 2 if len(lim) == 1 else lim
+        lim = _numbers("--torque-limit", tl, (1, n) if n > 1 else (1,))
+        changes["torque_limit"] = lim * n if len(lim) == 1 else lim
     arm = scn.arm
     if getattr(args, "arm_param", None) is not None:
         arm = changes["arm"] = _arm_params("--arm-param", args.arm_param, scn.arm)
@@ -257,16 +264,16 @@ def _scenario_option_changes(args: argparse.Namespace, scn) -> dict:
         changes["plant"] = _arm_params("--plant-param", args.plant_param, start)
     if getattr(args, "reference", None) is not None:
         parts = [p.strip() for p in args.reference.split(";")]
-        if len(parts) != 2 or not all(parts):
+        if len(parts) != n or not all(parts):
             raise UsageError(
-                "--reference needs 2 expressions in t separated by ';' (one per joint), e.g. "
-                f"'sin(t); 0.5*cos(t)'; got {args.reference!r}"
+                f"--reference needs {n} expressions in t separated by ';' (one per joint), "
+                f"e.g. '{'; '.join(['sin(t)'] * n)}'; got {shorten(args.reference)}"
             )
         changes["reference"] = tuple(parts)
     for opt, fld in (("q0", "q0"), ("dq0", "dq0")):
         v = getattr(args, opt, None)
         if v is not None:
-            changes[fld] = _numbers(f"--{opt}", v, (2,), constants=True)
+            changes[fld] = _numbers(f"--{opt}", v, (n,), constants=True)
     return changes
 
 
@@ -398,9 +405,9 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
 def scenario_from_args(args: argparse.Namespace):
     """``(Scenario, Gains)`` from the options of :func:`add_scenario_args`."""
     from ..params import (
-        GAIN_NAMES,
-        PAPER,
         Gains,
+        arm_joints,
+        default_scenario,
         load_scenario,
         mark_modified,
         preset,
@@ -419,7 +426,18 @@ def scenario_from_args(args: argparse.Namespace):
         except ArmsmcError as exc:
             raise UsageError(f"--gains-file {args.gains_file}: its scenario: {exc}") from None
     else:
-        scn = PAPER
+        scn = default_scenario(getattr(args, "arm", None) or "paper")
+    arm = getattr(args, "arm", None)
+    if arm is not None:
+        try:
+            arm_joints(arm)
+        except ArmsmcError as exc:
+            raise UsageError(f"--arm: {exc}") from None
+        if scn.arm.model != arm:
+            raise UsageError(
+                f"--arm {arm} disagrees with the scenario's arm {scn.arm.model} "
+                f"({'--config' if args.config else '--gains-file'}); give one of them"
+            )
     changes = {}
     for opt, fld in (("reaching", "reaching"), ("switching", "switching"), ("phi", "phi"),
                      ("noise_std", "noise_std"), ("noise_seed", "seed"), ("dt", "dt"),
@@ -444,7 +462,7 @@ def scenario_from_args(args: argparse.Namespace):
         if len(chosen) > 1:
             raise UsageError("give at most one of --preset and --gains-file")
         if args.preset:
-            gains = preset(args.preset)
+            gains = preset(args.preset, scn.n)
             if args.controller and args.controller != gains.controller:
                 raise UsageError(
                     f"--preset {args.preset} is a {gains.controller} preset; "
@@ -453,18 +471,18 @@ def scenario_from_args(args: argparse.Namespace):
         elif gains_file is not None:
             ctrl, values, data = gains_file
             _check_gains_file(args.gains_file, data, scn, args.any_scenario)
-            if set(values) == set(GAIN_NAMES):  # a recorded gain vector, as it ran
+            if set(values) == set(scn.gain_names):  # a recorded gain vector, as it ran
                 try:
-                    gains = Gains(ctrl, **{n: float(values[n]) for n in GAIN_NAMES})
+                    gains = Gains(ctrl, n=scn.n, **{k: float(values[k]) for k in scn.gain_names})
                 except (ArmsmcError, TypeError, ValueError) as exc:
                     raise UsageError(f"--gains-file {args.gains_file}: {exc}") from None
             else:
-                gains = Gains.from_user(ctrl, values)
+                gains = Gains.from_user(ctrl, values, n=scn.n)
         controller = args.controller or gains.controller
         if args.gains:
-            gains = Gains.from_user(controller, _parse_pairs(args.gains), gains)
+            gains = Gains.from_user(controller, _parse_pairs(args.gains), gains, n=scn.n)
         elif controller != gains.controller:
-            gains = Gains.from_user(controller, {})
+            gains = Gains.from_user(controller, {}, n=scn.n)
     if gains.controller != scn.controller:
         scn = scn.replace(controller=gains.controller)
     return scn, gains
@@ -566,7 +584,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 
 
 def _fmt_pair(v, unit: str, *, inf: str = "inf", nan: str = "n/a") -> str:
-    """Two per-joint numbers with their unit (``inf``/``nan`` spelled out)."""
+    """Per-joint numbers with their unit (``inf``/``nan`` spelled out)."""
 
     def one(x: float) -> str:
         if x != x:
@@ -624,13 +642,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(summary)
         return EXIT_OK
+    arm = "" if scn.arm.model == "paper" else f", arm {scn.arm.model}"
     print(f"{gains.controller} on scenario '{scn.name}' (T = {scn.horizon:g} s, "
-          f"dt = {scn.dt:g} s, backend {res.backend})")  # fmt: skip
+          f"dt = {scn.dt:g} s, backend {res.backend}{arm})")  # fmt: skip
     print("  gains: " + ", ".join(f"{k}={v:g}" for k, v in gains.as_dict().items()))
     if res.diverged:
         print(f"  J = inf — {res.diagnosis}")
     else:
-        print(f"  J = {res.J:.10g}   ISE = {res.ise[0]:.6g}, {res.ise[1]:.6g}")
+        print(f"  J = {res.J:.10g}   ISE = " + ", ".join(f"{v:.6g}" for v in res.ise))
     m = summary
     print(f"  peak |tau|: {_fmt_pair(m['peak_torque'], 'N m')}")
     print(f"  effort int tau^2 dt: {_fmt_pair(m['effort'], 'N^2 m^2 s')} "

@@ -13,9 +13,11 @@ Stage 2 of the pipeline. Everything here is docs/mathematics.md written as CasAD
 - the plant ``q̈ = B_p⁻¹ (sat(τ) − C_p q̇ − G_p) + d``.
 
 Runtime inputs (so one compiled library serves every candidate): the gain vector
-``p = [kp1, kd1, kp2, kd2, Ks, gamma, mu]``, the nominal and plant parameters
-``[M1, M2, L1, L2, g]``, and ``cfg = [phi, tau_lim1, tau_lim2]`` (an infinite limit means
-none). Structural choices (law, reaching, switching, reference) are compile-time.
+``p = [kp1, kd1, …, kpn, kdn, Ks, gamma, mu]`` (:func:`armsmc.params.gain_names`), the
+nominal and plant parameters ``[M1 … Mn, L1 … Ln, g]``, and
+``cfg = [phi, tau_lim1 … tau_limn]`` (an infinite limit means none). Structural choices
+(arm model, law, reaching, switching, reference) are compile-time; every size comes from
+the arm's joint count (:class:`Layout`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,15 @@ from ..errors import ParameterError, check_choice
 from ..expr import reference_functions
 from ..models import paper as model
 from ..models.symcas import matrix_to_casadi
-from ..params import CONTROLLERS, REACHING, SLIDING, SWITCHING, Scenario
+from ..params import (
+    CONTROLLERS,
+    REACHING,
+    SLIDING,
+    SWITCHING,
+    Scenario,
+    arm_joints,
+    arm_param_names,
+)
 
 #: Which compiled law each controller uses.
 LAW_OF = {"pd": "pd", "smc": "sliding", "pdsmc": "sliding", "nsmc": "sliding", "ctlqr": "ct"}
@@ -37,7 +47,58 @@ LAWS = ("sliding", "pd", "ct")
 #: Laws whose closed loop simplifies when the plant is the nominal model (``B⁻¹ B = I``).
 NOMINAL_LAWS = ("sliding", "ct")
 
-N_P, N_ARM, N_CFG = 7, 5, 3
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Sizes and positions of the closed loop's input vectors, from the arm's joint count.
+
+    ``p`` (gains) is ``kp1, kd1, …, kpn, kdn, Ks, gamma, mu``; ``arm`` and ``plant`` are
+    the model's parameters (:func:`armsmc.params.arm_param_names`); ``cfg`` is
+    ``[phi, tau_lim1 … tau_limn]``; the physical state is ``x = (q, q̇)``.
+    """
+
+    n: int
+
+    @property
+    def n_p(self) -> int:
+        return 2 * self.n + 3
+
+    @property
+    def n_cfg(self) -> int:
+        return 1 + self.n
+
+    @property
+    def q(self) -> slice:
+        return slice(0, self.n)
+
+    @property
+    def dq(self) -> slice:
+        return slice(self.n, 2 * self.n)
+
+    @property
+    def kp(self) -> slice:
+        return slice(0, 2 * self.n, 2)
+
+    @property
+    def kd(self) -> slice:
+        return slice(1, 2 * self.n, 2)
+
+    @property
+    def Ks(self) -> int:
+        return 2 * self.n
+
+    @property
+    def gamma(self) -> int:
+        return 2 * self.n + 1
+
+    @property
+    def mu(self) -> int:
+        return 2 * self.n + 2
+
+    @property
+    def tau_lim(self) -> slice:
+        return slice(1, 1 + self.n)
 
 
 @dataclass(frozen=True)
@@ -57,13 +118,20 @@ class LawSpec:
     law: str = "sliding"
     reaching: str = "decoupled"
     switching: str = "sign"
-    reference: tuple[str, str] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
+    reference: tuple[str, ...] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
     nominal_plant: bool = False
+    arm: str = "paper"
 
     def __post_init__(self) -> None:
         check_choice("law", self.law, LAWS)
         check_choice("reaching", self.reaching, REACHING)
         check_choice("switching", self.switching, SWITCHING)
+        n = arm_joints(self.arm)
+        if len(self.reference) != n:
+            raise ParameterError(
+                f"LawSpec.reference needs {n} expressions for the {self.arm} arm; "
+                f"got {len(self.reference)}"
+            )
         if not isinstance(self.nominal_plant, bool):
             raise ParameterError(f"nominal_plant must be True or False; got {self.nominal_plant!r}")
         if self.nominal_plant and self.law not in NOMINAL_LAWS:
@@ -76,10 +144,11 @@ class LawSpec:
     def for_scenario(cls, scn: Scenario, controller: str | None = None) -> LawSpec:
         """The structure used by ``controller`` (default: the scenario's) in ``scn``."""
         c = check_choice("controller", controller or scn.controller, CONTROLLERS)
+        arm = scn.arm.model
         if c in SLIDING:
-            return cls("sliding", scn.reaching, scn.switching, tuple(scn.reference))
+            return cls("sliding", scn.reaching, scn.switching, tuple(scn.reference), arm=arm)
         # reaching/switching do not enter PD or CT: normalise so they share one library.
-        return cls(LAW_OF[c], "decoupled", "sign", tuple(scn.reference))
+        return cls(LAW_OF[c], "decoupled", "sign", tuple(scn.reference), arm=arm)
 
     @classmethod
     def for_rollout(cls, scn: Scenario, controller: str | None = None) -> LawSpec:
@@ -96,11 +165,21 @@ class LawSpec:
         return spec
 
     @property
+    def n(self) -> int:
+        """Number of joints of the arm."""
+        return arm_joints(self.arm)
+
+    @property
+    def layout(self) -> Layout:
+        return Layout(self.n)
+
+    @property
     def tag(self) -> str:
         nom = "_nominal" if self.nominal_plant else ""
+        arm = "" if self.arm == "paper" else "_" + self.arm.replace("-", "")
         if self.law == "sliding":
-            return f"sliding_{self.reaching}_{self.switching}{nom}"
-        return f"{self.law}{nom}"
+            return f"sliding_{self.reaching}_{self.switching}{nom}{arm}"
+        return f"{self.law}{nom}{arm}"
 
 
 def nominal_applies(scn: Scenario) -> bool:
@@ -118,8 +197,14 @@ class ArmSX:
     G: ca.SX
 
 
-@lru_cache(maxsize=1)
-def _model_functions() -> tuple[ca.Function, ca.Function, ca.Function]:
+@lru_cache(maxsize=8)
+def _model_functions(arm: str = "paper") -> tuple[ca.Function, ca.Function, ca.Function]:
+    """``B``, ``C q̇``, ``G`` of the arm model ``arm`` as CasADi functions of
+    ``(x, par)``."""
+    if arm != "paper":
+        from ..models.arm import load_arm
+
+        return load_arm(arm).casadi_functions()
     m = model.derive()
     names = model.STATE_NAMES + model.PARAM_NAMES
     X = {n: ca.SX.sym(n) for n in names}
@@ -132,26 +217,49 @@ def _model_functions() -> tuple[ca.Function, ca.Function, ca.Function]:
     return fB, fCq, fG
 
 
-def arm_sx(x: ca.SX, par: ca.SX) -> ArmSX:
-    """The derived model at state ``x = (q, q̇)`` and parameters ``par = [M1..g]``."""
-    fB, fCq, fG = _model_functions()
+def arm_sx(x: ca.SX, par: ca.SX, arm: str = "paper") -> ArmSX:
+    """The model ``arm`` at state ``x = (q, q̇)`` and parameters ``par = [M1 … g]``."""
+    fB, fCq, fG = _model_functions(arm)
     return ArmSX(fB(x, par), fCq(x, par), fG(x, par))
 
 
-def solve2(B: ca.SX, rhs: ca.SX) -> ca.SX:
-    """Closed-form ``B⁻¹ rhs`` for a 2×2 matrix (no symbolic factorisation)."""
-    det = B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0]
-    return ca.vertcat(
-        (B[1, 1] * rhs[0] - B[0, 1] * rhs[1]) / det,
-        (B[0, 0] * rhs[1] - B[1, 0] * rhs[0]) / det,
-    )
+def solve_spd(B: ca.SX, rhs: ca.SX) -> ca.SX:
+    """``B⁻¹ rhs`` for a symmetric positive definite ``B`` (the inertia matrix), in closed
+    form without a symbolic factorisation routine: ``rhs/B`` for one joint, Cramer's rule
+    for two (the paper's arm; the expression its generated code has always used), and for
+    more a root-free LDLᵀ elimination (no pivoting is needed for an SPD matrix)."""
+    n = B.size1()
+    if n == 1:
+        return rhs / B
+    if n == 2:
+        det = B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0]
+        return ca.vertcat(
+            (B[1, 1] * rhs[0] - B[0, 1] * rhs[1]) / det,
+            (B[0, 0] * rhs[1] - B[1, 0] * rhs[0]) / det,
+        )
+    L = [[None] * n for _ in range(n)]
+    D = [None] * n
+    for j in range(n):
+        D[j] = B[j, j] - sum((L[j][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            acc = B[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+            L[i][j] = acc / D[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = rhs[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    z = [y[i] / D[i] for i in range(n)]
+    out = [None] * n
+    for i in reversed(range(n)):
+        out[i] = z[i] - sum((L[k][i] * out[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*out)
 
 
 def unpack_gains(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """``(K_e, K_v, K_s, γ, μ)`` from ``p = [kp1, kd1, kp2, kd2, Ks, gamma, mu]``."""
-    Ke = ca.vertcat(p[0], p[2])
-    Kv = ca.vertcat(p[1], p[3])
-    return Ke, Kv, p[4], p[5], p[6]
+    """``(K_e, K_v, K_s, γ, μ)`` from ``p = [kp1, kd1, …, kpn, kdn, Ks, gamma, mu]``."""
+    lay = Layout((p.numel() - 3) // 2)
+    Ke = ca.vertcat(*(p[i] for i in range(lay.kp.start, lay.kp.stop, 2)))
+    Kv = ca.vertcat(*(p[i] for i in range(lay.kd.start, lay.kd.stop, 2)))
+    return Ke, Kv, p[lay.Ks], p[lay.gamma], p[lay.mu]
 
 
 def sig(e: ca.SX, mu: ca.SX) -> ca.SX:
@@ -201,7 +309,7 @@ class Reference:
     ddqd: ca.SX
 
 
-def reference(texts: tuple[str, str]) -> Reference:
+def reference(texts: tuple[str, ...]) -> Reference:
     """Parse the reference expressions and differentiate them symbolically."""
     return Reference(*reference_functions(tuple(texts)))
 
@@ -221,34 +329,35 @@ def control(
     Parameters
     ----------
     spec : LawSpec
-    x : SX (4)
+    x : SX (2n)
         ``(q, q̇)``.
     ref : Reference
         ``q_d`` and derivatives, in the symbol ``ref.t``.
     p, arm, cfg : SX
-        Gains (7), nominal parameters (5), ``[phi, lim1, lim2]``.
+        Gains (2n + 3), nominal parameters, ``[phi, lim1 … limn]``.
     parts : bool
         Also return ``(τ_eq, τ_s)`` for the sliding law (for the audit).
 
     Returns
     -------
-    tau, s : SX (2), SX (2)
+    tau, s : SX (n), SX (n)
         For ``pd`` and ``ct``, ``s = K_e e + K_v ė`` (the PD "surface", for plots only).
     """
-    q, dq = x[0:2], x[2:4]
+    lay = spec.layout
+    q, dq = x[lay.q], x[lay.dq]
     e = q - ref.qd
     de = dq - ref.dqd
     Ke, Kv, Ks, _, _ = unpack_gains(p)
-    nom = arm_sx(x, arm)
+    nom = arm_sx(x, arm, spec.arm)
     if spec.law == "pd":
         tau = -Ke * e - Kv * de
         s = Ke * e + Kv * de
-        return (tau, s, tau, ca.SX.zeros(2)) if parts else (tau, s)
+        return (tau, s, tau, ca.SX.zeros(lay.n)) if parts else (tau, s)
     if spec.law == "ct":
         v = ref.ddqd - Ke * e - Kv * de
         tau = ca.mtimes(nom.B, v) + nom.Cq + nom.G
         s = Ke * e + Kv * de
-        return (tau, s, tau, ca.SX.zeros(2)) if parts else (tau, s)
+        return (tau, s, tau, ca.SX.zeros(lay.n)) if parts else (tau, s)
     s = surface(e, de, p)
     tau_eq = nom.Cq + nom.G + ca.mtimes(nom.B, ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv)
     if spec.reaching == "decoupled":
@@ -263,14 +372,14 @@ def control(
 
 def limit(tau: ca.SX, cfg: ca.SX) -> ca.SX:
     """Per-joint torque limit ``clip(τ, −lim, lim)`` (``lim = inf``: no limit)."""
-    lim = cfg[1:3]
+    lim = cfg[Layout(tau.numel()).tau_lim]
     return ca.fmin(ca.fmax(tau, -lim), lim)
 
 
-def plant_accel(x: ca.SX, tau: ca.SX, plant: ca.SX, d: ca.SX) -> ca.SX:
-    """``q̈ = B_p⁻¹ (τ − C_p q̇ − G_p) + d``."""
-    pl = arm_sx(x, plant)
-    return solve2(pl.B, tau - pl.Cq - pl.G) + d
+def plant_accel(x: ca.SX, tau: ca.SX, plant: ca.SX, d: ca.SX, arm: str = "paper") -> ca.SX:
+    """``q̈ = B_p⁻¹ (τ − C_p q̇ − G_p) + d`` of the model ``arm``."""
+    pl = arm_sx(x, plant, arm)
+    return solve_spd(pl.B, tau - pl.Cq - pl.G) + d
 
 
 def nominal_accel(
@@ -290,8 +399,9 @@ def nominal_accel(
     """
     if not spec.nominal_plant:
         raise ParameterError("nominal_accel needs a LawSpec with nominal_plant=True")
-    e = x[0:2] - ref.qd
-    de = x[2:4] - ref.dqd
+    lay = spec.layout
+    e = x[lay.q] - ref.qd
+    de = x[lay.dq] - ref.dqd
     Ke, Kv, Ks, _, _ = unpack_gains(p)
     if spec.law == "ct":
         return ref.ddqd - Ke * e - Kv * de + d
@@ -303,8 +413,8 @@ def nominal_accel(
         tau_s = -Ks * switch(s, spec.switching, cfg[0])
     else:  # "paper"
         tau_s = Ks * ca.sign(s)
-    B = arm_sx(x, arm).B
-    return ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv + solve2(B, tau_s) + d
+    B = arm_sx(x, arm, spec.arm).B
+    return ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv + solve_spd(B, tau_s) + d
 
 
 @dataclass(frozen=True)
@@ -312,7 +422,7 @@ class ClosedLoop:
     """Symbols and expressions of one closed loop, shared by codegen and the audit."""
 
     spec: LawSpec
-    x: ca.SX  # (4)
+    x: ca.SX  # (2n)
     t: ca.SX
     p: ca.SX
     arm: ca.SX
@@ -324,26 +434,28 @@ class ClosedLoop:
     s: ca.SX
     e: ca.SX
     de: ca.SX
-    xdot: ca.SX  # (4)
+    xdot: ca.SX  # (2n)
     ref: Reference
 
 
 def closed_loop(spec: LawSpec) -> ClosedLoop:
     """Build the closed loop ``ẋ = f(x, t, p, arm, plant, cfg, d)`` for ``spec``."""
     ref = reference(spec.reference)
-    x = ca.SX.sym("x", 4)
-    p = ca.SX.sym("p", N_P)
-    arm = ca.SX.sym("arm", N_ARM)
-    plant = ca.SX.sym("plant", N_ARM)
-    cfg = ca.SX.sym("cfg", N_CFG)
-    d = ca.SX.sym("d", 2)
+    lay = spec.layout
+    n_par = len(arm_param_names(spec.arm))
+    x = ca.SX.sym("x", 2 * lay.n)
+    p = ca.SX.sym("p", lay.n_p)
+    arm = ca.SX.sym("arm", n_par)
+    plant = ca.SX.sym("plant", n_par)
+    cfg = ca.SX.sym("cfg", lay.n_cfg)
+    d = ca.SX.sym("d", lay.n)
     tau_raw, s = control(spec, x, ref, p, arm, cfg)
     tau = limit(tau_raw, cfg)
     if spec.nominal_plant:
         ddq = nominal_accel(spec, x, ref, p, arm, cfg, d)
     else:
-        ddq = plant_accel(x, tau, plant, d)
-    xdot = ca.vertcat(x[2:4], ddq)
+        ddq = plant_accel(x, tau, plant, d, spec.arm)
+    xdot = ca.vertcat(x[lay.dq], ddq)
     return ClosedLoop(
         spec=spec,
         x=x,
@@ -356,8 +468,8 @@ def closed_loop(spec: LawSpec) -> ClosedLoop:
         tau=tau,
         tau_raw=tau_raw,
         s=s,
-        e=x[0:2] - ref.qd,
-        de=x[2:4] - ref.dqd,
+        e=x[lay.q] - ref.qd,
+        de=x[lay.dq] - ref.dqd,
         xdot=xdot,
         ref=ref,
     )

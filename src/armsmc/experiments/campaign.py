@@ -74,7 +74,15 @@ import numpy as np
 from .. import __version__
 from ..errors import ArmsmcError, ParameterError, check_choice, shorten
 from ..io import atomic_write_json, atomic_write_text, output_folder, try_lock
-from ..params import GAIN_NAMES, PAPER, ArmParams, Gains, Scenario, scenario_from_dict
+from ..params import (
+    GAIN_NAMES,
+    PAPER,
+    ArmParams,
+    Gains,
+    Scenario,
+    gain_names,
+    scenario_from_dict,
+)
 from ..sim.executors import (
     DASK_TIMEOUT,
     START_METHODS,
@@ -120,6 +128,12 @@ NEAR_BEST = 1e-3
 RETRIES = 3
 #: Plant parameters the Monte Carlo sweep perturbs (gravity stays nominal).
 PERTURBED = ("M1", "M2", "L1", "L2")
+
+
+def perturbed(arm: ArmParams) -> tuple[str, ...]:
+    """The parameters the robustness sweep perturbs: every mass and length of ``arm``
+    (``M1 … Mn, L1 … Ln``; :data:`PERTURBED` for the paper's arm), not ``g``."""
+    return tuple(k for k in arm.names() if k != "g")
 EXECUTOR_NAMES = ("local", "dask")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}$")
 _LABEL_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,39}$")
@@ -274,14 +288,16 @@ class MonteCarlo:
         object.__setattr__(self, "perturb", _real("mc-perturb", self.perturb, 0.0, 100.0, True))
         object.__setattr__(self, "seed", _int("mc-seed", self.seed, 0))
 
-    def draw(self) -> list[dict[str, Any]]:
-        """The cases: ``{"case": k, "noise_seed": int, "factors": {M1: .., ...}}``."""
+    def draw(self, arm: ArmParams | None = None) -> list[dict[str, Any]]:
+        """The cases: ``{"case": k, "noise_seed": int, "factors": {M1: .., ...}}`` for the
+        parameters :func:`perturbed` of ``arm`` (default the paper's)."""
+        names = perturbed(arm) if arm is not None else PERTURBED
         out = []
         for k in range(self.cases):
             rng = np.random.default_rng([self.seed, k])
             noise_seed = int(rng.integers(0, 2**31 - 1))
-            u = rng.uniform(-1.0, 1.0, size=len(PERTURBED)) * (self.perturb / 100.0)
-            factors = {n: float(1.0 + x) for n, x in zip(PERTURBED, u, strict=True)}
+            u = rng.uniform(-1.0, 1.0, size=len(names)) * (self.perturb / 100.0)
+            factors = {n: float(1.0 + x) for n, x in zip(names, u, strict=True)}
             out.append({"case": k, "noise_seed": noise_seed, "factors": factors})
         return out
 
@@ -291,7 +307,7 @@ class MonteCarlo:
         plant = None
         if self.perturb > 0:
             arm = base.arm.as_dict()
-            plant = ArmParams(**{**arm, **{n: arm[n] * case["factors"][n] for n in PERTURBED}})
+            plant = base.arm.replace(**{n: arm[n] * f for n, f in case["factors"].items()})
         return base.replace(noise_std=self.sigma, seed=int(case["noise_seed"]), plant=plant)
 
     def as_dict(self) -> dict[str, Any]:
@@ -557,7 +573,7 @@ def robustness_task(task: RobustnessTask) -> dict[str, Any]:
     gains = Gains.from_vector("nsmc", task.gains)
     J = [
         rollout(task.mc.scenario(task.scenario, case), gains, backend=task.backend).J
-        for case in task.mc.draw()
+        for case in task.mc.draw(task.scenario.arm)
     ]
     variant, optimizer, seed, settings = task.run_key
     return {
@@ -1170,7 +1186,12 @@ def summarize(
                     "per-run median J over the Monte Carlo cases",
                 )
             tests.append(t)
-    return {"groups": groups, "tests": tests, "mc_cases": spec.mc.draw()}
+    return {"groups": groups, "tests": tests, "mc_cases": spec.mc.draw(spec.scenario.arm)}
+
+
+def _ordered(gains: Mapping[str, float]) -> tuple[str, ...]:
+    """The names of a recorded gain vector in the order of the compiled vector."""
+    return gain_names((len(gains) - 3) // 2)
 
 
 def at_bounds(
@@ -1178,7 +1199,7 @@ def at_bounds(
 ) -> dict[str, str]:
     """The gains within ``rtol`` of the box's width from a bound: name → "lower"/"upper"."""
     out = {}
-    for n in GAIN_NAMES:
+    for n in _ordered(gains):
         lo, hi = box[n]
         tol = rtol * (hi - lo)
         if gains[n] <= lo + tol:
@@ -1220,7 +1241,7 @@ def code_fingerprints(spec: CampaignSpec) -> dict[str, dict[str, str]]:
         tune_key = BuildKey(LawSpec.for_rollout(scn, "nsmc"))
         d = {"tuning": hashlib.sha256(generate_source(tune_key).encode()).hexdigest()[:16]}
         if spec.mc.cases > 0:
-            mscn = spec.mc.scenario(scn, spec.mc.draw()[0])
+            mscn = spec.mc.scenario(scn, spec.mc.draw(scn.arm)[0])
             rob_key = BuildKey(LawSpec.for_rollout(mscn, "nsmc"))
             d["robustness"] = hashlib.sha256(generate_source(rob_key).encode()).hexdigest()[:16]
         out[v.label] = d
@@ -1529,7 +1550,7 @@ def run_campaign(
         mc_on = spec.mc.cases > 0
 
         def rob_task(key: tuple, line: Mapping[str, Any]) -> RobustnessTask:
-            gains = tuple(float(line["gains"][n]) for n in GAIN_NAMES)
+            gains = tuple(float(line["gains"][n]) for n in _ordered(line["gains"]))
             return RobustnessTask(key, by_key[key].scenario, gains, spec.mc, backend)
 
         rob_todo = []
@@ -2090,13 +2111,14 @@ def render_readme(summary: Mapping[str, Any]) -> str:
         add("")
     add("## Best gains found")
     add("")
-    add("| variant | optimizer | seed | J | " + " | ".join(GAIN_NAMES) + " |")
-    add("|---|---|---:|---:|" + "---:|" * len(GAIN_NAMES))
+    names = _ordered(groups[0]["best_run"]["gains"]) if groups else GAIN_NAMES
+    add("| variant | optimizer | seed | J | " + " | ".join(names) + " |")
+    add("|---|---|---:|---:|" + "---:|" * len(names))
     for g in groups:
         b = g["best_run"]
         add(
             f"| {g['variant']} | {g['optimizer'].upper()} | {b['seed']} | {_fi(b['J'])} | "
-            + " | ".join(_f(b["gains"][n], 6) for n in GAIN_NAMES)
+            + " | ".join(_f(b["gains"][n], 6) for n in names)
             + " |"
         )
     add("")
@@ -2123,7 +2145,7 @@ def render_readme(summary: Mapping[str, Any]) -> str:
         b = g["best_run"]
         flags = scenario_flags(spec_obj.variant_scenario(g["variant"]).to_dict())
         flags = [f.split("  #")[0] for f in flags]
-        gains = ",".join(f"{n}={float(b['gains'][n])!r}" for n in GAIN_NAMES)
+        gains = ",".join(f"{n}={float(b['gains'][n])!r}" for n in _ordered(b["gains"]))
         pre = f"{g['variant']}, " if len(variants) > 1 else ""
         add(" ".join(["armsmc simulate --controller nsmc --gains", gains, *flags])
             + f"  # {pre}{g['optimizer'].upper()}, seed {b['seed']}, J = {_f(b['J'])}")  # fmt: skip

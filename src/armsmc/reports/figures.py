@@ -130,7 +130,7 @@ def plot_simulation(res, path, title: str | None = None) -> Path:
 
 
 def simulation_figure(res, title: str | None = None):
-    """Tracking, tracking error and torque of both joints; for a sliding controller also
+    """Tracking, tracking error and torque of every joint; for a sliding controller also
     ``s(t)`` (symmetric log) and the phase portrait ``(e, ė)`` with the line ``s = 0``.
     Returns the matplotlib figure."""
     from ..params import SLIDING
@@ -138,16 +138,17 @@ def simulation_figure(res, title: str | None = None):
     plt = _plt()
     sliding = res.gains.controller in SLIDING
     rows = 5 if sliding else 3
-    fig = plt.figure(figsize=(10, 2.6 * rows + 0.4))
-    gs = fig.add_gridspec(rows, 2)
-    ax = np.empty((rows, 2), dtype=object)
-    for j in range(2):
+    nj = res.q.shape[1]
+    fig = plt.figure(figsize=(5 * nj, 2.6 * rows + 0.4))
+    gs = fig.add_gridspec(rows, nj)
+    ax = np.empty((rows, nj), dtype=object)
+    for j in range(nj):
         ax[0, j] = fig.add_subplot(gs[0, j])
         for r in range(1, min(rows, 4)):
             ax[r, j] = fig.add_subplot(gs[r, j], sharex=ax[0, j])
         if sliding:
             ax[4, j] = fig.add_subplot(gs[4, j])
-    for j in range(2):
+    for j in range(nj):
         ax[0, j].plot(res.t, res.qd[:, j], "k--", lw=1, label="reference")
         ax[0, j].plot(res.t, res.q[:, j], lw=1.2, label=res.gains.controller)
         ax[0, j].set_ylabel(f"q{j + 1} [rad]")
@@ -263,25 +264,27 @@ def read_run(path) -> dict:
 
 def plot_comparison(runs, path, title: str | None = None) -> Path:
     """Tracking error of several runs overlaid, one axis per joint, the legend below the
-    data. ``runs`` is a list of ``(label, t, e)`` with ``e`` of shape ``(n, 2)``."""
+    data. ``runs`` is a list of ``(label, t, e)`` with ``e`` of shape ``(samples, joints)``."""
     return save_figure(comparison_figure(runs, title), path)
 
 
 def comparison_figure(runs, title: str | None = None):
     """The figure of :func:`plot_comparison`."""
     plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(10, 7.5), sharex=True)
+    nj = max(np.asarray(e).shape[1] for _, _, e in runs)
+    fig, ax = plt.subplots(nj, 1, figsize=(10, 3.75 * nj), sharex=True, squeeze=False)
+    ax = ax[:, 0]
     styles = ["-", "--", "-.", ":"]
     for i, (label, t, e) in enumerate(runs):
-        for j in range(2):
+        for j in range(np.asarray(e).shape[1]):
             ax[j].plot(t, e[:, j], lw=1.8 if i == 0 else 1.3, ls=styles[i % len(styles)],
                        color=f"C{i % 10}", label=label)  # fmt: skip
-    for j in range(2):
+    for j in range(nj):
         ax[j].axhline(0, color="k", lw=0.6)
         ax[j].set_ylabel(f"e{j + 1} = q{j + 1} − qd{j + 1} [rad]")
         ax[j].grid(True, alpha=0.3)
-    ax[1].set_xlabel("t [s]")
-    ax[1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=min(2, len(runs)),
+    ax[-1].set_xlabel("t [s]")
+    ax[-1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=min(2, len(runs)),
                  fontsize=8, frameon=False)  # fmt: skip
     fig.suptitle(title or f"tracking error of {len(runs)} runs")
     fig.tight_layout()

@@ -51,11 +51,12 @@ def _functions(spec: LawSpec, dt: float, reltol: float, abstol: float, max_num_s
         [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
         [ca.vertcat(cl.xdot, cl.e * cl.e)],
     )
-    y = ca.SX.sym("y", 6)  # (q, q̇, z)
+    nx = cl.x.numel()
+    y = ca.SX.sym("y", nx + nx // 2)  # (q, q̇, z)
     tloc = ca.SX.sym("tloc")  # time since t_k
     tk = ca.SX.sym("tk")
     par = ca.vertcat(cl.p, cl.arm, cl.plant, cl.cfg, cl.d, tk)
-    ode = f(y[0:4], tk + tloc, cl.p, cl.arm, cl.plant, cl.cfg, cl.d)
+    ode = f(y[0:nx], tk + tloc, cl.p, cl.arm, cl.plant, cl.cfg, cl.d)
     opts = {
         "reltol": reltol,
         "abstol": abstol,
@@ -102,26 +103,27 @@ def simulate_cvodes(
     F, sig, fref = _functions(spec, float(scn.dt), float(reltol), float(abstol), max_num_steps)
     n, dt = scn.n_steps, scn.dt
     d = scn.disturbance() if disturbance is None else np.asarray(disturbance, float)
-    if d.shape != (n, 2):
-        raise ParameterError(f"disturbance must have shape ({n}, 2); got {d.shape}")
-    lim = scn.torque_limit or (math.inf, math.inf)
+    nj = scn.n
+    if d.shape != (n, nj):
+        raise ParameterError(f"disturbance must have shape ({n}, {nj}); got {d.shape}")
+    lim = scn.torque_limit or (math.inf,) * nj
     p = np.array(gains.as_vector(), float)
     arm = np.array(scn.arm.as_vector(), float)
     plant = np.array(scn.plant_params.as_vector(), float)
     cfg = np.array([scn.phi, *lim], float)
-    par = np.concatenate([p, arm, plant, cfg, [0.0, 0.0, 0.0]])
-    Y = np.full((n + 1, 6), np.nan)
-    Y[0] = [*scn.q0, *scn.dq0, 0.0, 0.0]
+    par = np.concatenate([p, arm, plant, cfg, np.zeros(nj + 1)])
+    Y = np.full((n + 1, 3 * nj), np.nan)
+    Y[0] = [*scn.q0, *scn.dq0, *np.zeros(nj)]
     t_div = math.nan
     bound = scn.divergence_bound
     for k in range(n):
-        par[-3:-1] = d[k]
+        par[-1 - nj : -1] = d[k]
         par[-1] = k * dt
         try:
             y = np.array(F(x0=Y[k], p=par)["xf"], float).ravel()
         except RuntimeError:  # CVODES gave up on this interval (too many steps, h -> hmin)
             y = None
-        if y is None or not np.all(np.abs(y[0:4]) < bound) or not np.all(np.isfinite(y)):
+        if y is None or not np.all(np.abs(y[0 : 2 * nj]) < bound) or not np.all(np.isfinite(y)):
             t_div = (k + 1) * dt
             break
         Y[k + 1] = y
@@ -130,22 +132,22 @@ def simulate_cvodes(
     R = fref.map(n + 1)(t[None, :])
     qd = np.array(R[0], float).T
     dqd = np.array(R[1], float).T
-    tau, s = sig.map(n + 1)(Y[:, 0:4].T, t[None, :], p, arm, cfg)
+    tau, s = sig.map(n + 1)(Y[:, 0 : 2 * nj].T, t[None, :], p, arm, cfg)
     tau = np.array(tau, float).T
     s = np.array(s, float).T
     if gains.controller not in SLIDING:
         s = np.full_like(s, np.nan)
-    z = Y[n, 4:6]
+    z = Y[n, 2 * nj :]
     res = SimResult(
         t=t,
-        q=Y[:, 0:2],
-        dq=Y[:, 2:4],
+        q=Y[:, 0:nj],
+        dq=Y[:, nj : 2 * nj],
         qd=qd,
         dqd=dqd,
         tau=tau,
         s=s,
-        J=math.inf if diverged else float(np.sqrt(z[0]) + np.sqrt(z[1])),
-        ise=np.array([math.inf, math.inf]) if diverged else np.array(z, float),
+        J=math.inf if diverged else float(sum(np.sqrt(z[i]) for i in range(nj))),
+        ise=np.full(nj, math.inf) if diverged else np.array(z, float),
         diverged=diverged,
         t_diverged=t_div,
         scenario=scn,

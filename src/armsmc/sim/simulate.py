@@ -27,8 +27,18 @@ RK4_LIMIT = 2.785
 #: Below this step [s] the diagnosis of a stiff loop suggests smaller gains, not a --dt.
 MIN_SUGGESTED_DT = 1e-9
 
-CSV_COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "qd1", "qd2", "e1", "e2",
-               "tau1", "tau2", "s1", "s2")  # fmt: skip
+#: Groups of the trajectory CSV, each with one column per joint after ``t``.
+CSV_GROUPS = ("q", "dq", "qd", "e", "tau", "s")
+
+
+def csv_columns(n: int) -> tuple[str, ...]:
+    """Columns of the trajectory CSV of an ``n``-joint arm: ``t``, then ``q1 … qn``,
+    ``dq1 … dqn``, ``qd…``, ``e…``, ``tau…``, ``s…``."""
+    return ("t", *(f"{g}{i}" for g in CSV_GROUPS for i in range(1, n + 1)))
+
+
+#: The CSV columns of the paper's arm.
+CSV_COLUMNS = csv_columns(2)
 
 
 def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
@@ -37,13 +47,15 @@ def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
     p = np.array(gains.as_vector(), float)
     arm = np.array(scn.arm.as_vector(), float)
     plant = np.array(scn.plant_params.as_vector(), float)
-    lim = scn.torque_limit or (math.inf, math.inf)
+    if gains.n != scn.n:
+        raise ParameterError(f"gains are for {gains.n} joints; the scenario's arm has {scn.n}")
+    lim = scn.torque_limit or (math.inf,) * scn.n
     cfg = np.array([scn.phi, *lim], float)
     sc = np.array([scn.dt, scn.divergence_bound], float)
     d = scn.disturbance() if disturbance is None else np.asarray(disturbance, float)
-    if d.shape != (n, 2):
-        raise ParameterError(f"disturbance must have shape ({n}, 2); got {d.shape}")
-    # (3, n) with column-major memory, the order the compiled functions read: no copy.
+    if d.shape != (n, scn.n):
+        raise ParameterError(f"disturbance must have shape ({n}, {scn.n}); got {d.shape}")
+    # (1 + joints, n) with column-major memory, the order the compiled functions read.
     U = np.column_stack([np.arange(n) * scn.dt, d]).T
     return x0, p, arm, plant, cfg, sc, U
 
@@ -74,8 +86,8 @@ class RolloutResult:
     Attributes
     ----------
     J : float
-        ``sqrt(∫e1²) + sqrt(∫e2²)``; ``inf`` if the rollout diverged.
-    ise : ndarray (2,)
+        ``Σ_i sqrt(∫e_i²)``; ``inf`` if the rollout diverged.
+    ise : ndarray (n,)
         Per-joint integral of squared error (``inf`` if diverged).
     diverged : bool
     t_diverged : float
@@ -168,15 +180,19 @@ def rollout_batch(
     disturbance: np.ndarray | None = None,
     specialise: bool = True,
 ) -> np.ndarray:
-    """Objective ``J`` of every row of ``X`` (gain vectors, shape ``(n, 7)``), in one call.
+    """Objective ``J`` of every row of ``X`` (gain vectors in the order of
+    ``scn.gain_names``, shape ``(rows, 2n + 3)``), in one call.
 
     Rows are evaluated by the compiled ``armsmc_batch`` map (with ``threads`` workers
     inside C; 0 means all cores). Rows that the laws would reject (``mu < 1``, non-positive
     gains) are not simulated and get ``inf``.
     """
     X = np.atleast_2d(np.asarray(X, float))
-    if X.ndim != 2 or X.shape[1] != 7:
-        raise ParameterError(f"X must have shape (n, 7); got {X.shape}")
+    width = len(scn.gain_names)
+    if X.ndim != 2 or X.shape[1] != width:
+        raise ParameterError(
+            f"X must have shape (rows, {width}) ({', '.join(scn.gain_names)}); got {X.shape}"
+        )
     n = X.shape[0]
     lib = library(scn, controller, backend=backend, specialise=specialise)
     if threads <= 0:
@@ -195,9 +211,10 @@ def rollout_batch(
 def _valid_row(controller: str, row: np.ndarray) -> bool:
     if not np.all(np.isfinite(row)):
         return False
-    if np.any(row[:4] <= 0):
+    m = row.size - 3  # the per-joint kp, kd
+    if np.any(row[:m] <= 0):
         return False
-    if controller in SLIDING and (row[4] <= 0 or row[5] < 0 or row[6] < 1):
+    if controller in SLIDING and (row[m] <= 0 or row[m + 1] < 0 or row[m + 2] < 1):
         return False
     return True
 
@@ -206,7 +223,7 @@ def _valid_row(controller: str, row: np.ndarray) -> bool:
 
 
 @lru_cache(maxsize=16)
-def _reference_function(texts: tuple[str, str]) -> ca.Function:
+def _reference_function(texts: tuple[str, ...]) -> ca.Function:
     ref = reference(texts)
     return ca.Function("ref", [ref.t], [ref.qd, ref.dqd, ref.ddqd])
 
@@ -220,9 +237,9 @@ class SimResult:
     Attributes
     ----------
     t : ndarray (n+1,)
-    q, dq, qd, dqd, e, de, tau, s : ndarray (n+1, 2)
+    q, dq, qd, dqd, e, de, tau, s : ndarray (n+1, joints)
     J : float
-    ise : ndarray (2,)
+    ise : ndarray (joints,)
     diverged : bool
     t_diverged : float
     diagnosis : str
@@ -256,7 +273,7 @@ class SimResult:
 
     @property
     def x(self) -> np.ndarray:
-        """State ``(q1, q2, dq1, dq2)`` per sample, shape (n+1, 4)."""
+        """State ``(q, q̇)`` per sample, shape (n+1, 2 joints)."""
         return np.hstack([self.q, self.dq])
 
     def summary(self) -> dict:
@@ -286,7 +303,7 @@ class SimResult:
         """Write the trajectory with the columns of docs/architecture.md (atomically; ``-``
         or ``/dev/stdout``: to standard output)."""
         cols = np.column_stack([self.t, self.q, self.dq, self.qd, self.e, self.tau, self.s])
-        lines = [",".join(CSV_COLUMNS)]
+        lines = [",".join(csv_columns(self.scenario.n))]
         lines += [",".join(f"{v:.17g}" for v in row) for row in cols]
         write_output_text(path, "\n".join(lines) + "\n")
 
@@ -336,12 +353,13 @@ def simulate(
     tau, s, qd, dqd = (a.T for a in lib.call("armsmc_signals", states.T, t, *ins[1:3], ins[4]))
     if gains.controller not in SLIDING:
         s = np.full_like(s, np.nan)
-    J = math.inf if flag else float(np.sqrt(z[0]) + np.sqrt(z[1]))
-    ise = np.array([math.inf, math.inf]) if flag else np.array(z, float)
+    nj = scn.n
+    J = math.inf if flag else float(sum(np.sqrt(z[i]) for i in range(nj)))
+    ise = np.full(nj, math.inf) if flag else np.array(z, float)
     res = SimResult(
         t=t,
-        q=states[:, 0:2],
-        dq=states[:, 2:4],
+        q=states[:, 0:nj],
+        dq=states[:, nj : 2 * nj],
         qd=qd,
         dqd=dqd,
         tau=tau,
@@ -353,7 +371,7 @@ def simulate(
         scenario=scn,
         gains=gains,
         backend=lib.backend,
-        disturbance=ins[6][1:3].T,
+        disturbance=ins[6][1 : 1 + nj].T,
     )
     if flag:
         res.diagnosis = diagnose(scn, gains, t_div)
@@ -367,8 +385,7 @@ def stiffness(scn: Scenario, gains: Gains, e: np.ndarray | None = None) -> float
         fref = _reference_function(tuple(scn.reference))
         e = np.array(scn.q0) - np.array(fref(0.0)[0], float).ravel()
     e = np.abs(np.asarray(e, float))
-    kp = np.array([gains.kp1, gains.kp2])
-    kd = np.array([gains.kd1, gains.kd2])
+    kp, kd = gains.kp, gains.kd
     if gains.controller in SLIDING:
         rate = (kp + gains.gamma * gains.mu * e ** (gains.mu - 1)) / kd
     else:
@@ -422,7 +439,7 @@ def _bad_reference(scn: Scenario, t_div: float) -> str:
     names = []
     for label, arr in zip(("q_d", "dq_d/dt", "d2q_d/dt2"), R, strict=True):
         a = np.abs(np.array(arr, float))
-        for j in range(2):
+        for j in range(scn.n):
             if not np.all(a[j] <= scn.divergence_bound):  # NaN fails too
                 names.append(f"{label} of joint {j + 1}")
     return ", ".join(names)

@@ -43,7 +43,7 @@ import numpy as np
 from .. import __version__
 from ..errors import ArmsmcError, ParameterError, check_choice, shorten
 from ..io import atomic_write_json, lock_beside, output_file, output_problem
-from ..params import GAIN_NAMES, Gains, Scenario, validate_bounds
+from ..params import Gains, Scenario, gain_names, validate_bounds
 from ..sim.executors import EXECUTORS, Executor, make_executor
 from .optimize import METHODS, GreyWolfSolver
 from .peers import PEER_METHODS
@@ -124,7 +124,14 @@ def tuning_bounds(
     """The scenario's bounds with ``overrides`` applied, validated (lo < hi, mu >= 1, ...)."""
     b = scn.bounds_dict
     b.update(overrides or {})
-    return validate_bounds(b)
+    return validate_bounds(b, scn.n)
+
+
+def _joints_named(names) -> int:
+    """The joint count the gain names imply (the highest ``kp``/``kd`` index, at least 2:
+    a box of the paper's names is the paper's arm)."""
+    idx = [int(k[2:]) for k in names if k[:2] in ("kp", "kd") and k[2:].isdigit()]
+    return max([2, *idx])
 
 
 @dataclass(frozen=True)
@@ -213,7 +220,7 @@ class TuneSettings:
             object.__setattr__(self, "emphasis", e)
         if self.bounds is not None:
             b = {str(k): (float(v[0]), float(v[1])) for k, v in dict(self.bounds).items()}
-            validate_bounds(b)  # names and values; the scenario supplies the rest
+            validate_bounds(b, _joints_named(b))  # names and values; the scenario the rest
             object.__setattr__(self, "bounds", b)
         if not isinstance(self.polish, bool):
             raise ParameterError(f"polish must be True or False; got {self.polish!r}")
@@ -271,7 +278,8 @@ class TuneSettings:
         return float(self.total_budget - self.wolves * (self.optimizer_iterations + 1))
 
     def resolve(self, scn: Scenario) -> TuneSettings:
-        """A copy with the seed drawn (if None), the default emphasis and all seven bounds."""
+        """A copy with the seed drawn (if None), the default emphasis and the bounds of
+        every gain (2n + 3 for n joints)."""
         return replace(
             self,
             seed=secrets.randbelow(2**32) if self.seed is None else self.seed,
@@ -307,9 +315,10 @@ class TuneSettings:
     @property
     def bounds_array(self) -> list[tuple[float, float]]:
         """The bounds in the order of the tuning vector (after :meth:`resolve`)."""
-        if self.bounds is None or set(self.bounds) != set(GAIN_NAMES):
+        names = gain_names(max(1, (len(self.bounds or ()) - 3) // 2))
+        if self.bounds is None or set(self.bounds) != set(names):
             raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
-        return [tuple(self.bounds[n]) for n in GAIN_NAMES]  # type: ignore[misc]
+        return [tuple(self.bounds[n]) for n in names]  # type: ignore[misc]
 
 
 # --------------------------------------------------------------------------- objective
