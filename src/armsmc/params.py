@@ -174,6 +174,7 @@ class ArmParams:
 
 # --------------------------------------------------------------------------- gains
 
+
 def gain_names(n: int) -> tuple[str, ...]:
     """Names of the gain vector of an ``n``-joint arm, in the order of the compiled input:
     ``kp1, kd1, …, kpn, kdn`` (per joint) then ``Ks, gamma, mu`` (shared by the joints).

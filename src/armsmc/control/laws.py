@@ -48,7 +48,6 @@ LAWS = ("sliding", "pd", "ct")
 NOMINAL_LAWS = ("sliding", "ct")
 
 
-
 @dataclass(frozen=True)
 class Layout:
     """Sizes and positions of the closed loop's input vectors, from the arm's joint count.

@@ -134,6 +134,8 @@ def perturbed(arm: ArmParams) -> tuple[str, ...]:
     """The parameters the robustness sweep perturbs: every mass and length of ``arm``
     (``M1 … Mn, L1 … Ln``; :data:`PERTURBED` for the paper's arm), not ``g``."""
     return tuple(k for k in arm.names() if k != "g")
+
+
 EXECUTOR_NAMES = ("local", "dask")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}$")
 _LABEL_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,39}$")

@@ -85,8 +85,10 @@ def _check_workers(name: str, workers: object) -> int | None:
 
 def _check_population(X: object) -> np.ndarray:
     X = np.asarray(X, dtype=float)
-    if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] != 7:
-        raise ParameterError(f"X must have shape (n, 7) with n >= 1; got {X.shape}")
+    if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
+        raise ParameterError(
+            f"X must be a population of gain vectors, shape (rows >= 1, width); got {X.shape}"
+        )
     return X
 
 
@@ -104,7 +106,7 @@ def evaluate_rows(
     scn : Scenario
     controller : str
         Controller of the compiled law (``"nsmc"`` when tuning).
-    X : ndarray, shape (n, 7)
+    X : ndarray, shape (rows, width)
         Gain vectors ``[kp1, kd1, kp2, kd2, Ks, gamma, mu]``.
     backend : {"auto", "c", "vm"}
     threads : int
@@ -170,7 +172,8 @@ class Executor(ABC):
 
     @abstractmethod
     def map_population(self, scn: Scenario, controller: str, X: np.ndarray) -> np.ndarray:
-        """``J`` of every row of ``X`` (shape ``(n, 7)``) under ``scn``; shape ``(n,)``.
+        """``J`` of every row of ``X`` (gain vectors, shape ``(rows, width)``: see
+        :func:`~armsmc.sim.simulate.rollout_batch`) under ``scn``; shape ``(rows,)``.
 
         Diverged or invalid rows give ``inf``; the values do not depend on the executor.
         """

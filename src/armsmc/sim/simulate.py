@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..control.laws import LawSpec, reference
+from ..control.registry import controller as controller_entry
 from ..errors import ParameterError
 from ..io import write_output_text
 from ..params import SLIDING, Gains, Scenario
@@ -180,8 +181,9 @@ def rollout_batch(
     disturbance: np.ndarray | None = None,
     specialise: bool = True,
 ) -> np.ndarray:
-    """Objective ``J`` of every row of ``X`` (gain vectors in the order of
-    ``scn.gain_names``, shape ``(rows, 2n + 3)``), in one call.
+    """Objective ``J`` of every row of ``X`` in one call: gain vectors in the order of
+    ``scn.gain_names`` (shape ``(rows, 2n + 3)``), or ``controller``'s own tuning vectors
+    (:meth:`armsmc.control.registry.Controller.tuning_names`, e.g. ``kp_i, kd_i`` for PD).
 
     Rows are evaluated by the compiled ``armsmc_batch`` map (with ``threads`` workers
     inside C; 0 means all cores). Rows that the laws would reject (``mu < 1``, non-positive
@@ -189,9 +191,16 @@ def rollout_batch(
     """
     X = np.atleast_2d(np.asarray(X, float))
     width = len(scn.gain_names)
+    own = controller_entry(controller)
+    mapped = None
+    if X.ndim == 2 and X.shape[1] != width and X.shape[1] == len(own.tuning_names(scn.n)):
+        X, mapped = own.compiled_rows(X, scn.n)  # the controller's own vector
+        X = np.where(mapped[:, None], X, np.asarray(scn.gains.as_vector())[None, :])
     if X.ndim != 2 or X.shape[1] != width:
         raise ParameterError(
-            f"X must have shape (rows, {width}) ({', '.join(scn.gain_names)}); got {X.shape}"
+            f"X must have shape (rows, {width}) ({', '.join(scn.gain_names)}) or "
+            f"(rows, {len(own.tuning_names(scn.n))}), {controller}'s own vector "
+            f"({', '.join(own.tuning_names(scn.n))}); got {X.shape}"
         )
     n = X.shape[0]
     lib = library(scn, controller, backend=backend, specialise=specialise)
@@ -201,6 +210,8 @@ def rollout_batch(
     base = Gains.from_vector(controller, X[0]) if _valid_row(controller, X[0]) else None
     x0, _, arm, plant, cfg, sc, U = _inputs(scn, base or scn.gains, disturbance)
     valid = np.array([_valid_row(controller, r) for r in X])
+    if mapped is not None:
+        valid &= mapped
     P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
     J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads)[0].ravel()
     J[~valid] = np.inf

@@ -41,9 +41,10 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..control.registry import controller as controller_entry
 from ..errors import ArmsmcError, ParameterError, check_choice, shorten
 from ..io import atomic_write_json, lock_beside, output_file, output_problem
-from ..params import Gains, Scenario, gain_names, validate_bounds
+from ..params import CONTROLLERS, Gains, Scenario, gain_names, validate_bounds
 from ..sim.executors import EXECUTORS, Executor, make_executor
 from .optimize import METHODS, GreyWolfSolver
 from .peers import PEER_METHODS
@@ -172,6 +173,10 @@ class TuneSettings:
         With a torque limit in the scenario: a candidate whose torque sits on the limit at
         more than this fraction of the samples (any joint) is rejected (its objective is
         ``inf``). None: no constraint.
+    controller : str
+        The controller whose own gains are tuned (:mod:`armsmc.control.registry`: pd, smc,
+        pdsmc, nsmc, ctlqr; default the paper's NSMC). ``bounds`` then name its tuning
+        vector; NSMC's box is the scenario's, the others' their registry default.
     """
 
     method: str = "egwo"
@@ -185,9 +190,16 @@ class TuneSettings:
     effort_weight: float = 0.0
     chattering_weight: float = 0.0
     max_saturation: float | None = None
+    controller: str = TUNED_CONTROLLER
 
     def __post_init__(self) -> None:
         check_choice("method", self.method, OPTIMIZERS)
+        check_choice("controller", self.controller, CONTROLLERS)
+        if self.polish and self.controller != TUNED_CONTROLLER:
+            raise ParameterError(
+                f"polish needs the exact gradient, which armsmc generates for the NSMC gain "
+                f"vector only; got controller {self.controller}"
+            )
         if self.method in PEER_METHODS and (self.polish or self.emphasis is not None):
             raise ParameterError(
                 f"polish and emphasis are options of gwo/egwo, not of {self.method}"
@@ -220,7 +232,14 @@ class TuneSettings:
             object.__setattr__(self, "emphasis", e)
         if self.bounds is not None:
             b = {str(k): (float(v[0]), float(v[1])) for k, v in dict(self.bounds).items()}
-            validate_bounds(b, _joints_named(b))  # names and values; the scenario the rest
+            reg = controller_entry(self.controller)
+            if self.controller == TUNED_CONTROLLER:
+                validate_bounds(b, _joints_named(b))  # names and values; the scenario the rest
+            else:
+                n = reg.joints(b) if any(k[-1].isdigit() for k in b) else None
+                reg.box(n or 1, {k: v for k, v in b.items() if not k[-1].isdigit()})
+                if n:
+                    reg.box(n, b)
             object.__setattr__(self, "bounds", b)
         if not isinstance(self.polish, bool):
             raise ParameterError(f"polish must be True or False; got {self.polish!r}")
@@ -280,11 +299,15 @@ class TuneSettings:
     def resolve(self, scn: Scenario) -> TuneSettings:
         """A copy with the seed drawn (if None), the default emphasis and the bounds of
         every gain (2n + 3 for n joints)."""
+        if self.controller == TUNED_CONTROLLER:
+            box = tuning_bounds(scn, self.bounds)
+        else:
+            box = controller_entry(self.controller).box(scn.n, self.bounds)
         return replace(
             self,
             seed=secrets.randbelow(2**32) if self.seed is None else self.seed,
             emphasis=self.emphasis or METHODS.get(self.method),
-            bounds=tuning_bounds(scn, self.bounds),
+            bounds=box,
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -304,6 +327,8 @@ class TuneSettings:
             d["polish"] = True
         if self.budget is not None:
             d["budget"] = self.budget
+        if self.controller != TUNED_CONTROLLER:
+            d["controller"] = self.controller
         if self.has_costs:
             d["costs"] = {
                 "effort_weight": self.effort_weight,
@@ -315,10 +340,28 @@ class TuneSettings:
     @property
     def bounds_array(self) -> list[tuple[float, float]]:
         """The bounds in the order of the tuning vector (after :meth:`resolve`)."""
-        names = gain_names(max(1, (len(self.bounds or ()) - 3) // 2))
+        names = self.tuning_names
         if self.bounds is None or set(self.bounds) != set(names):
             raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
         return [tuple(self.bounds[n]) for n in names]  # type: ignore[misc]
+
+    @property
+    def joints(self) -> int:
+        """The joint count of the resolved box (1 for CT/LQR's shared weights)."""
+        if self.bounds is None:
+            raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
+        if self.controller == TUNED_CONTROLLER:
+            return max(1, (len(self.bounds) - 3) // 2)
+        return controller_entry(self.controller).joints(self.bounds) or 1
+
+    @property
+    def tuning_names(self) -> tuple[str, ...]:
+        """The names of the tuned vector, in order (after :meth:`resolve`)."""
+        if self.controller == TUNED_CONTROLLER:
+            return gain_names(self.joints)
+        if self.controller == "ctlqr":
+            return controller_entry("ctlqr").tuning_names(1)
+        return controller_entry(self.controller).tuning_names(self.joints)
 
 
 # --------------------------------------------------------------------------- objective
@@ -372,12 +415,25 @@ def _fun_grad(scn: Scenario, backend: str) -> Callable[[np.ndarray], tuple[float
     from ..sim.simulate import rollout_grad
 
     def fg(x: np.ndarray) -> tuple[float, np.ndarray]:
-        if x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:  # outside what the law accepts
+        if not _accepted(x):  # outside what the law accepts
             return math.inf, np.full(len(x), math.nan)
         r, g = rollout_grad(scn, Gains.from_vector(TUNED_CONTROLLER, x), backend=backend)
         return r.J, g
 
     return fg
+
+
+def _accepted(x: np.ndarray) -> bool:
+    """Whether the NSMC vector ``x`` (``kp, kd`` per joint, then ``Ks, γ, μ``) is one the
+    law accepts: finite, ``kp, kd, Ks > 0``, ``γ >= 0``, ``μ >= 1``."""
+    m = len(x) - 3
+    return bool(np.all(np.isfinite(x)) and x[m + 2] >= 1.0 and np.all(x[: m + 1] > 0)
+                and x[m + 1] >= 0)  # fmt: skip
+
+
+def _gains_of(scn: Scenario, settings: TuneSettings, x) -> Gains:
+    """The :class:`Gains` of the tuned vector ``x``."""
+    return controller_entry(settings.controller).gains(x, scn.n)
 
 
 class CostObjective(ArmObjective):
@@ -386,7 +442,7 @@ class CostObjective(ArmObjective):
     ``J + w_e Σ∫τ² dt + w_c Σ TV(τ)/T``, or ``inf`` when it saturates more than allowed."""
 
     def __init__(self, scn: Scenario, executor: Executor, settings: TuneSettings):
-        super().__init__(scn, executor)
+        super().__init__(scn, executor, settings.controller)
         self.settings = settings
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
@@ -413,9 +469,13 @@ def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto
     from ..sim.simulate import simulate
 
     x = np.asarray(x, float)
-    if not np.all(np.isfinite(x)) or x[6] < 1.0 or np.any(x[:5] <= 0) or x[5] < 0:
+    try:
+        gains = _gains_of(scn, settings, x)
+    except ParameterError:  # outside what the law accepts
         return {"objective": math.inf, "J": math.inf}
-    sim = simulate(scn, Gains.from_vector(TUNED_CONTROLLER, x), backend=backend)
+    if gains.controller == TUNED_CONTROLLER and not _accepted(x):
+        return {"objective": math.inf, "J": math.inf}
+    sim = simulate(scn, gains, backend=backend)
     effort, chat = sum(control_effort(sim)), sum(chattering(sim))
     sat = saturation_fraction(sim)
     obj = sim.J + settings.effort_weight * effort + settings.chattering_weight * chat
@@ -438,7 +498,9 @@ def _clean_costs(c: dict) -> dict:
 
 
 def _objective(scn: Scenario, ex: Executor, settings: TuneSettings) -> ArmObjective:
-    return CostObjective(scn, ex, settings) if settings.has_costs else ArmObjective(scn, ex)
+    if settings.has_costs:
+        return CostObjective(scn, ex, settings)
+    return ArmObjective(scn, ex, settings.controller)
 
 
 # --------------------------------------------------------------------------- result
@@ -460,7 +522,7 @@ class TuneResult:
     Attributes
     ----------
     gains : Gains
-        The best gains found (alpha), controller ``"nsmc"``.
+        The best gains found (alpha), of the tuned controller.
     J : float
         Their objective (``inf`` if no rollout stayed finite).
     history : ndarray (nit,)
@@ -471,7 +533,7 @@ class TuneResult:
         All iterations done and ``J`` finite.
     message : str
     settings : TuneSettings
-        Resolved settings (the seed actually used, the emphasis and all seven bounds).
+        Resolved settings (the seed actually used, the emphasis and every bound).
     scenario : Scenario
     wall_time : float
         Seconds of computation over all sessions of the run (an interrupted session counts
@@ -513,12 +575,22 @@ class TuneResult:
         """What the run cost: its rollouts plus the polish's gradients at their cost."""
         return self.nfev + (self.polish["cost"] if self.polish else 0.0)
 
+    @property
+    def tuned_vector(self) -> dict[str, float]:
+        """The tuned vector by name (the controller's own: NSMC's gains, PD's ``kp, kd``, …;
+        CT/LQR's weights are not recoverable from its gains, so its gains are given)."""
+        if self.controller == "ctlqr":
+            return {}
+        reg = controller_entry(self.controller)
+        return dict(zip(reg.tuning_names(self.gains.n), reg.vector(self.gains), strict=True))
+
     def at_bounds(self, rtol: float = 1e-6) -> dict[str, str]:
         """The gains that sit on an edge of the search box: name → ``"lower"``/``"upper"``
         (within ``rtol`` of the box width). An optimum on the edge says the box, not the
         objective, stopped the search."""
         out = {}
-        for name, v in self.gains.as_dict().items():
+        own = self.tuned_vector
+        for name, v in own.items():
             lo, hi = self.settings.bounds[name]
             tol = rtol * (hi - lo)
             if v <= lo + tol:
@@ -718,6 +790,7 @@ def _check_resume(path: Path, ckpt: Mapping[str, Any], settings: TuneSettings, s
         bounds={k: tuple(v) for k, v in saved["bounds"].items()},
         polish=bool(saved.get("polish", False)),
         budget=saved.get("budget"),
+        controller=saved.get("controller", TUNED_CONTROLLER),
         **(saved.get("costs") or {}),
     )
 
@@ -729,7 +802,7 @@ def _checkpoint_dict(
     return {
         "format": CHECKPOINT_FORMAT,
         "armsmc_version": __version__,
-        "controller": TUNED_CONTROLLER,
+        "controller": settings.controller,
         "settings": settings.as_dict(),
         "scenario_digest": scn.digest(),
         "scenario": scn.to_dict(),
@@ -934,7 +1007,7 @@ def tune(
         wall = elapsed()
         return TuneResult(
             costs=cost_terms(scn, x_best, settings, backend=backend),
-            gains=Gains.from_vector(TUNED_CONTROLLER, x_best),
+            gains=_gains_of(scn, settings, x_best),
             J=J_best,
             polish=None
             if pol is None
@@ -986,7 +1059,7 @@ def _tune_peer(
         hist = np.asarray(res.history, dtype=float)
         return TuneResult(
             costs=cost_terms(scn, res.x, settings, backend=backend),
-            gains=Gains.from_vector(TUNED_CONTROLLER, res.x),
+            gains=_gains_of(scn, settings, res.x),
             J=float(res.fun),
             initial_J=float(hist[0]) if hist.size else math.inf,
             history=hist[1:],
@@ -1031,9 +1104,11 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "tune",
-        help="tune the NSMC gains with EGWO or GWO over the compiled rollout",
-        description="Tune X = [kp1, kd1, kp2, kd2, Ks, gamma, mu] of the NSMC to minimise "
-        "J = sqrt(∫e1²) + sqrt(∫e2²) (eq. 27) with the paper's EGWO or Mirjalili's GWO, "
+        help="tune a controller's gains (default the NSMC's) with EGWO or GWO over the "
+        "compiled rollout",
+        description="Tune the gains of a controller (default the paper's NSMC, X = [kp1, "
+        "kd1, …, kpn, kdn, Ks, gamma, mu]; --controller for another one's own vector) to "
+        "minimise J = Σ_i sqrt(∫e_i²) (eq. 27) with the paper's EGWO or Mirjalili's GWO, "
         "evaluating each population in one call into the compiled rollout. Writes "
         "result.json (replay it with 'armsmc simulate --gains-file FILE' and the same "
         "scenario options) and a convergence PNG beside it; checkpoints after every "
@@ -1041,6 +1116,13 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     )
     add_scenario_args(p, gains=False)
     g = p.add_argument_group("optimizer")
+    g.add_argument(
+        "--controller",
+        default=TUNED_CONTROLLER,
+        help="whose gains: nsmc (default; kp_i, kd_i, Ks, gamma, mu), pdsmc (kp_i, kd_i, Ks), "
+        "smc (lam_i, Ks), pd (kp_i, kd_i) or ctlqr (its LQR weights qe, qv), each in its "
+        "own default box (README 'Tuning')",
+    )
     g.add_argument(
         "--optimizer",
         default="egwo",
@@ -1060,7 +1142,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     g.add_argument(
         "--bounds",
         help="search box as name=lo:hi pairs, e.g. kp1=1:500,mu=1:3 (default: the "
-        "scenario's; names kp1 kd1 kp2 kd2 Ks gamma mu)",
+        "scenario's for nsmc, the controller's own box otherwise; names those of "
+        "--controller's tuning vector)",
     )
     g.add_argument(
         "--polish",
@@ -1139,7 +1222,9 @@ def _tune_command(args: argparse.Namespace) -> int:
     scn, _ = scenario_from_args(args)
     check_choice("--optimizer", args.optimizer, OPTIMIZERS)
     check_choice("--executor", args.executor, EXECUTORS)
+    check_choice("--controller", args.controller, CONTROLLERS)
     settings = TuneSettings(
+        controller=args.controller,
         method=args.optimizer,
         wolves=args.wolves,
         iterations=args.iterations,
