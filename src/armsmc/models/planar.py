@@ -31,7 +31,7 @@ import hashlib
 import json
 import random
 from dataclasses import dataclass
-from functools import cache
+from functools import lru_cache
 from pathlib import Path
 
 import sympy as sp
@@ -350,7 +350,7 @@ def _store(m: PlanarModel, path: Path) -> None:
         pass  # a read-only cache only costs time
 
 
-@cache
+@lru_cache(maxsize=None, typed=True)  # typed: derive_planar(2.0) is checked, not a hit
 def derive_planar(n: int) -> PlanarModel:
     """The n-link model (:func:`derive_planar_uncached`), reusing a cached derivation.
 
