@@ -383,6 +383,19 @@ def test_evaluations_validate_their_inputs(call, needle):
     assert needle in str(exc.value)
 
 
+def test_arm_checks_its_fields():
+    with pytest.raises(ParameterError, match="takes 3 parameter values"):
+        Arm("planar-1", 1, (1.0, 1.0))
+    with pytest.raises(ParameterError, match="L1 must be > 0"):
+        Arm("planar-1", 1, (1.0, 0.0, 9.81))
+    with pytest.raises(ParameterError, match="not an arm name with 3 joints"):
+        Arm("planar-2", 3, (1.0,) * 7)
+    assert Arm("paper", 2, (1, 2, 3, 4, 5)).values == (1.0, 2.0, 3.0, 4.0, 5.0)
+    with pytest.raises(ParameterError, match=r"q must have 3 entries .*got shape \(\)"):
+        load_arm("planar-3").gravity(0.5)
+    assert load_arm("planar-1").gravity(0.0).tolist() == [0.0]  # a scalar for one joint
+
+
 def test_check_n():
     for bad in (0, 7, 2.0, True, "3"):
         with pytest.raises(ParameterError, match="planar arms have 1 to 6 joints"):

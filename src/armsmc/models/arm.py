@@ -93,6 +93,19 @@ class Arm:
     n: int
     values: tuple[float, ...]
 
+    def __post_init__(self) -> None:
+        if self.name not in ARM_NAMES or self.n != (2 if self.name == "paper" else
+                                                     int(self.name.split("-")[-1])):  # fmt: skip
+            raise ParameterError(f"not an arm name with {self.n} joints: {shorten(self.name)}")
+        names = param_names(self.n)
+        if not isinstance(self.values, tuple) or len(self.values) != len(names):
+            raise ParameterError(
+                f"arm {self.name} takes {len(names)} parameter values ({', '.join(names)}); "
+                f"got {shorten(self.values)}"
+            )
+        vals = tuple(_check_value(self.name, k, v) for k, v in zip(names, self.values, strict=True))
+        object.__setattr__(self, "values", vals)
+
     @property
     def joint_names(self) -> tuple[str, ...]:
         """``("q1", …, "qn")``."""
@@ -160,13 +173,12 @@ class Arm:
             raise ParameterError(
                 f"arm {self.name}: {what} must be {self.n} real numbers; got {shorten(value)}"
             ) from None
-        if a.ndim == 0:
-            a = a.reshape(1)
-        if a.ndim != 1 or a.shape[0] != self.n:
+        if a.shape != (self.n,) and not (self.n == 1 and a.shape == ()):
             raise ParameterError(
                 f"arm {self.name}: {what} must have {self.n} entries "
                 f"({', '.join(self.joint_names)}); got shape {a.shape}"
             )
+        a = a.reshape(self.n)
         if not np.all(np.isfinite(a)):
             raise ParameterError(f"arm {self.name}: {what} must be finite; got {a.tolist()}")
         return a
