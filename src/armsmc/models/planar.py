@@ -15,11 +15,12 @@ exactly the conventions of the paper's arm (:func:`armsmc.model.derive_uncached`
 the case n = 2: for n ≤ 2 this module performs the same SymPy operations in the same order,
 so ``derive_planar(2)`` is structurally identical (``==`` entry by entry) to it.
 
-For n ≥ 3 ``trigsimp`` is too slow (minutes for n = 4); the derivation then uses a cheaper
-canonical form (:func:`_simp_fast`: trigonometric products turned into sums of cosines and
-sines of sums of joint angles, then collected), and checks the Christoffel route against
-the Euler–Lagrange velocity terms numerically at random states instead of with
-``sp.simplify``.
+For n ≥ 3 ``trigsimp`` is slow (measured: 36 s for n = 3, 169 s for n = 4); the derivation
+then uses a cheaper canonical form (:func:`_simp_fast`: trigonometric products turned into
+sums of cosines and sines of sums of joint angles, then collected), which for n = 1 … 4
+gives entry for entry the same expressions as ``trigsimp`` in 0.1 … 5 s, and checks the
+Christoffel route against the Euler–Lagrange velocity terms numerically at random states
+instead of with ``sp.simplify``.
 
 Parameter order of the compiled vector: ``(M1 … Mn, L1 … Ln, g)``; state order
 ``(q1 … qn, dq1 … dqn)``.
