@@ -67,7 +67,7 @@ def test_planar1_is_the_closed_form_pendulum():
 def test_planar2_is_structurally_the_paper_derivation():
     """The generalisation does for n = 2 exactly what the paper's derivation does (so the
     paper's generated C stays bit-identical when its arm becomes ``planar-2``)."""
-    from armsmc import model
+    from armsmc.models import paper as model
 
     mine, ref = derive_planar_uncached(2), model.derive_uncached()
     for a, b in ((mine.B, ref.B), (mine.C, ref.C), (mine.G, ref.G), (mine.Cqdot, ref.Cqdot)):
@@ -83,7 +83,8 @@ def test_planar2_is_structurally_the_paper_derivation():
 
 
 def test_paper_casadi_functions_equal_the_laws_functions_bit_for_bit():
-    from armsmc import laws, model
+    from armsmc.control import laws
+    from armsmc.models import paper as model
 
     arm = load_arm("paper")
     assert arm.n == 2 and arm.joint_names == ("q1", "q2")

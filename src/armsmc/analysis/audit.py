@@ -910,7 +910,7 @@ def audit_trajectory(
     V = 0.5 * np.sum(s * s, axis=1)
     Vdot = np.sum(s * sdot, axis=1)
     Vdot0 = np.sum(s * raw["sdot_nominal"], axis=1)
-    Kv = np.array([gains.kd1, gains.kd2])
+    Kv = gains.kd
     Kvd = np.max(np.abs(raw["d"] * Kv), axis=1) if m else np.zeros(0)
 
     # ---- band

@@ -19,9 +19,9 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from armsmc.errors import ParameterError, closest, shorten
-from armsmc.models.planar import N_MAX, PlanarModel, derive_planar, param_names, state_names
-from armsmc.symcas import matrix_to_casadi
+from ..errors import ParameterError, closest, shorten
+from .planar import N_MAX, PlanarModel, derive_planar, param_names, state_names
+from .symcas import matrix_to_casadi
 
 #: Every arm name :func:`load_arm` accepts.
 ARM_NAMES = ("paper", *(f"planar-{k}" for k in range(1, N_MAX + 1)))
@@ -61,7 +61,7 @@ def _check_value(arm: str, name: str, value: object) -> float:
 @cache
 def _functions(n: int) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
     """CasADi ``B``, ``Cq`` (``C q̇``), ``G`` and ``C`` of the n-link model, each of
-    ``(x, par)``; built as :func:`armsmc.laws._model_functions` builds the paper's."""
+    ``(x, par)``; built as :func:`armsmc.control.laws._model_functions` builds the paper's."""
     m = derive_planar(n)
     names = state_names(n) + param_names(n)
     X = {k: ca.SX.sym(k) for k in names}
@@ -156,7 +156,7 @@ class Arm:
     def casadi_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
         """CasADi ``(B, Cq, G)``, each ``f(x, par)`` with ``x = (q, q̇)`` of length 2n and
         ``par`` in :attr:`param_names` order; ``Cq`` is ``C(q, q̇) q̇``. For the paper's arm
-        these are the functions of :func:`armsmc.laws._model_functions` (same graphs)."""
+        these are the functions of :func:`armsmc.control.laws._model_functions` (same graphs)."""
         fB, fCq, fG, _ = _functions(self.n)
         return fB, fCq, fG
 

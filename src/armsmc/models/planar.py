@@ -11,7 +11,7 @@ vertical plane. Joint angle ``q1`` is measured from the upward vertical, every f
     B(q) q̈ + C(q, q̇) q̇ + G(q) = τ,
 
 with ``C`` the Christoffel-symbol matrix, so that ``Ḃ − 2C`` is skew-symmetric. These are
-exactly the conventions of the paper's arm (:func:`armsmc.model.derive_uncached`), which is
+exactly the conventions of the paper's arm (:func:`armsmc.models.paper.derive_uncached`), which is
 the case n = 2: for n ≤ 2 this module performs the same SymPy operations in the same order,
 so ``derive_planar(2)`` is structurally identical (``==`` entry by entry) to it.
 
@@ -37,8 +37,8 @@ from pathlib import Path
 
 import sympy as sp
 
-from armsmc.errors import ParameterError
-from armsmc.model import expr_from_tree, expr_to_tree
+from ..errors import ParameterError
+from .paper import expr_from_tree, expr_to_tree
 
 #: The joint counts of the ``planar-N`` family.
 N_MAX = 6
@@ -95,7 +95,7 @@ class PlanarModel:
         Kinetic and potential energy.
     Cqdot : sympy.ImmutableMatrix
         n×1 product ``C(q, q̇) q̇``, simplified entry by entry (for n = 2 exactly
-        :attr:`armsmc.model.ArmModel.Cqdot`).
+        :attr:`armsmc.models.paper.ArmModel.Cqdot`).
     syms : dict
         The symbols, by name.
     """
@@ -131,7 +131,7 @@ class PlanarModel:
 
 
 def _simp(expr: sp.Expr) -> sp.Expr:
-    """The paper arm's canonical form (``armsmc.model._simp``), used for n ≤ 2."""
+    """The paper arm's canonical form (``armsmc.models.paper._simp``), used for n ≤ 2."""
     return sp.factor_terms(sp.expand(sp.trigsimp(sp.expand(expr))))
 
 
@@ -172,7 +172,7 @@ def _check_christoffel(n, C, cq_el, ddq, syms) -> None:
 def derive_planar_uncached(n: int) -> PlanarModel:
     """Derive ``B``, ``C``, ``G`` of the n-link arm from ``L = T − P`` (Euler–Lagrange).
 
-    As :func:`armsmc.model.derive_uncached` (the case n = 2, reproduced operation by
+    As :func:`armsmc.models.paper.derive_uncached` (the case n = 2, reproduced operation by
     operation): joint angles as functions of time, ``d/dt ∂L/∂q̇ − ∂L/∂q``, ``B`` as the
     coefficient of ``q̈``, ``G`` the part left at rest, ``C`` from the Christoffel symbols
     of ``B``, checked against the velocity part of the Euler–Lagrange equations.
@@ -282,7 +282,7 @@ def derive_planar_uncached(n: int) -> PlanarModel:
 
 
 def _cache_path(n: int) -> Path | None:
-    from armsmc.io import private_cache_dir
+    from ..io import private_cache_dir
 
     key = hashlib.sha256(
         Path(__file__).read_bytes() + f"\0n={n}\0".encode() + sp.__version__.encode()
@@ -294,7 +294,7 @@ def _cache_path(n: int) -> Path | None:
 
 
 def _load_cached(n: int, path: Path) -> PlanarModel | None:
-    from armsmc.io import read_private_bytes
+    from ..io import read_private_bytes
 
     raw = read_private_bytes(path)
     if raw is None:
@@ -332,7 +332,7 @@ def _load_cached(n: int, path: Path) -> PlanarModel | None:
 
 
 def _store(m: PlanarModel, path: Path) -> None:
-    from armsmc.io import write_private_bytes
+    from ..io import write_private_bytes
 
     n = m.n
     mdl = {
@@ -356,9 +356,9 @@ def derive_planar(n: int) -> PlanarModel:
     """The n-link model (:func:`derive_planar_uncached`), reusing a cached derivation.
 
     The result is cached in the armsmc cache folder (:func:`armsmc.io.private_cache_dir`)
-    as JSON expression trees (:func:`armsmc.model.expr_to_tree`), under a key that hashes
+    as JSON expression trees (:func:`armsmc.models.paper.expr_to_tree`), under a key that hashes
     this module's source, ``n`` and the SymPy version; a file that does not verify is
-    ignored and rewritten, as for :func:`armsmc.model.derive`.
+    ignored and rewritten, as for :func:`armsmc.models.paper.derive`.
 
     Raises
     ------
