@@ -137,7 +137,7 @@ def test_make_executor_and_its_errors():
         make_executor("threads", backend="gpu")
     with pytest.raises(ParameterError, match="start_method"):
         ProcessExecutor(2, start_method="fork")
-    with pytest.raises(ParameterError, match=r"shape \(n, 7\)"):
+    with pytest.raises(ParameterError, match=r"shape \(rows, 7\)"):
         SerialExecutor().map_population(SHORT, "nsmc", np.ones((3, 6)))
 
 
