@@ -58,6 +58,16 @@ def _check_value(arm: str, name: str, value: object) -> float:
     return v
 
 
+def _joint_count(name: object) -> int | None:
+    """The joint count of an arm name of :data:`ARM_NAMES`, else ``None``."""
+    if name == "paper":
+        return 2
+    match = _PLANAR.fullmatch(name) if isinstance(name, str) else None
+    if match is None or not 1 <= int(match.group(1)) <= N_MAX:
+        return None
+    return int(match.group(1))
+
+
 @cache
 def _functions(n: int) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
     """CasADi ``B``, ``Cq`` (``C q̇``), ``G`` and ``C`` of the n-link model, each of
@@ -94,8 +104,7 @@ class Arm:
     values: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        if self.name not in ARM_NAMES or self.n != (2 if self.name == "paper" else
-                                                     int(self.name.split("-")[-1])):  # fmt: skip
+        if _joint_count(self.name) != self.n:
             raise ParameterError(f"not an arm name with {self.n} joints: {shorten(self.name)}")
         names = param_names(self.n)
         if not isinstance(self.values, tuple) or len(self.values) != len(names):
@@ -250,15 +259,11 @@ def load_arm(name_or_path: str | os.PathLike, tip: str | None = None) -> Arm:
     if not isinstance(name_or_path, str):
         raise ParameterError(f"arm must be a name ({allowed}); got {shorten(name_or_path)}")
     name = name_or_path
-    if name == "paper":
-        n = 2
-    else:
-        match = _PLANAR.fullmatch(name)
-        if match is None or not 1 <= int(match.group(1)) <= N_MAX:
-            raise ParameterError(
-                f"unknown arm {shorten(name)}; allowed: {allowed}{closest(name, ARM_NAMES)}"
-            )
-        n = int(match.group(1))
+    n = _joint_count(name)
+    if n is None:
+        raise ParameterError(
+            f"unknown arm {shorten(name)}; allowed: {allowed}{closest(name, ARM_NAMES)}"
+        )
     if tip is not None:
         raise ParameterError(
             f"tip applies to URDF arm files only; got tip={shorten(tip)} for arm {name}"
