@@ -1,0 +1,44 @@
+"""``armsmc derive --arm planar-N``: the committed symbolic/planar-3 files, their JSON
+contract (every entry parses with sympify back to the derivation) and the check."""
+
+import json
+from pathlib import Path
+
+import sympy as sp
+
+from armsmc.cli import main
+from armsmc.models.planar import derive_planar, symbols
+from armsmc.reports.format import finite_or_none, num
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_committed_planar3_json_is_the_derivation():
+    data = json.loads((ROOT / "symbolic" / "planar-3.json").read_text(encoding="utf-8"))
+    m, s = derive_planar(3), symbols(3)
+    assert set(data["symbols"]) == set(s)
+    for key, M in (("B", m.B), ("C", m.C)):
+        for i in range(3):
+            for j in range(3):
+                assert sp.simplify(sp.sympify(data[key][i][j], locals=s) - M[i, j]) == 0
+    for key, V in (("G", m.G), ("Cqdot", m.Cqdot)):
+        for i in range(3):
+            assert sp.simplify(sp.sympify(data[key][i], locals=s) - V[i]) == 0
+
+
+def test_derive_planar_writes_and_checks(tmp_path, capsys):
+    assert main(["derive", "--arm", "planar-2", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["planar-2.json", "planar-2.md"]
+    assert main(["derive", "--arm", "planar-2", "--out", str(tmp_path), "--check"]) == 0
+    md = tmp_path / "planar-2.md"
+    md.write_text(md.read_text(encoding="utf-8") + "edited\n", encoding="utf-8")
+    assert main(["derive", "--arm", "planar-2", "--out", str(tmp_path), "--check"]) == 1
+    assert "planar-2.md" in capsys.readouterr().err
+    assert main(["derive", "--arm", "planar-9", "--out", str(tmp_path)]) == 2
+
+
+def test_number_format():
+    assert num(3.14159) == "3.142" and num(None) == "—" and num(float("nan")) == "—"
+    assert num(float("inf")) == "∞" and num(float("-inf"), neg_inf="-∞") == "-∞"
+    assert num(1234.5, spec=".3g") == "1.23e+03" and num("x") == "x"
+    assert finite_or_none(float("inf")) is None and finite_or_none(2) == 2.0
