@@ -42,3 +42,16 @@ def test_number_format():
     assert num(float("inf")) == "∞" and num(float("-inf"), neg_inf="-∞") == "-∞"
     assert num(1234.5, spec=".3g") == "1.23e+03" and num("x") == "x"
     assert finite_or_none(float("inf")) is None and finite_or_none(2) == 2.0
+
+
+def test_codegen_arm_writes_that_arms_libraries(tmp_path, capsys):
+    out = tmp_path / "gen"
+    assert main(["codegen", "--arm", "planar-2", "--out", str(out), "--json"]) == 0
+    names = sorted(p.name for p in out.glob("*.c"))
+    assert names and all(n.endswith("_planar2.c") for n in names)
+    manifest = json.loads((out / "MANIFEST.json").read_text(encoding="utf-8"))
+    assert {lib["file"] for lib in manifest["libraries"]} == set(names)
+    capsys.readouterr()
+    assert main(["codegen", "--arm", "planar-2", "--out", str(out), "--check"]) == 0
+    (out / names[0]).write_text("/* edited */\n", encoding="utf-8")
+    assert main(["codegen", "--arm", "planar-2", "--out", str(out), "--check"]) == 1

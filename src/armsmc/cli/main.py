@@ -531,9 +531,13 @@ def _add_codegen(sub: argparse._SubParsersAction) -> None:
         "codegen",
         help="generate C for the paper scenario into generated/",
         description="Generate C (CasADi) for the model, the laws, one RK4 step and the "
-        "N-step rollout of the paper scenario, and write it to generated/.",
+        "N-step rollout of the paper scenario, and write it to generated/ (--arm planar-N: "
+        "that arm's default scenario, into runs/generated/planar-N/).",
     )
-    p.add_argument("--out", type=output_folder, default=Path("generated"), help="output folder")
+    p.add_argument(
+        "--out", type=output_folder, help="output folder (default generated/ for the paper)"
+    )
+    p.add_argument("--arm", default="paper", help="paper (default) or planar-1 … planar-6")
     p.add_argument("--check", action="store_true", help="exit 1 if --out is stale")
     p.add_argument("--compile", action="store_true", help="also compile into the cache")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -541,10 +545,17 @@ def _add_codegen(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
+    from ..params import default_scenario
     from ..sim import codegen
 
+    try:
+        scn = default_scenario(args.arm)
+    except ArmsmcError as exc:
+        raise UsageError(f"--arm: {exc}") from None
+    if args.out is None:
+        args.out = Path("generated") if args.arm == "paper" else Path("runs/generated") / args.arm
     if args.check:
-        stale = codegen.check_generated(args.out)
+        stale = codegen.check_generated(args.out, scn)
         if args.json:
             emit_json({"check": "stale" if stale else "fresh", "stale": stale})
         elif stale:
@@ -556,10 +567,10 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
         else:
             print(f"fresh: {args.out} matches fresh code generation")
         return EXIT_CHECK_FAILED if stale else EXIT_OK
-    written = codegen.write_generated(args.out)
+    written = codegen.write_generated(args.out, scn)
     libs = []
     if args.compile:
-        for key in codegen.paper_keys():
+        for key in codegen.paper_keys(scn):
             lib = codegen.load(key, "c")
             libs.append(str(lib.path))
     if args.json:

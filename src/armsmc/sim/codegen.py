@@ -692,29 +692,32 @@ DRIVER_FUNCTIONS = ("armsmc_run", "armsmc_run_batch", "armsmc_signals_n", "armsm
 # --------------------------------------------------------------------------- generated/
 
 
-def paper_keys() -> list[BuildKey]:
-    """The libraries committed under ``generated/``: the paper scenario's three laws, each
-    in its general form (any plant, torque limits) and, where it exists, in the specialised
-    form the paper scenario's rollouts run (plant = nominal model, no limit; see
-    :meth:`LawSpec.for_rollout`)."""
+def paper_keys(scn=None) -> list[BuildKey]:
+    """The libraries of a scenario (default the paper's, committed under ``generated/``):
+    its three laws, each in its general form (any plant, torque limits) and, where it
+    exists, in the specialised form the scenario's rollouts run (plant = nominal model, no
+    limit; see :meth:`LawSpec.for_rollout`)."""
     from ..params import PAPER
 
+    scn = PAPER if scn is None else scn
     keys = []
     for c in ("nsmc", "pd", "ctlqr"):
-        general = LawSpec.for_scenario(PAPER, c)
-        fast = LawSpec.for_rollout(PAPER, c)
+        general = LawSpec.for_scenario(scn, c)
+        fast = LawSpec.for_rollout(scn, c)
         keys += [BuildKey(s) for s in dict.fromkeys([general, fast])]
     return keys
 
 
-def render_generated() -> dict[str, str]:
-    """File name → text of everything ``armsmc codegen`` writes to ``generated/``."""
+def render_generated(scn=None) -> dict[str, str]:
+    """File name → text of everything ``armsmc codegen`` writes for ``scn`` (default the
+    paper scenario, into ``generated/``; another arm's files are named by its tag)."""
     files: dict[str, str] = {}
     manifest = {"generator": f"armsmc codegen {_version()} (casadi {ca.__version__})",
                 "libraries": []}  # fmt: skip
-    for key in paper_keys():
+    paper = scn is None or scn.arm.model == "paper"
+    for key in paper_keys(scn):
         src = generate_source(key)
-        fname = f"paper_{key.spec.tag}.c"
+        fname = f"paper_{key.spec.tag}.c" if paper else f"{key.spec.tag}.c"
         files[fname] = src
         manifest["libraries"].append(
             {
@@ -732,19 +735,20 @@ def render_generated() -> dict[str, str]:
     return files
 
 
-def write_generated(outdir: Path) -> list[Path]:
+def write_generated(outdir: Path, scn=None) -> list[Path]:
+    """Write :func:`render_generated` of ``scn`` under ``outdir`` (atomically)."""
     outdir.mkdir(parents=True, exist_ok=True)
     out = []
-    for name, text in render_generated().items():
+    for name, text in render_generated(scn).items():
         atomic_write_text(outdir / name, text)
         out.append(outdir / name)
     return out
 
 
-def check_generated(outdir: Path) -> list[str]:
+def check_generated(outdir: Path, scn=None) -> list[str]:
     """Names of files under ``outdir`` that differ from fresh code generation."""
     stale = []
-    fresh = render_generated()
+    fresh = render_generated(scn)
     for name, text in fresh.items():
         path = outdir / name
         if not path.is_file() or path.read_text(encoding="utf-8") != text:
