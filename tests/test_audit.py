@@ -17,7 +17,7 @@ from numpy.testing import assert_allclose
 
 from armsmc.analysis import audit as au
 from armsmc.cli.main import main
-from armsmc.control import laws
+from armsmc.control import laws, sliding
 from armsmc.errors import ParameterError
 from armsmc.params import PAPER, Gains, preset
 from armsmc.sim.simulate import simulate
@@ -146,7 +146,7 @@ def test_symbolic_audit_passes_for_every_law(reaching, switching):
 
 
 def test_symbolic_audit_catches_a_wrong_equivalent_control(monkeypatch):
-    monkeypatch.setattr(laws, "dphi_de", lambda e, p: 0 * e)  # drop φ'(e) ė from τ_eq
+    monkeypatch.setattr(sliding, "dphi_de", lambda e, p: 0 * e)  # drop φ'(e) ė from τ_eq
     r = au.symbolic_audit(laws.LawSpec("sliding", "decoupled", "tanh"), n_points=100)
     assert not r["passed"]
     bad = {c["name"]: c for c in r["checks"]}

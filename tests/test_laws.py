@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc.control import laws
+from armsmc.control import laws, sliding
 from armsmc.errors import ExpressionError, ParameterError
 from armsmc.params import PAPER, ArmParams, Gains, preset
 from armsmc.sim.simulate import rollout, simulate
@@ -101,7 +101,7 @@ def test_paper_reaching_drives_s_away_from_the_paper_start():
 
 def test_deliberately_wrong_equivalent_control_is_caught(monkeypatch):
     """The ṡ test can fail: drop the φ'(e) ė term from τ_eq and ṡ ≠ −K_s w(s)."""
-    monkeypatch.setattr(laws, "dphi_de", lambda e, p: 0 * e)
+    monkeypatch.setattr(sliding, "dphi_de", lambda e, p: 0 * e)
     f = sdot_function(laws.LawSpec("sliding", "decoupled", "tanh"))
     arm = np.array(ArmParams().as_vector())
     x = np.array([0.5, -0.4, 1.0, 0.2])

@@ -1,6 +1,9 @@
-"""Sliding surfaces, control laws and the closed loop, built symbolically with CasADi.
+"""The closed loop, built symbolically with CasADi from one controller family's law.
 
-Stage 2 of the pipeline. Everything here is docs/mathematics.md written as CasADi SX expressions:
+Stage 2 of the pipeline: docs/mathematics.md written as CasADi SX expressions. Each family
+builds its torque in a module of its own (:mod:`.sliding`, :mod:`.pd`,
+:mod:`.computed_torque`, on the blocks of :mod:`.base`); this module holds the compile-time
+structure (:class:`LawSpec`), the torque limit, the plant and :func:`closed_loop`:
 
 - surfaces ``s = K_e e + K_v ė + φ(e)`` with ``φ(e) = γ sig(e)^μ`` (SMC: ``K_e = λ,
   K_v = 1, γ = 0``; PDSMC: ``γ = 0``; NSMC: all terms), ``sig(e)^μ = sign(e)|e|^μ``;
@@ -23,14 +26,10 @@ the arm's joint count (:class:`Layout`).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import lru_cache
 
 import casadi as ca
 
 from ..errors import ParameterError, check_choice
-from ..expr import reference_functions
-from ..models import paper as model
-from ..models.symcas import matrix_to_casadi
 from ..params import (
     CONTROLLERS,
     REACHING,
@@ -40,64 +39,26 @@ from ..params import (
     arm_joints,
     arm_param_names,
 )
+from . import computed_torque, pd, sliding
+from .base import ArmSX, Layout, Reference, arm_sx, reference, solve_spd, unpack_gains
+from .sliding import dphi_de, sig, surface, switch
+
+#: The closed loop and, for its users (the audits, the region check), the building blocks
+#: it is made of, re-exported from :mod:`.base` and :mod:`.sliding`.
+__all__ = [
+    "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout", "Reference",
+    "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel", "nominal_applies",
+    "plant_accel", "reference", "sig", "solve_spd", "surface", "switch", "unpack_gains",
+]  # fmt: skip
+
+#: The module that builds each law (:func:`control`, :func:`nominal_accel`).
+_FAMILY = {"sliding": sliding, "pd": pd, "ct": computed_torque}
 
 #: Which compiled law each controller uses.
 LAW_OF = {"pd": "pd", "smc": "sliding", "pdsmc": "sliding", "nsmc": "sliding", "ctlqr": "ct"}
 LAWS = ("sliding", "pd", "ct")
 #: Laws whose closed loop simplifies when the plant is the nominal model (``B⁻¹ B = I``).
 NOMINAL_LAWS = ("sliding", "ct")
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Sizes and positions of the closed loop's input vectors, from the arm's joint count.
-
-    ``p`` (gains) is ``kp1, kd1, …, kpn, kdn, Ks, gamma, mu``; ``arm`` and ``plant`` are
-    the model's parameters (:func:`armsmc.params.arm_param_names`); ``cfg`` is
-    ``[phi, tau_lim1 … tau_limn]``; the physical state is ``x = (q, q̇)``.
-    """
-
-    n: int
-
-    @property
-    def n_p(self) -> int:
-        return 2 * self.n + 3
-
-    @property
-    def n_cfg(self) -> int:
-        return 1 + self.n
-
-    @property
-    def q(self) -> slice:
-        return slice(0, self.n)
-
-    @property
-    def dq(self) -> slice:
-        return slice(self.n, 2 * self.n)
-
-    @property
-    def kp(self) -> slice:
-        return slice(0, 2 * self.n, 2)
-
-    @property
-    def kd(self) -> slice:
-        return slice(1, 2 * self.n, 2)
-
-    @property
-    def Ks(self) -> int:
-        return 2 * self.n
-
-    @property
-    def gamma(self) -> int:
-        return 2 * self.n + 1
-
-    @property
-    def mu(self) -> int:
-        return 2 * self.n + 2
-
-    @property
-    def tau_lim(self) -> slice:
-        return slice(1, 1 + self.n)
 
 
 @dataclass(frozen=True)
@@ -187,132 +148,6 @@ def nominal_applies(scn: Scenario) -> bool:
     return scn.torque_limit is None and scn.plant_params.as_vector() == scn.arm.as_vector()
 
 
-@dataclass(frozen=True)
-class ArmSX:
-    """``B``, ``C q̇`` and ``G`` as SX in given state and parameter symbols."""
-
-    B: ca.SX
-    Cq: ca.SX
-    G: ca.SX
-
-
-@lru_cache(maxsize=8)
-def _model_functions(arm: str = "paper") -> tuple[ca.Function, ca.Function, ca.Function]:
-    """``B``, ``C q̇``, ``G`` of the arm model ``arm`` as CasADi functions of
-    ``(x, par)``."""
-    if arm != "paper":
-        from ..models.arm import load_arm
-
-        return load_arm(arm).casadi_functions()
-    m = model.derive()
-    names = model.STATE_NAMES + model.PARAM_NAMES
-    X = {n: ca.SX.sym(n) for n in names}
-    env = {m.syms[n]: X[n] for n in names}
-    args = [ca.vertcat(*(X[n] for n in model.STATE_NAMES)),
-            ca.vertcat(*(X[n] for n in model.PARAM_NAMES))]  # fmt: skip
-    fB = ca.Function("B", args, [matrix_to_casadi(m.B, env)])
-    fCq = ca.Function("Cq", args, [matrix_to_casadi(m.Cqdot, env)])
-    fG = ca.Function("G", args, [matrix_to_casadi(m.G, env)])
-    return fB, fCq, fG
-
-
-def arm_sx(x: ca.SX, par: ca.SX, arm: str = "paper") -> ArmSX:
-    """The model ``arm`` at state ``x = (q, q̇)`` and parameters ``par = [M1 … g]``."""
-    fB, fCq, fG = _model_functions(arm)
-    return ArmSX(fB(x, par), fCq(x, par), fG(x, par))
-
-
-def solve_spd(B: ca.SX, rhs: ca.SX) -> ca.SX:
-    """``B⁻¹ rhs`` for a symmetric positive definite ``B`` (the inertia matrix), in closed
-    form without a symbolic factorisation routine: ``rhs/B`` for one joint, Cramer's rule
-    for two (the paper's arm; the expression its generated code has always used), and for
-    more a root-free LDLᵀ elimination (no pivoting is needed for an SPD matrix)."""
-    n = B.size1()
-    if n == 1:
-        return rhs / B
-    if n == 2:
-        det = B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0]
-        return ca.vertcat(
-            (B[1, 1] * rhs[0] - B[0, 1] * rhs[1]) / det,
-            (B[0, 0] * rhs[1] - B[1, 0] * rhs[0]) / det,
-        )
-    L = [[None] * n for _ in range(n)]
-    D = [None] * n
-    for j in range(n):
-        D[j] = B[j, j] - sum((L[j][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
-        for i in range(j + 1, n):
-            acc = B[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
-            L[i][j] = acc / D[j]
-    y = [None] * n
-    for i in range(n):
-        y[i] = rhs[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
-    z = [y[i] / D[i] for i in range(n)]
-    out = [None] * n
-    for i in reversed(range(n)):
-        out[i] = z[i] - sum((L[k][i] * out[k] for k in range(i + 1, n)), ca.SX(0))
-    return ca.vertcat(*out)
-
-
-def unpack_gains(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """``(K_e, K_v, K_s, γ, μ)`` from ``p = [kp1, kd1, …, kpn, kdn, Ks, gamma, mu]``."""
-    lay = Layout((p.numel() - 3) // 2)
-    Ke = ca.vertcat(*(p[i] for i in range(lay.kp.start, lay.kp.stop, 2)))
-    Kv = ca.vertcat(*(p[i] for i in range(lay.kd.start, lay.kd.stop, 2)))
-    return Ke, Kv, p[lay.Ks], p[lay.gamma], p[lay.mu]
-
-
-def sig(e: ca.SX, mu: ca.SX) -> ca.SX:
-    """``sig(e)^μ = sign(e) |e|^μ`` elementwise."""
-    return ca.sign(e) * ca.fabs(e) ** mu
-
-
-def _abs_pow_m1(e: ca.SX, mu: ca.SX) -> ca.SX:
-    """``|e|^(μ−1)``, the one ``pow`` per joint that ``s`` and ``φ'`` share."""
-    return ca.fabs(e) ** (mu - 1)
-
-
-def surface(e: ca.SX, de: ca.SX, p: ca.SX) -> ca.SX:
-    """``s = K_e e + K_v ė + γ sig(e)^μ`` (per joint).
-
-    ``sig(e)^μ`` is formed as ``e |e|^(μ−1)`` (``sign(e)|e| = e`` exactly) so that it
-    shares its ``pow`` with :func:`dphi_de`: one ``pow`` per joint and stage instead of
-    two, equal to ``sign(e)|e|^μ`` up to rounding.
-    """
-    Ke, Kv, _, gamma, mu = unpack_gains(p)
-    return Ke * e + Kv * de + gamma * (e * _abs_pow_m1(e, mu))
-
-
-def dphi_de(e: ca.SX, p: ca.SX) -> ca.SX:
-    """``φ'(e) = γ μ |e|^(μ−1)`` elementwise (``|0|^0 = 1``, as C's ``pow`` gives)."""
-    _, _, _, gamma, mu = unpack_gains(p)
-    return gamma * mu * _abs_pow_m1(e, mu)
-
-
-def switch(s: ca.SX, kind: str, phi: ca.SX) -> ca.SX:
-    """The switching function ``w(s)``."""
-    check_choice("switching", kind, SWITCHING)
-    if kind == "sign":
-        return ca.sign(s)
-    if kind == "sat":
-        return ca.fmin(ca.fmax(s / phi, -1.0), 1.0)
-    return ca.tanh(s / phi)
-
-
-@dataclass(frozen=True)
-class Reference:
-    """``t`` and ``q_d, q̇_d, q̈_d`` as SX in it."""
-
-    t: ca.SX
-    qd: ca.SX
-    dqd: ca.SX
-    ddqd: ca.SX
-
-
-def reference(texts: tuple[str, ...]) -> Reference:
-    """Parse the reference expressions and differentiate them symbolically."""
-    return Reference(*reference_functions(tuple(texts)))
-
-
 def control(
     spec: LawSpec,
     x: ca.SX,
@@ -346,26 +181,8 @@ def control(
     q, dq = x[lay.q], x[lay.dq]
     e = q - ref.qd
     de = dq - ref.dqd
-    Ke, Kv, Ks, _, _ = unpack_gains(p)
     nom = arm_sx(x, arm, spec.arm)
-    if spec.law == "pd":
-        tau = -Ke * e - Kv * de
-        s = Ke * e + Kv * de
-        return (tau, s, tau, ca.SX.zeros(lay.n)) if parts else (tau, s)
-    if spec.law == "ct":
-        v = ref.ddqd - Ke * e - Kv * de
-        tau = ca.mtimes(nom.B, v) + nom.Cq + nom.G
-        s = Ke * e + Kv * de
-        return (tau, s, tau, ca.SX.zeros(lay.n)) if parts else (tau, s)
-    s = surface(e, de, p)
-    tau_eq = nom.Cq + nom.G + ca.mtimes(nom.B, ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv)
-    if spec.reaching == "decoupled":
-        tau_s = -ca.mtimes(nom.B, Ks * switch(s, spec.switching, cfg[0]) / Kv)
-    elif spec.reaching == "torque":
-        tau_s = -Ks * switch(s, spec.switching, cfg[0])
-    else:  # "paper": eq. 22 exactly as printed
-        tau_s = Ks * ca.sign(s)
-    tau = tau_eq + tau_s
+    tau, s, tau_eq, tau_s = _FAMILY[spec.law].torque(spec, e, de, ref, p, cfg, nom)
     return (tau, s, tau_eq, tau_s) if parts else (tau, s)
 
 
@@ -401,19 +218,7 @@ def nominal_accel(
     lay = spec.layout
     e = x[lay.q] - ref.qd
     de = x[lay.dq] - ref.dqd
-    Ke, Kv, Ks, _, _ = unpack_gains(p)
-    if spec.law == "ct":
-        return ref.ddqd - Ke * e - Kv * de + d
-    s = surface(e, de, p)
-    if spec.reaching == "decoupled":
-        w = switch(s, spec.switching, cfg[0])
-        return ref.ddqd - (Ke * de + dphi_de(e, p) * de + Ks * w) / Kv + d
-    if spec.reaching == "torque":
-        tau_s = -Ks * switch(s, spec.switching, cfg[0])
-    else:  # "paper"
-        tau_s = Ks * ca.sign(s)
-    B = arm_sx(x, arm, spec.arm).B
-    return ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv + solve_spd(B, tau_s) + d
+    return _FAMILY[spec.law].nominal_accel(spec, x, e, de, ref, p, arm, cfg, d)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,146 @@
+"""Building blocks every control law shares: the layout of the input vectors, the arm's
+model terms as SX, the SPD solve, the gains unpacked, the reference and its derivatives.
+
+Below the controller families (:mod:`.sliding`, :mod:`.pd`, :mod:`.computed_torque`) and
+:mod:`.laws`, which assembles them into the closed loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+
+from ..expr import reference_functions
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Sizes and positions of the closed loop's input vectors, from the arm's joint count.
+
+    ``p`` (gains) is ``kp1, kd1, …, kpn, kdn, Ks, gamma, mu``; ``arm`` and ``plant`` are
+    the model's parameters (:func:`armsmc.params.arm_param_names`); ``cfg`` is
+    ``[phi, tau_lim1 … tau_limn]``; the physical state is ``x = (q, q̇)``.
+    """
+
+    n: int
+
+    @property
+    def n_p(self) -> int:
+        return 2 * self.n + 3
+
+    @property
+    def n_cfg(self) -> int:
+        return 1 + self.n
+
+    @property
+    def q(self) -> slice:
+        return slice(0, self.n)
+
+    @property
+    def dq(self) -> slice:
+        return slice(self.n, 2 * self.n)
+
+    @property
+    def kp(self) -> slice:
+        return slice(0, 2 * self.n, 2)
+
+    @property
+    def kd(self) -> slice:
+        return slice(1, 2 * self.n, 2)
+
+    @property
+    def Ks(self) -> int:
+        return 2 * self.n
+
+    @property
+    def gamma(self) -> int:
+        return 2 * self.n + 1
+
+    @property
+    def mu(self) -> int:
+        return 2 * self.n + 2
+
+    @property
+    def tau_lim(self) -> slice:
+        return slice(1, 1 + self.n)
+
+
+@dataclass(frozen=True)
+class ArmSX:
+    """``B``, ``C q̇`` and ``G`` as SX in given state and parameter symbols."""
+
+    B: ca.SX
+    Cq: ca.SX
+    G: ca.SX
+
+
+@lru_cache(maxsize=8)
+def _model_functions(arm: str = "paper") -> tuple[ca.Function, ca.Function, ca.Function]:
+    """``B``, ``C q̇``, ``G`` of the arm model ``arm`` as CasADi functions of ``(x, par)``
+    (:meth:`armsmc.models.arm.Arm.casadi_functions`; for the paper's arm the graphs its
+    generated code has always had)."""
+    from ..models.arm import load_arm
+
+    return load_arm(arm).casadi_functions()
+
+
+def arm_sx(x: ca.SX, par: ca.SX, arm: str = "paper") -> ArmSX:
+    """The model ``arm`` at state ``x = (q, q̇)`` and parameters ``par = [M1 … g]``."""
+    fB, fCq, fG = _model_functions(arm)
+    return ArmSX(fB(x, par), fCq(x, par), fG(x, par))
+
+
+def solve_spd(B: ca.SX, rhs: ca.SX) -> ca.SX:
+    """``B⁻¹ rhs`` for a symmetric positive definite ``B`` (the inertia matrix), in closed
+    form without a symbolic factorisation routine: ``rhs/B`` for one joint, Cramer's rule
+    for two (the paper's arm; the expression its generated code has always used), and for
+    more a root-free LDLᵀ elimination (no pivoting is needed for an SPD matrix)."""
+    n = B.size1()
+    if n == 1:
+        return rhs / B
+    if n == 2:
+        det = B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0]
+        return ca.vertcat(
+            (B[1, 1] * rhs[0] - B[0, 1] * rhs[1]) / det,
+            (B[0, 0] * rhs[1] - B[1, 0] * rhs[0]) / det,
+        )
+    L = [[None] * n for _ in range(n)]
+    D = [None] * n
+    for j in range(n):
+        D[j] = B[j, j] - sum((L[j][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            acc = B[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+            L[i][j] = acc / D[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = rhs[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    z = [y[i] / D[i] for i in range(n)]
+    out = [None] * n
+    for i in reversed(range(n)):
+        out[i] = z[i] - sum((L[k][i] * out[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*out)
+
+
+def unpack_gains(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``(K_e, K_v, K_s, γ, μ)`` from ``p = [kp1, kd1, …, kpn, kdn, Ks, gamma, mu]``."""
+    lay = Layout((p.numel() - 3) // 2)
+    Ke = ca.vertcat(*(p[i] for i in range(lay.kp.start, lay.kp.stop, 2)))
+    Kv = ca.vertcat(*(p[i] for i in range(lay.kd.start, lay.kd.stop, 2)))
+    return Ke, Kv, p[lay.Ks], p[lay.gamma], p[lay.mu]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """``t`` and ``q_d, q̇_d, q̈_d`` as SX in it."""
+
+    t: ca.SX
+    qd: ca.SX
+    dqd: ca.SX
+    ddqd: ca.SX
+
+
+def reference(texts: tuple[str, ...]) -> Reference:
+    """Parse the reference expressions and differentiate them symbolically."""
+    return Reference(*reference_functions(tuple(texts)))
