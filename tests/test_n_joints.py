@@ -236,6 +236,12 @@ def test_own_vectors_map_to_the_compiled_gains():
     assert registry("ctlqr").gains([1e4, 1.0], 2) == preset("ctlqr")
     with pytest.raises(ParameterError, match="3 entries"):
         registry("pdsmc").gains([1.0, 2.0], 1)
+    assert set(registry("nsmc").presets(2)) == {"nsmc", "nsmc-gwo", "nsmc-egwo"}
+    assert registry("nsmc").presets(2)["nsmc-egwo"] == preset("nsmc-egwo")
+    assert set(registry("pd").presets(3)) == {"pd"} and registry("pd").presets(3)["pd"].n == 3
+    from armsmc.control import sliding
+
+    assert registry("pdsmc").law_module() is sliding
 
 
 @pytest.mark.parametrize("name", ["pd", "smc", "ctlqr"])

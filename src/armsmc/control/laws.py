@@ -46,13 +46,13 @@ from .sliding import dphi_de, sig, surface, switch
 #: The closed loop and, for its users (the audits, the region check), the building blocks
 #: it is made of, re-exported from :mod:`.base` and :mod:`.sliding`.
 __all__ = [
-    "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout", "Reference",
+    "FAMILY", "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout", "Reference",
     "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel", "nominal_applies",
     "plant_accel", "reference", "sig", "solve_spd", "surface", "switch", "unpack_gains",
 ]  # fmt: skip
 
 #: The module that builds each law (:func:`control`, :func:`nominal_accel`).
-_FAMILY = {"sliding": sliding, "pd": pd, "ct": computed_torque}
+FAMILY = {"sliding": sliding, "pd": pd, "ct": computed_torque}
 
 #: Which compiled law each controller uses.
 LAW_OF = {"pd": "pd", "smc": "sliding", "pdsmc": "sliding", "nsmc": "sliding", "ctlqr": "ct"}
@@ -182,7 +182,7 @@ def control(
     e = q - ref.qd
     de = dq - ref.dqd
     nom = arm_sx(x, arm, spec.arm)
-    tau, s, tau_eq, tau_s = _FAMILY[spec.law].torque(spec, e, de, ref, p, cfg, nom)
+    tau, s, tau_eq, tau_s = FAMILY[spec.law].torque(spec, e, de, ref, p, cfg, nom)
     return (tau, s, tau_eq, tau_s) if parts else (tau, s)
 
 
@@ -218,7 +218,7 @@ def nominal_accel(
     lay = spec.layout
     e = x[lay.q] - ref.qd
     de = x[lay.dq] - ref.dqd
-    return _FAMILY[spec.law].nominal_accel(spec, x, e, de, ref, p, arm, cfg, d)
+    return FAMILY[spec.law].nominal_accel(spec, x, e, de, ref, p, arm, cfg, d)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import ParameterError, check_choice, closest, shorten
 from ..params import (
     CONTROLLERS,
+    PRESETS,
     Gains,
     default_bounds,
     default_gains,
@@ -100,6 +101,21 @@ class Controller:
             if lo < 0:
                 raise ParameterError(f"bounds.{k} must be >= 0")
         return {k: out[k] for k in names}
+
+    def presets(self, n: int = 2) -> dict[str, Gains]:
+        """The named gain sets of this controller for an ``n``-joint arm: its default
+        (:func:`armsmc.params.default_gains`) and, on the paper's 2-joint arm, the paper's
+        (Table 1: ``nsmc-gwo``, ``nsmc-egwo``)."""
+        out = {self.name: default_gains(self.name, n)}
+        if n == 2:
+            out.update({k: g for k, g in PRESETS.items() if g.controller == self.name})
+        return out
+
+    def law_module(self):
+        """The module that builds this controller's CasADi law (``torque(...)``)."""
+        from .laws import FAMILY
+
+        return FAMILY[self.law]
 
     def joints(self, names) -> int | None:
         """The joint count a set of tuning names implies (None for CT/LQR, whose two
