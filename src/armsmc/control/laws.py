@@ -46,8 +46,8 @@ from .sliding import dphi_de, sig, surface, switch
 #: The closed loop and, for its users (the audits, the region check), the building blocks
 #: it is made of, re-exported from :mod:`.base` and :mod:`.sliding`.
 __all__ = [
-    "FAMILY", "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout", "Reference",
-    "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel", "nominal_applies",
+    "FAMILY", "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout",
+    "Reference", "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel", "nominal_applies",
     "plant_accel", "reference", "sig", "solve_spd", "surface", "switch", "unpack_gains",
 ]  # fmt: skip
 
