@@ -47,8 +47,9 @@ from .sliding import dphi_de, sig, surface, switch
 #: it is made of, re-exported from :mod:`.base` and :mod:`.sliding`.
 __all__ = [
     "FAMILY", "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout",
-    "Reference", "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel", "nominal_applies",
-    "plant_accel", "reference", "sig", "solve_spd", "surface", "switch", "unpack_gains",
+    "Reference", "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel",
+    "nominal_applies", "plant_accel", "reference", "sig", "solve_spd", "surface", "switch",
+    "unpack_gains",
 ]  # fmt: skip
 
 #: The module that builds each law (:func:`control`, :func:`nominal_accel`).
