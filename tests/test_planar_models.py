@@ -82,8 +82,27 @@ def test_planar2_is_structurally_the_paper_derivation():
     assert c_mine.Cqdot == c_ref.Cqdot
 
 
-def test_paper_casadi_functions_equal_the_laws_functions_bit_for_bit():
-    from armsmc.control import laws
+def _paper_functions():
+    """B, Cq, G built from the paper module's own 2-DOF derivation, the way the generated
+    code was built before the laws took their model terms from load_arm."""
+    from armsmc.models import paper as model
+    from armsmc.models.symcas import matrix_to_casadi
+
+    m = model.derive()
+    names = model.STATE_NAMES + model.PARAM_NAMES
+    X = {n: ca.SX.sym(n) for n in names}
+    env = {m.syms[n]: X[n] for n in names}
+    args = [ca.vertcat(*(X[n] for n in model.STATE_NAMES)),
+            ca.vertcat(*(X[n] for n in model.PARAM_NAMES))]  # fmt: skip
+    return (
+        ca.Function("B", args, [matrix_to_casadi(m.B, env)]),
+        ca.Function("Cq", args, [matrix_to_casadi(m.Cqdot, env)]),
+        ca.Function("G", args, [matrix_to_casadi(m.G, env)]),
+    )
+
+
+def test_paper_casadi_functions_equal_the_paper_derivations_bit_for_bit():
+    from armsmc.control import base
     from armsmc.models import paper as model
 
     arm = load_arm("paper")
@@ -91,7 +110,8 @@ def test_paper_casadi_functions_equal_the_laws_functions_bit_for_bit():
     assert arm.param_names == model.PARAM_NAMES
     assert arm.state_names == model.STATE_NAMES
     assert arm.parameters == {"M1": 1.0, "M2": 1.0, "L1": 1.0, "L2": 1.0, "g": 9.81}
-    mine, ref = arm.casadi_functions(), laws._model_functions()
+    mine, ref = arm.casadi_functions(), _paper_functions()
+    assert base._model_functions("paper") == mine  # what the laws use
     rng = np.random.default_rng(7)
     for _ in range(20):
         x, p = rng.normal(scale=3.0, size=4), rng.uniform(0.1, 5.0, size=5)

@@ -40,7 +40,16 @@ from ..params import (
     arm_param_names,
 )
 from . import computed_torque, pd, sliding
-from .base import ArmSX, Layout, Reference, arm_sx, reference, solve_spd, unpack_gains
+from .base import (
+    ArmSX,
+    Layout,
+    Reference,
+    _model_functions,  # noqa: F401  (warmed by the benchmark's cold start)
+    arm_sx,
+    reference,
+    solve_spd,
+    unpack_gains,
+)
 from .sliding import dphi_de, sig, surface, switch
 
 #: The closed loop and, for its users (the audits, the region check), the building blocks

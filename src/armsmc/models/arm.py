@@ -71,7 +71,7 @@ def _joint_count(name: object) -> int | None:
 @cache
 def _functions(n: int) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
     """CasADi ``B``, ``Cq`` (``C q̇``), ``G`` and ``C`` of the n-link model, each of
-    ``(x, par)``; built as :func:`armsmc.control.laws._model_functions` builds the paper's."""
+    ``(x, par)``; built as :mod:`armsmc.models.paper` builds the paper's."""
     m = derive_planar(n)
     names = state_names(n) + param_names(n)
     X = {k: ca.SX.sym(k) for k in names}
@@ -165,7 +165,7 @@ class Arm:
     def casadi_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
         """CasADi ``(B, Cq, G)``, each ``f(x, par)`` with ``x = (q, q̇)`` of length 2n and
         ``par`` in :attr:`param_names` order; ``Cq`` is ``C(q, q̇) q̇``. For the paper's arm
-        these are the functions of :func:`armsmc.control.laws._model_functions` (same graphs)."""
+        these are the graphs of the paper module's derivation (the tests compare them)."""
         fB, fCq, fG, _ = _functions(self.n)
         return fB, fCq, fG
 
