@@ -20,6 +20,7 @@ from armsmc.cli.main import main
 from armsmc.control import laws
 from armsmc.errors import ParameterError
 from armsmc.params import PAPER, Gains, preset
+from armsmc.reports import audit as ra
 from armsmc.sim.simulate import simulate
 
 SHORT = PAPER.replace(horizon=1.0)
@@ -230,12 +231,12 @@ def test_default_names():
 
 def test_json_and_text_differences():
     a = {"x": 1.0, "l": [1, 2.0], "run": {"elapsed_s": 1.0}, "s": "pass"}
-    assert au.json_differences(a, {**a, "x": 1.0 + 1e-9, "run": {"elapsed_s": 9.0}}) == []
-    assert au.json_differences(a, {**a, "x": 1.1}) == [".x: 1.0 != 1.1"]
-    assert au.json_differences(a, {**a, "s": "fail"})
-    assert au.text_differences("J = 1.2345 s", "J = 1.2346 s") == []
-    assert au.text_differences("J = 1.2345 s", "J = 1.3 s") == ["line 1: numbers differ"]
-    assert au.text_differences("verdict pass", "verdict fail") == ["line 1: text differs"]
+    assert ra.json_differences(a, {**a, "x": 1.0 + 1e-9, "run": {"elapsed_s": 9.0}}) == []
+    assert ra.json_differences(a, {**a, "x": 1.1}) == [".x: 1.0 != 1.1"]
+    assert ra.json_differences(a, {**a, "s": "fail"})
+    assert ra.text_differences("J = 1.2345 s", "J = 1.2346 s") == []
+    assert ra.text_differences("J = 1.2345 s", "J = 1.3 s") == ["line 1: numbers differ"]
+    assert ra.text_differences("verdict pass", "verdict fail") == ["line 1: text differs"]
 
 
 # --------------------------------------------------------------------------- CLI

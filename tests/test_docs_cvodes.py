@@ -138,8 +138,9 @@ def test_the_docs_exist_and_every_docs_link_resolves(repo_root):
 
 def test_audit_index_cites_the_docs_not_design():
     from armsmc.control.laws import LawSpec
+    from armsmc.reports.audit import index_markdown
 
-    md = au.index_markdown([], [au.symbolic_audit(LawSpec("ct"), n_points=5)])
+    md = index_markdown([], [au.symbolic_audit(LawSpec("ct"), n_points=5)])
     assert "DESIGN" not in md and "docs/assumptions.md" in md
 
 

@@ -190,11 +190,12 @@ def _tick_gaps_px(ax) -> float:
 
 def test_audit_figures_have_units_and_ticks_that_do_not_collide():
     from armsmc.analysis import audit
+    from armsmc.reports.audit import lyapunov_figure
     from armsmc.sim.simulate import simulate
 
     for g in (preset("nsmc-egwo"), preset("pdsmc"), preset("ctlqr")):
         rep = audit.audit_trajectory(simulate(PAPER.replace(horizon=1.0), g), symbolic=False)
-        fig = audit.lyapunov_figure(rep)
+        fig = lyapunov_figure(rep)
         fig.canvas.draw()
         ax = fig.axes
         assert ax[0].get_ylabel() == "s1 [rad/s]" and ax[3].get_ylabel() == "V̇ [rad²/s³]"

@@ -15,8 +15,10 @@ Stage 5 of the pipeline. Four parts, each usable on its own:
   equals its intended form (``−K_s w(s) + K_v d`` for ``decoupled``), checked by CasADi
   evaluation at random points against an independent NumPy/SymPy evaluation, to 1e-9.
 - :func:`sliding_dynamics` — the dynamics on ``s = 0`` per joint with python-control.
-- :class:`AuditReport` — Markdown, JSON and PNG output; :func:`run_table1` and
-  :func:`check_reports` regenerate and check the committed ``reports/audit/``.
+- :class:`AuditReport` — the audit as an object and its JSON document; :func:`table1_reports`
+  and :func:`symbolic_table` run the committed set. Its Markdown pages and figures are
+  rendered by :mod:`armsmc.reports.audit` (which also regenerates and checks the committed
+  ``reports/audit/``); the ``armsmc audit`` command is :mod:`armsmc.cli.audit`.
 
 Definitions (also written into every report):
 
@@ -64,7 +66,6 @@ import numpy as np
 from .. import __version__
 from ..control import laws
 from ..errors import ParameterError
-from ..io import atomic_write_text, output_folder
 from ..io import jsonable as _jsonable
 from ..params import (
     PAPER,
@@ -89,8 +90,6 @@ SYMBOLIC_TOL = 1e-9
 SETTLE_FRACTION = 0.02
 #: Verdicts.
 PASS, FAIL, NOT_APPLICABLE = "pass", "fail", "not applicable"
-#: At most this many intervals are listed in the Markdown (all are in the JSON).
-MD_MAX_INTERVALS = 20
 
 #: The committed reports: Table 1's presets (and the baselines) under the paper scenario,
 #: plus NSMC-EGWO under the two other reaching laws. ``(preset, reaching)``.
@@ -112,22 +111,13 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 # =========================================================================== helpers
 
 
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
+def fmt(x: object, digits: int = 4) -> str:
+    """The audit's number spelling (its reasons, notes and Markdown pages):
+    :func:`armsmc.reports.format.num` with an ASCII minus before ∞, and the JSON string
+    ``"inf"`` read as ∞."""
+    from ..reports.format import num
 
-
-def _fmt(x: object, digits: int = 4) -> str:
-    """Short number formatting for Markdown (ASCII minus, ∞, — for missing)."""
-    if x is None:
-        return "—"
-    if isinstance(x, str):
-        return "∞" if x == "inf" else x
-    x = float(x)
-    if math.isnan(x):
-        return "—"
-    if math.isinf(x):
-        return "∞" if x > 0 else "-∞"
-    return f"{x:.{digits}g}"
+    return num("∞" if isinstance(x, str) and x == "inf" else x, digits, neg_inf="-∞")
 
 
 def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -759,26 +749,26 @@ class AuditReport:
         }
 
     # ----------------------------------------------------------------- output
+    # rendered by armsmc.reports.audit (imported here, when called: analysis sits below it)
     def write(self, out_dir: str | Path = "runs/audit", *, plots: bool = True) -> list[Path]:
-        """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically)."""
-        out_dir = Path(out_dir)
-        paths = []
-        if plots:
-            paths += self.plot(out_dir)
-        paths.append(atomic_write_text(out_dir / f"{self.name}.md", self.to_markdown()))
-        text = json.dumps(self.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
-        paths.append(atomic_write_text(out_dir / f"{self.name}.json", text + "\n"))
-        return paths
+        """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically);
+        see :func:`armsmc.reports.audit.write_report`."""
+        from ..reports.audit import write_report
+
+        return write_report(self, out_dir, plots=plots)
 
     def plot(self, out_dir: str | Path) -> list[Path]:
-        """``<name>-lyapunov.png`` (s, V, V̇ with violations shaded) and ``<name>-phase.png``."""
-        return [plot_lyapunov(self, Path(out_dir) / f"{self.name}-lyapunov.png"),
-                plot_phase(self, Path(out_dir) / f"{self.name}-phase.png")]  # fmt: skip
+        """``<name>-lyapunov.png`` and ``<name>-phase.png``; see
+        :func:`armsmc.reports.audit.plot_report`."""
+        from ..reports.audit import plot_report
+
+        return plot_report(self, out_dir)
 
     def to_markdown(self) -> str:
-        """The report: verdict first, figures, intervals, symbolic audit, sliding phase,
-        plots and assumptions."""
-        return _markdown(self)
+        """The Markdown report; see :func:`armsmc.reports.audit.report_markdown`."""
+        from ..reports.audit import report_markdown
+
+        return report_markdown(self)
 
     def summary(self) -> dict:
         """One row of the index."""
@@ -822,7 +812,7 @@ def verdict_note(rep: AuditReport) -> str:
         if b
         else "no reaching-time estimate (η_c ≤ 0)"
     )
-    return f"surface not reached within T = {_fmt(f['horizon'])} s; {est}"
+    return f"surface not reached within T = {fmt(f['horizon'])} s; {est}"
 
 
 def verdict_line(rep: AuditReport, *, upper: bool = False) -> str:
@@ -895,6 +885,8 @@ def audit_trajectory(
     >>> rep.verdict, rep.figures["fraction_vdot_negative"]
     ('pass', 1.0)
     """
+    from ..reports.format import finite_or_none
+
     t0 = time.perf_counter()
     scn, gains = res.scenario, res.gains
     sliding = gains.controller in SLIDING
@@ -1005,7 +997,7 @@ def audit_trajectory(
         "n_sdot_nonfinite": int(np.sum(~np.isfinite(Vdot))),
         "disturbance": dist,
         "diverged": res.diverged,
-        "t_diverged": _finite_or_none(res.t_diverged),
+        "t_diverged": finite_or_none(res.t_diverged),
         "diagnosis": res.diagnosis,
         "J": res.J,
         "horizon": scn.horizon,
@@ -1032,38 +1024,38 @@ def audit_trajectory(
             causes_txt = ", ".join(f"{k} {v}" for k, v in causes.items() if v)
             reasons.append(
                 f"V̇ = sᵀṡ ≥ 0 at {int(viol.sum())} of {n_off} off-surface samples in "
-                f"{len(violations)} interval(s), the first from t = {_fmt(first['t_start'])} s "
+                f"{len(violations)} interval(s), the first from t = {fmt(first['t_start'])} s "
                 f"(samples by cause: {causes_txt})"
             )
         elif n_off:
             reasons.append(
                 f"V̇ = sᵀṡ < 0 at every one of the {n_off} off-surface samples "
-                f"(η = {_fmt(eta)}, η_c = {_fmt(eta_c)})"
+                f"(η = {fmt(eta)}, η_c = {fmt(eta_c)})"
             )
         bad = ~np.isfinite(Vdot)
         if bad.any():
             reasons.append(
                 f"ṡ is not finite at {int(bad.sum())} sample(s) of a finite state (first at "
-                f"t = {_fmt(float(raw['t'][np.argmax(bad)]))} s): the derivative of s is "
+                f"t = {fmt(float(raw['t'][np.argmax(bad)]))} s): the derivative of s is "
                 "undefined there; those off the surface count as violations"
             )
         if band_exits:
             reasons.append(
-                f"after reaching the band at t = {_fmt(t_reach)} s the trajectory leaves it "
+                f"after reaching the band at t = {fmt(t_reach)} s the trajectory leaves it "
                 f"at {int(exits.sum())} samples in {len(band_exits)} interval(s)"
             )
         elif k_reach is not None:
             reasons.append(
-                f"the surface (‖s‖∞ ≤ {_fmt(band)}) is reached at t = {_fmt(t_reach)} s and "
+                f"the surface (‖s‖∞ ≤ {fmt(band)}) is reached at t = {fmt(t_reach)} s and "
                 "the trajectory stays in the band afterwards"
             )
         elif not res.diverged:
             b = (
-                f"reaching-time bound ‖s(0)‖∞/η_c = {_fmt(bound_inf)} s"
+                f"reaching-time bound ‖s(0)‖∞/η_c = {fmt(bound_inf)} s"
                 if bound_inf
                 else "no reaching-time bound: η_c ≤ 0"
             )
-            reasons.append(f"the surface is not reached within T = {_fmt(scn.horizon)} s ({b})")
+            reasons.append(f"the surface is not reached within T = {fmt(scn.horizon)} s ({b})")
         if not res.diverged:
             verdict = FAIL if (violations or band_exits) else PASS
 
@@ -1116,359 +1108,6 @@ def audit(
     return rep
 
 
-# =========================================================================== figures
-
-
-def _plt():
-    from ..reports.figures import _plt as plt
-
-    return plt()
-
-
-def _shade(ax, t, mask, color, label, alpha=0.25):
-    if mask.any():
-        ax.fill_between(t, 0, 1, where=mask, color=color, alpha=alpha, lw=0, step="mid",
-                        transform=ax.get_xaxis_transform(), label=label)  # fmt: skip
-
-
-def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
-    """Write :func:`lyapunov_figure` of ``rep`` as PNG; returns the path."""
-    from ..reports.figures import save_figure
-
-    return save_figure(lyapunov_figure(rep), path)
-
-
-def lyapunov_figure(rep: AuditReport):
-    """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
-    violations shaded red and band exits orange; units on every axis (``k_d`` taken as
-    dimensionless, see :data:`armsmc.reports.figures.UNIT_NOTE`). Returns the figure."""
-    from ..reports.figures import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
-
-    plt = _plt()
-    sg = rep.signals
-    band = rep.figures["band"]
-    band = float(band) if band is not None and math.isfinite(band) else 0.0  # extreme gains
-    nj = sg.s.shape[1]
-    fig, ax = plt.subplots(nj + 2, 1, figsize=(9, 2.5 * (nj + 2)), sharex=True)
-    t = sg.t
-    for j in range(nj):
-        a = ax[j]
-        a.plot(t, sg.s[:, j], lw=0.9)
-        if band > 0:
-            a.axhline(band, color="k", ls=":", lw=0.8, label=f"± band {band:.3g} {S_UNIT}")
-            a.axhline(-band, color="k", ls=":", lw=0.8)
-        smax = float(np.nanmax(np.abs(sg.s[:, j]), initial=1.0))
-        lin = band if band > 0 else max(1e-9, 1e-6 * smax)
-        top = 2.0 * max(smax if np.isfinite(smax) else 1.0, band, lin)
-        symlog_axis(a, lin, top)  # symmetric: 0 and the band in the middle
-        a.set_ylabel(f"s{j + 1} [{S_UNIT}]")
-    av_, avd = ax[nj], ax[nj + 1]
-    av_.plot(t, np.maximum(sg.V, 1e-300), lw=0.9)
-    av_.set_yscale("log")
-    av_.set_ylabel(f"V = ½ sᵀs [{V_UNIT}]")
-    avd.plot(t, sg.Vdot, lw=0.9, label="V̇ = sᵀṡ")
-    if rep.sim.scenario.noise_std > 0:
-        avd.plot(t, sg.Vdot_nominal, lw=0.7, alpha=0.7, label="V̇ with d = 0")
-    av = np.abs(sg.Vdot)
-    vmax = float(np.max(av[np.isfinite(av)], initial=1.0))  # V̇ may overflow to inf
-    symlog_axis(avd, max(1e-9, 1e-4 * vmax), 2.0 * vmax)
-    avd.axhline(0, color="k", lw=0.6)
-    avd.set_ylabel(f"V̇ [{VDOT_UNIT}]")
-    avd.set_xlabel("t [s]")
-    for a in ax:
-        _shade(a, t, sg.violation, "red", "violation (V̇ ≥ 0 off the surface)")
-        _shade(a, t, sg.band_exit, "orange", "band exit")
-        _shade(a, t, sg.on, "green", "on the surface (‖s‖∞ ≤ band)", alpha=0.08)
-        a.grid(True, alpha=0.3)
-        if a.get_legend_handles_labels()[0]:
-            a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-    fig.suptitle(f"{rep.name}: {rep.verdict.upper()}")
-    fig.text(0.99, 0.003, UNIT_NOTE, ha="right", va="bottom", fontsize=7, color="0.35")
-    fig.tight_layout(rect=(0, 0.015, 1, 1))
-    return fig
-
-
-def plot_phase(rep: AuditReport, path: Path) -> Path:
-    """Write :func:`phase_figure` of ``rep`` as PNG; returns the path."""
-    from ..reports.figures import save_figure
-
-    return save_figure(phase_figure(rep), path)
-
-
-def phase_figure(rep: AuditReport):
-    """Phase portrait ``(e, ė)`` per joint with the sliding line (curve, for NSMC)."""
-    plt = _plt()
-    sg = rep.signals
-    g = rep.sim.gains
-    nj = sg.e.shape[1]
-    fig, ax = plt.subplots(1, nj, figsize=(5 * nj, 4.5), squeeze=False)
-    ax = ax[0]
-    for j in range(nj):
-        a = ax[j]
-        e, de = sg.e[:, j], sg.de[:, j]
-        a.plot(e, de, lw=0.9, label="trajectory")
-        if len(e):
-            a.plot(e[0], de[0], "o", color="C2", label="start")
-            a.plot(e[-1], de[-1], "s", color="C3", label="end")
-        if g.controller in SLIDING and len(e):
-            kp, kd = getattr(g, f"kp{j + 1}"), getattr(g, f"kd{j + 1}")
-            lo, hi = min(float(np.min(e)), 0.0), max(float(np.max(e)), 0.0)
-            span = max(hi - lo, 1e-6)
-            ee = np.linspace(lo - 0.05 * span, hi + 0.05 * span, 400)
-            line = -(kp * ee + g.gamma * np.sign(ee) * np.abs(ee) ** g.mu) / kd
-            ylo, yhi = float(np.min(de)), float(np.max(de))
-            pad = 0.1 * max(yhi - ylo, 1e-6)
-            a.plot(ee, line, "k--", lw=1, label="s = 0")
-            a.set_ylim(ylo - pad, yhi + pad)
-        a.set_xlabel(f"e{j + 1} [rad]")
-        a.set_ylabel(f"ė{j + 1} [rad/s]")
-        a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=7)
-    fig.suptitle(f"{rep.name}: phase portrait")
-    fig.tight_layout()
-    return fig
-
-
-# =========================================================================== Markdown
-
-
-def _markdown(rep: AuditReport) -> str:
-    f = rep.figures
-    scn, g = rep.sim.scenario, rep.sim.gains
-    sliding = g.controller in SLIDING
-    spec = rep.spec
-    title = f"{preset_name(g) or g.controller}"
-    if sliding:
-        title += f", {scn.reaching} reaching, {scn.switching} switching"
-    L = [f"# Lyapunov audit: {title}", ""]
-    note = verdict_note(rep)
-    L.append(f"**Verdict: {rep.verdict.upper()}**" + (f" — {note}" if note else ""))
-    L.append("")
-    for r in rep.reasons:
-        L.append(f"- {r}")
-    L += ["", "Regenerate with `armsmc audit` (see *Assumptions* for the scenario).", ""]
-
-    # ---- figures
-    dist = f["disturbance"]
-    frac = f["fraction_vdot_negative"]
-    rows = [
-        ("audited samples", f"{f['n_audited']} of {f['n_samples']} "
-         f"(t ∈ [0, {_fmt(f['t_audited_end'])}] s)"),
-        ("band (on the surface: ‖s‖∞ ≤ band)", f"{_fmt(f['band'])} — {f['band_rule']}"),
-        ("off-surface samples", str(f["n_off_surface"])),
-        ("off-surface samples with V̇ < 0",
-         "—" if frac is None else f"{_fmt(100 * frac)} % ({f['n_off_vdot_negative']})"),
-        ("worst (largest) off-surface V̇", f"{_fmt(f['worst_vdot'])} at t = "
-         f"{_fmt(f['t_worst_vdot'])} s"),
-        ("η = min −V̇/‖s‖₂ (Euclidean)", _fmt(f["eta"])),
-        ("η_c = min −sign(s_i) ṡ_i (componentwise)", _fmt(f["eta_componentwise"])),
-        ("s(0); ‖s(0)‖∞", f"({', '.join(_fmt(v) for v in f['s0'])}); {_fmt(f['s0_inf'])}"),
-        ("reaching-time bound ‖s(0)‖∞/η_c", _seconds(f["t_reach_bound_inf"], "η_c ≤ 0")),
-        ("reaching-time bound ‖s(0)‖₂/η", _seconds(f["t_reach_bound_l2"], "η ≤ 0")),
-        ("surface reached at", "not within the audited samples" if not f["reached"] else
-         f"t = {_fmt(f['t_reach'])} s (" + ", ".join(
-             f"joint {j + 1}: {_fmt(v)} s" for j, v in enumerate(f["t_reach_joint"])) + ")"),
-        ("stays in the band afterwards", {None: "—", True: "yes", False:
-         f"no ({f['n_band_exit_samples']} samples outside)"}[f["stays_in_band"]]),
-        ("violation intervals (samples)", f"{f['n_violations']} ({f['n_violation_samples']})"),
-        ("diverged", "no" if not f["diverged"] else f"yes, at t = {_fmt(f['t_diverged'])} s"),
-        ("J (eq. 27)", _fmt(f["J"], 6)),
-    ]  # fmt: skip
-    L += ["## Figures", "", "| figure | value |", "|---|---|"]
-    L += [f"| {a} | {b} |" for a, b in rows]
-    L.append("")
-    if not sliding:
-        L += ["These figures are informational: the controller has no sliding surface.", ""]
-
-    # ---- disturbance
-    L += ["## Disturbance margin", ""]
-    if scn.noise_std == 0:
-        L.append("No disturbance (σ = 0): every violation is the law's (or the model's).")
-    else:
-        L.append(f"σ = {_fmt(scn.noise_std)} (seed {scn.seed}); max ‖K_v d‖∞ = "
-                 f"{_fmt(dist.get('max_Kvd_inf'))}.")  # fmt: skip
-        if sliding:
-            L.append(
-                f"K_s = {_fmt(g.Ks)} > ‖K_v d‖∞ at {_fmt(100 * dist['fraction_Ks_gt_Kvd'])} % "
-                f"of the samples; at violations it held at {dist['violation_samples_Ks_gt_Kvd']}"
-                f" and failed at {dist['violation_samples_Ks_le_Kvd']} samples."
-            )
-    by = dist["violation_samples_by_cause"]
-    L += [
-        "",
-        "Violation samples by cause (V̇ with d = 0 negative → disturbance; ≥ 0 → law): "
-        f"law {by['law']}, disturbance {by['disturbance']}, mixed {by['mixed']}.",
-        "",
-    ]
-
-    # ---- intervals
-    L += ["## Violations" if sliding else "## Intervals with V̇ ≥ 0 (informational)", ""]
-    L += _interval_table(rep.violations, sliding, vdot=True)
-    L += ["## Band exits after reaching", ""]
-    L += _interval_table(rep.band_exits, sliding, vdot=False)
-
-    # ---- symbolic
-    L += ["## Symbolic audit", ""]
-    L += _symbolic_lines(rep.symbolic)
-
-    # ---- sliding phase
-    L += _sliding_lines(rep.sliding)
-
-    # ---- plots
-    L += ["## Plots", "",
-          f"![s, V and V̇ with violations shaded]({rep.name}-lyapunov.png)", "",
-          f"![phase portrait]({rep.name}-phase.png)", ""]  # fmt: skip
-
-    # ---- assumptions
-    a = rep.assumptions()
-    arm = ", ".join(f"{k} = {_fmt(v)}" for k, v in a["arm"].items())
-    plant = ", ".join(f"{k} = {_fmt(v)}" for k, v in a["plant"].items())
-    gains = ", ".join(f"{k} = {_fmt(v, 8)}" for k, v in a["gains"].items())
-    law_txt = ""
-    if sliding:
-        law_txt = f", reaching {scn.reaching}, switching {scn.switching}"
-        if scn.switching != "sign":
-            law_txt += f", φ = {_fmt(scn.phi)}"
-    lim = "none" if a["torque_limit"] is None else ", ".join(_fmt(x) for x in a["torque_limit"])
-    L += [
-        "## Assumptions",
-        "",
-        f"- arm (controller's nominal model): {arm} — {a['arm_note']}",
-        f"- plant: {plant}" + (" (model mismatch)" if a["model_mismatch"] else " (= nominal)"),
-        f"- law: {spec.law}{law_txt}",
-        f"- gains: {gains}",
-        f"- reference q_d = ({', '.join(a['reference'])}); q(0) = "
-        f"({', '.join(_fmt(v, 6) for v in a['q0'])}), q̇(0) = "
-        f"({', '.join(_fmt(v) for v in a['dq0'])})",
-        f"- T = {_fmt(a['horizon'])} s, dt = {_fmt(a['dt'])} s, {a['integrator']}",
-        f"- disturbance σ = {_fmt(a['noise_std'])}, seed {a['seed']}; torque limit: {lim}",
-        f"- ṡ: {a['sdot']}",
-        f"- band: {a['band_rule']}",
-        f"- norms: {a['norms']}",
-        "- verdict: fail on divergence, on any off-surface sample with V̇ ≥ 0, or on leaving "
-        "the band after first reaching it; a surface not reached within T is not a failure "
-        "of the reaching condition (the bound says when it would be reached)",
-        f"- scenario '{a['scenario']}', digest {a['scenario_digest']}",
-        "",
-    ]
-    return "\n".join(L)
-
-
-def _seconds(x, why: str) -> str:
-    return f"— ({why})" if x is None else f"{_fmt(x)} s"
-
-
-def _interval_table(rows: list[dict], sliding: bool, *, vdot: bool) -> list[str]:
-    if not rows:
-        return ["None.", ""]
-    head = "| # | t start [s] | t end [s] | samples |"
-    sep = "|---|---|---|---|"
-    if vdot:
-        head += " worst V̇ |"
-        sep += "---|"
-    head += " max ‖s‖∞ | max ‖K_v d‖∞ |"
-    sep += "---|---|"
-    if sliding:
-        head += " K_s > ‖K_v d‖∞ at |"
-        sep += "---|"
-    head += " cause |"
-    sep += "---|"
-    out = [head, sep]
-    for i, r in enumerate(rows[:MD_MAX_INTERVALS]):
-        line = f"| {i + 1} | {_fmt(r['t_start'])} | {_fmt(r['t_end'])} | {r['n_samples']} |"
-        if vdot:
-            line += f" {_fmt(r['worst_vdot'])} |"
-        line += f" {_fmt(r['max_s_inf'])} | {_fmt(r['max_Kvd_inf'])} |"
-        if sliding:
-            line += f" {r['n_Ks_gt_Kvd']} of {r['n_samples']} |"
-        line += f" {r['cause']} |"
-        out.append(line)
-    if len(rows) > MD_MAX_INTERVALS:
-        out.append("")
-        out.append(f"… and {len(rows) - MD_MAX_INTERVALS} more intervals (all are in the JSON).")
-    out.append("")
-    return out
-
-
-def _symbolic_lines(sym: dict) -> list[str]:
-    if not sym:
-        return ["Not run.", ""]
-    if not sym["applicable"]:
-        return [f"Not applicable: {sym['note']}", ""]
-    verdict = "passes" if sym["passed"] else "FAILS"
-    out = [
-        f"The law {verdict}: CasADi evaluation of the closed loop at {sym['n_points']} random "
-        f"points (seed {sym['seed']}; {sym['points']}) against an independent NumPy/SymPy "
-        f"evaluation of the intended form; error relative to the cancellation scale "
-        f"1 + Σ|∂s/∂x·ẋ| + |∂s/∂t|, tolerance {sym['tolerance']:g}.",
-        "",
-        "| check | intended form | max relative error | result |",
-        "|---|---|---|---|",
-    ]
-    for c in sym["checks"]:
-        res = "pass" if c["passed"] else "FAIL"
-        out.append(f"| {c['name']} | {c['form']} | {c['max_rel_error']:.2e} | {res} |")
-    out.append("")
-    if sym.get("vdot_form"):
-        out.append(f"- {sym['vdot_form']}.")
-        out.append(
-            f"- sᵀṡ (d = 0) is negative at {_fmt(100 * sym['fraction_vdot_negative'])} % of "
-            "the random points" + ("" if sym["sign_definite"] else " — not sign-definite") + "."
-        )
-    if sym.get("note"):
-        out.append(f"- {sym['note']}")
-    out.append("")
-    return out
-
-
-def _sliding_lines(sld: dict) -> list[str]:
-    if not sld["applicable"]:
-        return ["## Sliding-phase dynamics", "", f"Not applicable: {sld['note']}", ""]
-    if sld["kind"] == "sliding phase":
-        out = [
-            "## Sliding-phase dynamics",
-            "",
-            "On s = 0 each joint obeys k_d ė + k_p e + γ sig(e)^μ = 0 (python-control: "
-            "`control.tf`, `control.poles`, `control.step_info`, 2 % settling). For μ > 1 the "
-            "γ term vanishes to first order at e = 0: the linearisation holds only for small "
-            "|e|, so the local rate at |e(0)| and the time of the nonlinear scalar ODE "
-            "(integrated) from |e(0)| to 2 % of it are given too.",
-            "",
-            "| joint | equation | model | pole [1/s] | time constant [s] | settling time [s] "
-            "| \\|e(0)\\| | rate at \\|e(0)\\| [1/s] | nonlinear time to 2 % [s] |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for j in sld["joints"]:
-            out.append(
-                f"| {j['joint']} | {j['equation']} | {j['kind']} | {_fmt(j['pole'])} | "
-                f"{_fmt(j['time_constant'])} | {_fmt(j['settling_time'])} | {_fmt(j['e0'])} | "
-                f"{_fmt(j['rate_at_e0'])} | {_fmt(j['time_to_2pct_from_e0'])} |"
-            )
-        out.append("")
-        return out
-    out = [
-        "## Error dynamics (no sliding phase)",
-        "",
-        "Computed torque has no sliding surface; on the nominal model its error obeys the "
-        "linear system below exactly (python-control `control.ss`, `control.poles`, "
-        "`control.step_info`, 2 % settling).",
-        "",
-        "| joint | equation | poles [1/s] | ω_n [rad/s] | damping | settling time [s] "
-        "| overshoot [%] |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for j in sld["joints"]:
-        poles = ", ".join(f"{_fmt(r)}{'+' if i >= 0 else '-'}{_fmt(abs(i))}j"
-                          for r, i in j["poles"])  # fmt: skip
-        out.append(
-            f"| {j['joint']} | {j['equation']} | {poles} | {_fmt(j['natural_frequency'])} | "
-            f"{_fmt(j['damping'])} | {_fmt(j['settling_time'])} | "
-            f"{_fmt(j['overshoot_percent'])} |"
-        )
-    out.append("")
-    return out
-
-
 # =========================================================================== Table 1 set
 
 
@@ -1498,329 +1137,8 @@ def symbolic_table(*, n_points: int = 500, seed: int = 0) -> list[dict]:
     return [_jsonable(r) for r in rows]
 
 
-def index_markdown(reports: list[AuditReport], symbolic_rows: list[dict]) -> str:
-    """``reports/audit/README.md``: one row per report and the symbolic audit of every law."""
-    L = [
-        "# Lyapunov reaching-condition audits",
-        "",
-        "Table 1's presets (and the PD, SMC and computed-torque/LQR baselines) under the "
-        "paper scenario ([docs/assumptions.md](../../docs/assumptions.md): T = 10 s, "
-        "dt = 1 ms, sign switching, no disturbance, assumed arm parameters), plus NSMC-EGWO "
-        "under the `torque` and `paper` (eq. 22 as printed) reaching laws. Generated by "
-        "`armsmc audit --table1 --out-dir reports/audit`; `armsmc audit --table1 --check` "
-        "exits 1 when these files differ from a fresh run.",
-        "",
-        "Definitions (band, norms, causes, verdict): see any report's *Assumptions* and the "
-        "docstring of `armsmc.analysis.audit`.",
-        "",
-        "| report | controller | reaching | verdict | off-surface V̇ < 0 | worst V̇ | η | "
-        "surface reached [s] | bound ‖s(0)‖∞/η_c [s] | violations | J |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in reports:
-        s = r.summary()
-        frac = s["fraction_vdot_negative"]
-        frac = "—" if frac is None else f"{_fmt(100 * frac)} %"
-        reach = _fmt(s["t_reach"]) if s["t_reach"] is not None else "not within T"
-        verdict = s["verdict"] + (" (diverged)" if s["diverged"] else "")
-        L.append(
-            f"| [{s['name']}]({s['name']}.md) | {s['controller']} | {s['reaching'] or '—'} | "
-            f"{verdict} | {frac} | {_fmt(s['worst_vdot'])} | {_fmt(s['eta'])} | {reach} | "
-            f"{_fmt(s['t_reach_bound_inf'])} | {s['n_violations']} | {_fmt(s['J'], 6)} |"
-        )
-    L += [
-        "",
-        "## Symbolic audit of every law",
-        "",
-        f"CasADi evaluation at random points ({symbolic_rows[0]['points']}) against an "
-        "independent NumPy/SymPy evaluation of the intended closed loop; tolerance "
-        f"{SYMBOLIC_TOL:g} relative to the cancellation scale.",
-        "",
-        "| law | reaching | switching | intended form | max relative error | result | "
-        "sᵀṡ < 0 at (d = 0) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in symbolic_rows:
-        err = max(c["max_rel_error"] for c in r["checks"])
-        res = "pass" if r["passed"] else "FAIL"
-        fr = r["fraction_vdot_negative"]
-        fr = "—" if fr is None else f"{_fmt(100 * fr)} % of points"
-        L.append(
-            f"| {r['law']} | {r['reaching'] or '—'} | {r['switching'] or '—'} | "
-            f"{r['sdot_form']} | {err:.2e} | {res} | {fr} |"
-        )
-    L.append("")
-    return "\n".join(L)
-
-
 def index_json(reports: list[AuditReport], symbolic_rows: list[dict]) -> dict:
     """The index as JSON (``index.json``)."""
     return _jsonable(
         {"schema": SCHEMA, "reports": [r.summary() for r in reports], "symbolic": symbolic_rows}
-    )
-
-
-def render_table1(*, backend: str = "auto") -> tuple[list[AuditReport], dict[str, str]]:
-    """Run the Table 1 set; return the reports and the text files ``{name: text}`` (the
-    reports' ``.md``/``.json`` and the index ``README.md``/``index.json``)."""
-    reports = table1_reports(backend=backend)
-    sym = symbolic_table()
-    files: dict[str, str] = {}
-    for r in reports:
-        files[f"{r.name}.md"] = r.to_markdown()
-        files[f"{r.name}.json"] = _dump(r.to_dict())
-    files["README.md"] = index_markdown(reports, sym)
-    files["index.json"] = _dump(index_json(reports, sym))
-    return reports, files
-
-
-def _dump(obj: dict) -> str:
-    return json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
-
-
-def write_table1(out_dir: str | Path = "reports/audit", *, backend: str = "auto"):
-    """Regenerate the committed reports (text files and PNGs) into ``out_dir``."""
-    out_dir = Path(out_dir)
-    reports, files = render_table1(backend=backend)
-    paths = []
-    for r in reports:
-        paths += r.plot(out_dir)
-    for fname, text in files.items():
-        paths.append(atomic_write_text(out_dir / fname, text))
-    return reports, paths
-
-
-# --------------------------------------------------------------------------- --check
-
-#: JSON keys whose values are machine-dependent and never compared.
-IGNORED_KEYS = frozenset({"run"})
-CHECK_RTOL, CHECK_ATOL = 1e-6, 1e-9
-_NUM_RE = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
-
-
-def _close(a: float, b: float, rtol: float, atol: float) -> bool:
-    return abs(a - b) <= atol + rtol * max(abs(a), abs(b))
-
-
-def json_differences(old: object, new: object, *, where: str = "", rtol: float = CHECK_RTOL,
-                     atol: float = CHECK_ATOL) -> list[str]:  # fmt: skip
-    """Where two JSON documents differ: numbers within ``rtol``/``atol`` count as equal and
-    the keys in :data:`IGNORED_KEYS` are skipped."""
-    num = (int, float)
-    if isinstance(old, dict) and isinstance(new, dict):
-        out = []
-        for k in sorted(set(old) | set(new)):
-            if k in IGNORED_KEYS:
-                continue
-            if k not in old or k not in new:
-                out.append(f"{where}.{k}: only in {'new' if k in new else 'committed'}")
-                continue
-            out += json_differences(old[k], new[k], where=f"{where}.{k}", rtol=rtol, atol=atol)
-        return out
-    if isinstance(old, list) and isinstance(new, list):
-        if len(old) != len(new):
-            return [f"{where}: length {len(old)} != {len(new)}"]
-        out = []
-        for i, (a, b) in enumerate(zip(old, new, strict=True)):
-            out += json_differences(a, b, where=f"{where}[{i}]", rtol=rtol, atol=atol)
-        return out
-    if isinstance(old, bool) or isinstance(new, bool):
-        return [] if old == new else [f"{where}: {old!r} != {new!r}"]
-    if isinstance(old, num) and isinstance(new, num):
-        return [] if _close(float(old), float(new), rtol, atol) else [f"{where}: {old} != {new}"]
-    return [] if old == new else [f"{where}: {old!r} != {new!r}"]
-
-
-def text_differences(old: str, new: str, *, rtol: float = 2e-3) -> list[str]:
-    """Where two Markdown texts differ: the words must match exactly, the numbers within
-    ``rtol`` (the reports print 4 significant digits, so rounding may move the last one)."""
-    out = []
-    a, b = old.splitlines(), new.splitlines()
-    if len(a) != len(b):
-        return [f"{len(a)} lines != {len(b)} lines"]
-    for i, (la, lb) in enumerate(zip(a, b, strict=True)):
-        if la == lb:
-            continue
-        if _NUM_RE.sub("#", la) != _NUM_RE.sub("#", lb):
-            out.append(f"line {i + 1}: text differs")
-            continue
-        na = [float(x) for x in _NUM_RE.findall(la)]
-        nb = [float(x) for x in _NUM_RE.findall(lb)]
-        if not all(_close(x, y, rtol, 1e-12) for x, y in zip(na, nb, strict=True)):
-            out.append(f"line {i + 1}: numbers differ")
-    return out
-
-
-def check_files(files: dict[str, str], out_dir: str | Path) -> dict[str, list[str]]:
-    """Compare fresh texts ``{file name: text}`` with the files in ``out_dir``; return
-    ``{file name: differences}`` for every stale or missing file."""
-    out_dir = Path(out_dir)
-    stale: dict[str, list[str]] = {}
-    for fname, text in files.items():
-        path = out_dir / fname
-        try:
-            old = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            stale[fname] = ["missing"]
-            continue
-        if fname.endswith(".json"):
-            try:
-                diffs = json_differences(json.loads(old), json.loads(text))
-            except json.JSONDecodeError:
-                diffs = ["committed file is not JSON"]
-        else:
-            diffs = text_differences(old, text)
-        if diffs:
-            stale[fname] = diffs
-    return stale
-
-
-# =========================================================================== CLI
-
-
-#: Where ``armsmc audit`` writes by default (``runs/`` is not committed), and the committed
-#: reports that ``--check`` checks and ``--table1 --out-dir reports/audit`` regenerates.
-RUNS_OUT_DIR = Path("runs/audit")
-COMMITTED_OUT_DIR = Path("reports/audit")
-
-
-def register_cli(sub) -> None:
-    """Add the ``audit`` subcommand to the ``armsmc`` parser."""
-    from ..cli.main import add_scenario_args
-
-    p = sub.add_parser(
-        "audit",
-        help="audit the Lyapunov reaching condition along a trajectory and write a report",
-        description="Simulate a controller, compute s and ṡ exactly along the trajectory "
-        "(CasADi derivatives of the closed loop), check V̇ = sᵀṡ < 0 off the surface, audit "
-        "the control law symbolically and the sliding-phase dynamics (python-control), and "
-        "write <out-dir>/<name>.{md,json} and PNG plots. --table1 regenerates the committed "
-        "reports for Table 1's presets under the paper scenario.",
-    )
-    add_scenario_args(p)
-    g = p.add_argument_group("audit")
-    g.add_argument("--band", type=float, help="surface band: on the surface when ‖s‖∞ <= band "
-                   "(default φ for sat/tanh, 2·dt·max‖K_v B⁻¹ τ_s‖∞ for sign)")  # fmt: skip
-    g.add_argument("--name", help="report name (default: preset/controller + reaching + "
-                   "switching, plus a hash when the scenario is not the paper's)")  # fmt: skip
-    g.add_argument("--out-dir", type=output_folder,
-                   help=f"output folder (default {RUNS_OUT_DIR}; with --check {COMMITTED_OUT_DIR}, "
-                   f"the committed reports: --table1 --out-dir {COMMITTED_OUT_DIR} regenerates "
-                   "them)")  # fmt: skip
-    g.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    g.add_argument("--strict", action="store_true", help="exit 1 when a verdict is fail")
-    g.add_argument(
-        "--table1",
-        action="store_true",
-        help="audit Table 1's presets under the paper scenario and write the index",
-    )
-    g.add_argument("--check", action="store_true",
-                   help="write nothing; exit 1 if the reports in --out-dir differ from a "
-                   "fresh run (numbers within tolerance, timings and PNGs ignored)")  # fmt: skip
-    from . import region
-
-    region.add_cli_args(p.add_argument_group("region"))
-    p.set_defaults(func=_cmd_audit)
-
-
-_SCENARIO_OPTS = ("config", "preset", "controller", "gains", "gains_file", "reaching",
-                  "switching", "phi", "noise_std", "seed", "dt", "horizon", "torque_limit",
-                  "band", "name", "arm_param", "plant_param", "reference", "q0",
-                  "dq0")  # fmt: skip
-
-
-def _cmd_audit(args) -> int:
-    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json, scenario_from_args
-    from . import region
-
-    if args.out_dir is None:
-        args.out_dir = COMMITTED_OUT_DIR if args.check else RUNS_OUT_DIR
-    rc = region.cmd(args)
-    if rc is not None:
-        return rc
-    if args.band is not None and not (math.isfinite(args.band) and args.band > 0):
-        raise UsageError(f"--band must be a positive number; got {args.band!r}")
-    if args.name is not None:
-        try:
-            check_name(args.name)
-        except ParameterError as exc:
-            raise UsageError(str(exc)) from None
-    if args.table1:
-        given = [o for o in _SCENARIO_OPTS if getattr(args, o, None) is not None]
-        if given:
-            opts = ", ".join("--" + o.replace("_", "-") for o in given)
-            raise UsageError(f"--table1 runs the paper scenario; it takes no {opts}")
-        return _cmd_table1(args)
-
-    scn, gains = scenario_from_args(args)
-    rep = audit(scn, gains, band=args.band, name=args.name, backend=args.backend)
-    failed = args.strict and rep.verdict == FAIL
-    if args.check:
-        files = {f"{rep.name}.md": rep.to_markdown(), f"{rep.name}.json": _dump(rep.to_dict())}
-        stale = check_files(files, args.out_dir)
-        if args.json:
-            emit_json({"check": "stale" if stale else "fresh", "stale": stale,
-                       "verdict": rep.verdict})  # fmt: skip
-        else:
-            _print_check(stale, args.out_dir)
-        return EXIT_CHECK_FAILED if stale or failed else EXIT_OK
-    paths = rep.write(args.out_dir)
-    if args.json:
-        emit_json({**rep.to_dict(), "written": [str(p) for p in paths]})
-    else:
-        _print_report(rep)
-        for path in paths:
-            print(f"  wrote {path}")
-    return EXIT_CHECK_FAILED if failed else EXIT_OK
-
-
-def _cmd_table1(args) -> int:
-    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, emit_json
-
-    if args.check:
-        reports, files = render_table1(backend=args.backend)
-        stale = check_files(files, args.out_dir)
-        failed = args.strict and any(r.verdict == FAIL for r in reports)
-        if args.json:
-            emit_json({"check": "stale" if stale else "fresh", "stale": stale})
-        else:
-            _print_check(stale, args.out_dir)
-        return EXIT_CHECK_FAILED if stale or failed else EXIT_OK
-    reports, paths = write_table1(args.out_dir, backend=args.backend)
-    failed = args.strict and any(r.verdict == FAIL for r in reports)
-    if args.json:
-        emit_json({"reports": [r.summary() for r in reports],
-                   "written": [str(p) for p in paths]})  # fmt: skip
-    else:
-        for r in reports:
-            _print_report(r)
-        print(f"wrote {len(paths)} files into {args.out_dir}")
-    return EXIT_CHECK_FAILED if failed else EXIT_OK
-
-
-def _print_check(stale: dict[str, list[str]], out_dir: Path) -> None:
-    import sys
-
-    if not stale:
-        print(f"fresh: the reports in {out_dir} match a fresh run")
-        return
-    print(
-        f"stale: {', '.join(stale)} in {out_dir} differ from a fresh run; run "
-        f"'armsmc audit --table1 --out-dir {out_dir}' (or the same audit) and commit the result",
-        file=sys.stderr,
-    )
-    for fname, diffs in stale.items():
-        for d in diffs[:5]:
-            print(f"  {fname}: {d}", file=sys.stderr)
-
-
-def _print_report(rep: AuditReport) -> None:
-    f = rep.figures
-    frac = f["fraction_vdot_negative"]
-    print(f"{rep.name}: {verdict_line(rep, upper=True)}")
-    for r in rep.reasons:
-        print(f"  - {r}")
-    print(
-        f"  off-surface V̇ < 0: {'—' if frac is None else f'{100 * frac:.4g} %'}; worst V̇ "
-        f"{_fmt(f['worst_vdot'])}; η {_fmt(f['eta'])}; violations {f['n_violations']}"
     )

@@ -684,7 +684,7 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 #: and sets ``func``; it may use :func:`add_scenario_args`, :func:`scenario_from_args` and
 #: :func:`emit_json` from here.
 _MODULE_COMMANDS = (
-    "analysis.audit",
+    "cli.audit",
     "tuning.tune",
     "experiments.campaign",
     "experiments.reproduce",
