@@ -897,167 +897,37 @@ def audit_trajectory(
     name = check_name(name) if name is not None else default_name(scn, gains)
     raw = trajectory_signals(res)
     m = len(raw["t"])
-    n_total = len(res.t)
     s, sdot, sw = raw["s"], raw["sdot"], raw["sdot_switch"]
     V = 0.5 * np.sum(s * s, axis=1)
     Vdot = np.sum(s * sdot, axis=1)
     Vdot0 = np.sum(s * raw["sdot_nominal"], axis=1)
     Kv = gains.kd
     Kvd = np.max(np.abs(raw["d"] * Kv), axis=1) if m else np.zeros(0)
-
-    # ---- band
-    if band is not None:
-        rule = "given (--band)"
-    elif sliding and scn.switching in ("sat", "tanh"):
-        band = scn.phi
-        rule = f"φ (boundary layer of {scn.switching})"
-    elif sliding:
-        band = BAND_FACTOR * scn.dt * float(np.max(np.abs(sw))) if m else 0.0
-        rule = "sign: 2·dt·max_k ‖K_v B_p(q_k)⁻¹ τ_s(x_k)‖∞ (= 2 K_s dt for decoupled, nominal)"
-    else:
-        band = 0.0
-        rule = "none (no switching term): every sample with s ≠ 0 is off the surface"
-
-    s_inf = np.max(np.abs(s), axis=1) if m else np.zeros(0)
-    s_l2 = np.sqrt(np.sum(s * s, axis=1)) if m else np.zeros(0)
-    on = s_inf <= band
-    off = ~on
-    viol = off & ~(Vdot < 0)
-
-    # ---- reaching
-    n_off = int(off.sum())
-    n_neg = int(np.sum(off & (Vdot < 0)))
-    frac = n_neg / n_off if n_off else None
-    if n_off:
-        k_worst = int(np.flatnonzero(off)[np.argmax(Vdot[off])])
-        worst, t_worst = float(Vdot[k_worst]), float(raw["t"][k_worst])
-        eta = float(np.min(-Vdot[off] / s_l2[off]))
-    else:
-        worst = t_worst = eta = None
-    comp_off = np.abs(s) > band
-    eta_c = float(np.min(-np.sign(s[comp_off]) * sdot[comp_off])) if comp_off.any() else None
-    s0 = s[0] if m else np.full(s.shape[1], math.nan)
-    s0_inf, s0_l2 = float(np.max(np.abs(s0))), float(np.sqrt(np.sum(s0**2)))
-    bound_l2 = s0_l2 / eta if eta is not None and eta > 0 else None
-    bound_inf = s0_inf / eta_c if eta_c is not None and eta_c > 0 else None
-    k_reach = int(np.argmax(on)) if on.any() else None
-    t_reach = float(raw["t"][k_reach]) if k_reach is not None else None
-    t_reach_joint = []
-    for j in range(s.shape[1]):
-        onj = np.abs(s[:, j]) <= band
-        t_reach_joint.append(float(raw["t"][int(np.argmax(onj))]) if onj.any() else None)
-    exits = np.zeros(m, bool)
-    if k_reach is not None:
-        exits[k_reach:] = off[k_reach:]
-    stays = None if k_reach is None else not exits.any()
+    band, rule = _surface_band(scn, sliding, sw, band, m)
+    reaching, on, viol, exits = _reaching(raw["t"], s, sdot, Vdot, band)
 
     sig = {"t": raw["t"], "Vdot": Vdot, "Vdot_nominal": Vdot0, "Kvd_inf": Kvd, "s": s}
     Ks = float(gains.Ks) if sliding else None
     violations = _interval_rows(_intervals(viol), sig, Ks, "violation")
     band_exits = _interval_rows(_intervals(exits), sig, Ks, "band_exit")
-
-    # ---- disturbance margin
-    dist = {"noise_std": scn.noise_std, "seed": scn.seed}
-    if m:
-        dist["max_Kvd_inf"] = float(np.max(Kvd))
-    if sliding and m:
-        ok = Ks > Kvd
-        dist["fraction_Ks_gt_Kvd"] = float(np.mean(ok))
-        dist["violation_samples_Ks_gt_Kvd"] = int(np.sum(viol & ok))
-        dist["violation_samples_Ks_le_Kvd"] = int(np.sum(viol & ~ok))
-    causes = {c: sum(r["n_samples"] for r in violations if r["cause"] == c)
-              for c in ("law", "disturbance", "mixed")}  # fmt: skip
-    dist["violation_samples_by_cause"] = causes
-
     figures = {
-        "n_samples": n_total,
+        "n_samples": len(res.t),
         "n_audited": m,
         "t_audited_end": float(raw["t"][-1]) if m else None,
         "band": band,
         "band_rule": rule,
-        "n_off_surface": n_off,
-        "n_off_vdot_negative": n_neg,
-        "fraction_vdot_negative": frac,
-        "worst_vdot": worst,
-        "t_worst_vdot": t_worst,
-        "eta": eta,
-        "eta_componentwise": eta_c,
-        "s0": s0.tolist(),
-        "s0_inf": s0_inf,
-        "s0_l2": s0_l2,
-        "t_reach": t_reach,
-        "t_reach_joint": t_reach_joint,
-        "t_reach_bound_inf": bound_inf,
-        "t_reach_bound_l2": bound_l2,
-        "reached": k_reach is not None,
-        "stays_in_band": stays,
-        "n_band_exit_samples": int(exits.sum()),
+        **reaching,
         "n_violations": len(violations),
         "n_violation_samples": int(viol.sum()),
         "n_sdot_nonfinite": int(np.sum(~np.isfinite(Vdot))),
-        "disturbance": dist,
+        "disturbance": _disturbance_margin(scn, Ks, Kvd, viol, violations),
         "diverged": res.diverged,
         "t_diverged": finite_or_none(res.t_diverged),
         "diagnosis": res.diagnosis,
         "J": res.J,
         "horizon": scn.horizon,
     }
-
-    # ---- verdict
-    reasons: list[str] = []
-    if res.diverged:
-        verdict = FAIL
-        reasons.append(
-            f"the trajectory diverged — {res.diagnosis}; the {m} sample(s) before the "
-            "divergence are audited below"
-        )
-    if not sliding:
-        if not res.diverged:
-            verdict = NOT_APPLICABLE
-        reasons.append(
-            f"{gains.controller} has no sliding surface and no reaching law: the reaching "
-            "condition does not apply; the figures audit s = K_p e + K_d ė for information only"
-        )
-    else:
-        if violations:
-            first = violations[0]
-            causes_txt = ", ".join(f"{k} {v}" for k, v in causes.items() if v)
-            reasons.append(
-                f"V̇ = sᵀṡ ≥ 0 at {int(viol.sum())} of {n_off} off-surface samples in "
-                f"{len(violations)} interval(s), the first from t = {fmt(first['t_start'])} s "
-                f"(samples by cause: {causes_txt})"
-            )
-        elif n_off:
-            reasons.append(
-                f"V̇ = sᵀṡ < 0 at every one of the {n_off} off-surface samples "
-                f"(η = {fmt(eta)}, η_c = {fmt(eta_c)})"
-            )
-        bad = ~np.isfinite(Vdot)
-        if bad.any():
-            reasons.append(
-                f"ṡ is not finite at {int(bad.sum())} sample(s) of a finite state (first at "
-                f"t = {fmt(float(raw['t'][np.argmax(bad)]))} s): the derivative of s is "
-                "undefined there; those off the surface count as violations"
-            )
-        if band_exits:
-            reasons.append(
-                f"after reaching the band at t = {fmt(t_reach)} s the trajectory leaves it "
-                f"at {int(exits.sum())} samples in {len(band_exits)} interval(s)"
-            )
-        elif k_reach is not None:
-            reasons.append(
-                f"the surface (‖s‖∞ ≤ {fmt(band)}) is reached at t = {fmt(t_reach)} s and "
-                "the trajectory stays in the band afterwards"
-            )
-        elif not res.diverged:
-            b = (
-                f"reaching-time bound ‖s(0)‖∞/η_c = {fmt(bound_inf)} s"
-                if bound_inf
-                else "no reaching-time bound: η_c ≤ 0"
-            )
-            reasons.append(f"the surface is not reached within T = {fmt(scn.horizon)} s ({b})")
-        if not res.diverged:
-            verdict = FAIL if (violations or band_exits) else PASS
+    verdict, reasons = _verdict(res, figures, violations, band_exits, Vdot, raw["t"])
 
     signals = Signals(
         t=raw["t"], e=raw["e"], de=raw["de"], s=s, sdot=sdot, sdot_switch=sw, V=V, Vdot=Vdot,
@@ -1079,6 +949,157 @@ def audit_trajectory(
         signals=signals,
         elapsed=time.perf_counter() - t0,
     )
+
+
+def _surface_band(scn: Scenario, sliding: bool, sw: np.ndarray, band: float | None,
+                  m: int) -> tuple[float, str]:  # fmt: skip
+    """The band (``--band``, else by the module docstring's rule) and its rule in words."""
+    if band is not None:
+        return band, "given (--band)"
+    if sliding and scn.switching in ("sat", "tanh"):
+        return scn.phi, f"φ (boundary layer of {scn.switching})"
+    if sliding:
+        band = BAND_FACTOR * scn.dt * float(np.max(np.abs(sw))) if m else 0.0
+        return (
+            band,
+            "sign: 2·dt·max_k ‖K_v B_p(q_k)⁻¹ τ_s(x_k)‖∞ (= 2 K_s dt for decoupled, nominal)",
+        )
+    return 0.0, "none (no switching term): every sample with s ≠ 0 is off the surface"
+
+
+def _reaching(t: np.ndarray, s: np.ndarray, sdot: np.ndarray, Vdot: np.ndarray, band: float):
+    """The reaching figures (in the order of the JSON) and the masks of the samples on the
+    surface, of the violations and of the band exits."""
+    m = len(t)
+    s_inf = np.max(np.abs(s), axis=1) if m else np.zeros(0)
+    s_l2 = np.sqrt(np.sum(s * s, axis=1)) if m else np.zeros(0)
+    on = s_inf <= band
+    off = ~on
+    viol = off & ~(Vdot < 0)
+    n_off = int(off.sum())
+    n_neg = int(np.sum(off & (Vdot < 0)))
+    if n_off:
+        k_worst = int(np.flatnonzero(off)[np.argmax(Vdot[off])])
+        worst, t_worst = float(Vdot[k_worst]), float(t[k_worst])
+        eta = float(np.min(-Vdot[off] / s_l2[off]))
+    else:
+        worst = t_worst = eta = None
+    comp_off = np.abs(s) > band
+    eta_c = float(np.min(-np.sign(s[comp_off]) * sdot[comp_off])) if comp_off.any() else None
+    s0 = s[0] if m else np.full(s.shape[1], math.nan)
+    s0_inf, s0_l2 = float(np.max(np.abs(s0))), float(np.sqrt(np.sum(s0**2)))
+    k_reach = int(np.argmax(on)) if on.any() else None
+    t_reach_joint = []
+    for j in range(s.shape[1]):
+        onj = np.abs(s[:, j]) <= band
+        t_reach_joint.append(float(t[int(np.argmax(onj))]) if onj.any() else None)
+    exits = np.zeros(m, bool)
+    if k_reach is not None:
+        exits[k_reach:] = off[k_reach:]
+    figures = {
+        "n_off_surface": n_off,
+        "n_off_vdot_negative": n_neg,
+        "fraction_vdot_negative": n_neg / n_off if n_off else None,
+        "worst_vdot": worst,
+        "t_worst_vdot": t_worst,
+        "eta": eta,
+        "eta_componentwise": eta_c,
+        "s0": s0.tolist(),
+        "s0_inf": s0_inf,
+        "s0_l2": s0_l2,
+        "t_reach": float(t[k_reach]) if k_reach is not None else None,
+        "t_reach_joint": t_reach_joint,
+        "t_reach_bound_inf": s0_inf / eta_c if eta_c is not None and eta_c > 0 else None,
+        "t_reach_bound_l2": s0_l2 / eta if eta is not None and eta > 0 else None,
+        "reached": k_reach is not None,
+        "stays_in_band": None if k_reach is None else not exits.any(),
+        "n_band_exit_samples": int(exits.sum()),
+    }
+    return figures, on, viol, exits
+
+
+def _disturbance_margin(scn: Scenario, Ks: float | None, Kvd: np.ndarray, viol: np.ndarray,
+                        violations: list[dict]) -> dict:  # fmt: skip
+    """``‖K_v d‖∞`` against ``K_s`` (``None``: no sliding law) and the violation samples
+    by cause."""
+    m = len(Kvd)
+    dist = {"noise_std": scn.noise_std, "seed": scn.seed}
+    if m:
+        dist["max_Kvd_inf"] = float(np.max(Kvd))
+    if Ks is not None and m:
+        ok = Ks > Kvd
+        dist["fraction_Ks_gt_Kvd"] = float(np.mean(ok))
+        dist["violation_samples_Ks_gt_Kvd"] = int(np.sum(viol & ok))
+        dist["violation_samples_Ks_le_Kvd"] = int(np.sum(viol & ~ok))
+    causes = {c: sum(r["n_samples"] for r in violations if r["cause"] == c)
+              for c in ("law", "disturbance", "mixed")}  # fmt: skip
+    dist["violation_samples_by_cause"] = causes
+    return dist
+
+
+def _verdict(res: SimResult, f: dict, violations: list[dict], band_exits: list[dict],
+             Vdot: np.ndarray, t: np.ndarray) -> tuple[str, list[str]]:  # fmt: skip
+    """The verdict and its reasons, in sentences, from the figures ``f``."""
+    gains = res.gains
+    m = f["n_audited"]
+    reasons: list[str] = []
+    if res.diverged:
+        verdict = FAIL
+        reasons.append(
+            f"the trajectory diverged — {res.diagnosis}; the {m} sample(s) before the "
+            "divergence are audited below"
+        )
+    if gains.controller not in SLIDING:
+        if not res.diverged:
+            verdict = NOT_APPLICABLE
+        reasons.append(
+            f"{gains.controller} has no sliding surface and no reaching law: the reaching "
+            "condition does not apply; the figures audit s = K_p e + K_d ė for information only"
+        )
+        return verdict, reasons
+    n_off, t_reach = f["n_off_surface"], f["t_reach"]
+    if violations:
+        first = violations[0]
+        causes = f["disturbance"]["violation_samples_by_cause"]
+        causes_txt = ", ".join(f"{k} {v}" for k, v in causes.items() if v)
+        reasons.append(
+            f"V̇ = sᵀṡ ≥ 0 at {f['n_violation_samples']} of {n_off} off-surface samples in "
+            f"{len(violations)} interval(s), the first from t = {fmt(first['t_start'])} s "
+            f"(samples by cause: {causes_txt})"
+        )
+    elif n_off:
+        reasons.append(
+            f"V̇ = sᵀṡ < 0 at every one of the {n_off} off-surface samples "
+            f"(η = {fmt(f['eta'])}, η_c = {fmt(f['eta_componentwise'])})"
+        )
+    bad = ~np.isfinite(Vdot)
+    if bad.any():
+        reasons.append(
+            f"ṡ is not finite at {int(bad.sum())} sample(s) of a finite state (first at "
+            f"t = {fmt(float(t[np.argmax(bad)]))} s): the derivative of s is "
+            "undefined there; those off the surface count as violations"
+        )
+    if band_exits:
+        reasons.append(
+            f"after reaching the band at t = {fmt(t_reach)} s the trajectory leaves it "
+            f"at {f['n_band_exit_samples']} samples in {len(band_exits)} interval(s)"
+        )
+    elif f["reached"]:
+        reasons.append(
+            f"the surface (‖s‖∞ ≤ {fmt(f['band'])}) is reached at t = {fmt(t_reach)} s and "
+            "the trajectory stays in the band afterwards"
+        )
+    elif not res.diverged:
+        bound_inf = f["t_reach_bound_inf"]
+        b = (
+            f"reaching-time bound ‖s(0)‖∞/η_c = {fmt(bound_inf)} s"
+            if bound_inf
+            else "no reaching-time bound: η_c ≤ 0"
+        )
+        reasons.append(f"the surface is not reached within T = {fmt(f['horizon'])} s ({b})")
+    if not res.diverged:
+        verdict = FAIL if (violations or band_exits) else PASS
+    return verdict, reasons
 
 
 def audit(
