@@ -382,7 +382,6 @@ def symbolic_audit(
     arm = arm or ArmParams(spec.arm)
     if arm.model != spec.arm:
         raise ParameterError(f"symbolic_audit: arm is {arm.model}, the law's is {spec.arm}")
-    nj = spec.n
     base = {
         "law": spec.law,
         "reaching": spec.reaching if spec.law == "sliding" else None,
@@ -405,7 +404,19 @@ def symbolic_audit(
             "note": "PD uses no model and no equivalent control: there is no closed-loop "
             "identity to check (its error obeys B ë = −k_p e − k_d ė − C q̇ − G − B q̈_d + B d).",
         }
-    control = control or laws.control
+    f = _symbolic_closed_loop(spec, arm, control or laws.control)
+    X, T, P, A, CFG, D = _random_points(spec, arm, n_points, seed)
+    out = [np.array(v, float) for v in f.map(n_points)(X, T, P, A, CFG, D)]
+    if spec.law == "ct":
+        return _ct_check(base, spec.layout, out, P, D)
+    return _sliding_checks(base, spec, arm, out, X, P, CFG[0], D)
+
+
+def _symbolic_closed_loop(spec: laws.LawSpec, arm: ArmParams, control) -> ca.Function:
+    """``(x, t, p, arm, cfg, d) →`` ``s``, ``ṡ`` of ``τ_eq`` alone and of the whole law (each
+    with its cancellation scale), ``e``, ``ė``, ``ë`` and the scale of ``ë``, on the nominal
+    model."""
+    nj = spec.n
     ref = laws.reference(spec.reference)
     lay = spec.layout
     x = ca.SX.sym("x", 2 * nj)
@@ -428,14 +439,17 @@ def symbolic_audit(
     ddq, sd, sc = closed(tau_eq + tau_s)
     e = x[lay.q] - ref.qd
     de = x[lay.dq] - ref.dqd
-    f = ca.Function(
+    return ca.Function(
         "symaudit",
         [x, ref.t, p, a, cfg, d],
         [s, sd_eq, sc_eq, sd, sc, e, de, ddq - ref.ddqd, 1 + ca.fabs(ddq) + ca.fabs(ref.ddqd)],
     )
 
+
+def _random_points(spec: laws.LawSpec, arm: ArmParams, N: int, seed: int) -> tuple:
+    """``X, T, P, A, CFG, D`` at ``N`` points drawn as :data:`RANDOM_POINTS` says."""
+    nj = spec.n
     rng = np.random.default_rng(seed)
-    N = n_points
     X = np.vstack([rng.uniform(-math.pi, math.pi, (nj, N)), rng.uniform(-5, 5, (nj, N))])
     T = rng.uniform(0, 10, (1, N))
     box = default_bounds(nj)
@@ -444,33 +458,43 @@ def symbolic_audit(
     phi = rng.uniform(0.01, 1.0, N)
     CFG = np.vstack([phi, *(np.full(N, math.inf) for _ in range(nj))])
     D = rng.normal(0.0, 2.0, (nj, N))
-    out = [np.array(v, float) for v in f.map(N)(X, T, P, A, CFG, D)]
-    s_c, sd_eq_c, sc_eq_c, sd_c, sc_c, e_n, de_n, eddot, sc_e = out
+    return X, T, P, A, CFG, D
+
+
+def _ct_check(base: dict, lay: laws.Layout, out: list, P: np.ndarray, D: np.ndarray) -> dict:
+    """Computed torque: ``ë = −k_p e − k_d ė + d`` at the random points."""
+    _, _, _, _, _, e_n, de_n, eddot, sc_e = out
+    kp, kd = P[lay.kp], P[lay.kd]
+    intended = -kp * e_n - kd * de_n + D
+    err = float(np.max(np.abs(eddot - intended) / sc_e))
+    check = {
+        "name": "closed loop",
+        "form": "ë = −k_p e − k_d ė + d",
+        "max_rel_error": err,
+        "passed": err <= SYMBOLIC_TOL,
+    }
+    return {
+        **base,
+        "applicable": True,
+        "passed": check["passed"],
+        "checks": [check],
+        "sdot_form": "ë = −k_p e − k_d ė + d (exact on the nominal model)",
+        "vdot_form": None,
+        "sign_definite": None,
+        "fraction_vdot_negative": None,
+        "note": "computed torque has no sliding surface; the check is its error dynamics.",
+    }
+
+
+def _sliding_checks(base: dict, spec: laws.LawSpec, arm: ArmParams, out: list, X: np.ndarray,
+                    P: np.ndarray, phi: np.ndarray, D: np.ndarray) -> dict:  # fmt: skip
+    """A sliding law: ``s``, ``ṡ`` of ``τ_eq`` alone and of the whole law against their
+    intended forms, computed independently in NumPy (``B`` from the SymPy derivation)."""
+    s_c, sd_eq_c, sc_eq_c, sd_c, sc_c, e_n, de_n, _, _ = out
+    nj, N, lay = spec.n, X.shape[1], spec.layout
     kp, kd = P[lay.kp], P[lay.kd]
     Ks, gam, mu = P[lay.Ks], P[lay.gamma], P[lay.mu]
     Kvd = kd * D
-
-    if spec.law == "ct":
-        intended = -kp * e_n - kd * de_n + D
-        err = float(np.max(np.abs(eddot - intended) / sc_e))
-        check = {
-            "name": "closed loop",
-            "form": "ë = −k_p e − k_d ė + d",
-            "max_rel_error": err,
-            "passed": err <= SYMBOLIC_TOL,
-        }
-        return {
-            **base,
-            "applicable": True,
-            "passed": check["passed"],
-            "checks": [check],
-            "sdot_form": "ë = −k_p e − k_d ė + d (exact on the nominal model)",
-            "vdot_form": None,
-            "sign_definite": None,
-            "fraction_vdot_negative": None,
-            "note": "computed torque has no sliding surface; the check is its error dynamics.",
-        }
-
     # independent NumPy side
     s_n = kp * e_n + kd * de_n + gam * np.sign(e_n) * np.abs(e_n) ** mu
     fB = _numeric_B(arm)
@@ -571,8 +595,6 @@ def sliding_dynamics(gains: Gains, e0) -> dict:
     >>> round(r["joints"][0]["pole"], 4)
     -6.6667
     """
-    import control
-
     e0 = np.abs(np.asarray(e0, float))
     c = gains.controller
     if c == "pd":
@@ -588,57 +610,67 @@ def sliding_dynamics(gains: Gains, e0) -> dict:
         kp = float(getattr(gains, f"kp{j + 1}"))
         kd = float(getattr(gains, f"kd{j + 1}"))
         if c == "ctlqr":
-            A = np.array([[0.0, 1.0], [-kp, -kd]])
-            sys = control.ss(A, [[0.0], [kp]], [[1.0, 0.0]], [[0.0]])
-            poles = np.sort_complex(control.poles(sys))
-            info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
-            wn = math.sqrt(kp)
-            joints.append(
-                {
-                    "joint": j + 1,
-                    "equation": f"ë + {kd:.6g} ė + {kp:.6g} e = 0",
-                    "poles": [[float(z.real), float(z.imag)] for z in poles],
-                    "natural_frequency": wn,
-                    "damping": kd / (2 * wn),
-                    "time_constant": 1.0 / float(np.min(np.abs(poles.real))),
-                    "settling_time": float(info["SettlingTime"]),
-                    "overshoot_percent": float(info["Overshoot"]),
-                }
-            )
-            continue
-        g, mu = float(gains.gamma), float(gains.mu)
-        linear = mu == 1.0 or g == 0.0
-        with np.errstate(all="ignore"):  # extreme gains: a or the rate may overflow to inf
-            a = float(np.float64(kp + g) / kd if linear else np.float64(kp) / kd)
-            ej = float(e0[j])
-            rate = (
-                np.float64(kp + g * mu * np.float64(ej) ** (mu - 1.0)) / kd
-                if ej > 0 or mu == 1.0
-                else np.float64(kp) / kd
-            )
-        if 1e-6 < a < 1e12:  # python-control's step_info is numerical: keep it in range
-            sys = control.tf([a], [1.0, a])
-            pole = float(np.real(control.poles(sys))[0])
-            info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
-        else:  # python-control cannot take it; the first-order system's exact figures
-            pole = -a
-            info = {"SettlingTime": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf}
-        joints.append(
-            {
-                "joint": j + 1,
-                "equation": f"{kd:.6g} ė + {kp:.6g} e + {g:.6g} sig(e)^{mu:.6g} = 0",
-                "kind": "linear" if linear else "linearised at e = 0",
-                "pole": pole,
-                "time_constant": -1.0 / pole if pole else math.inf,
-                "settling_time": float(info["SettlingTime"]),
-                "e0": ej,
-                "rate_at_e0": float(rate),
-                "time_to_2pct_from_e0": _settle_time(kp, kd, g, mu, ej, SETTLE_FRACTION),
-                "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf,
-            }
-        )
+            joints.append(_ct_joint(j, kp, kd))
+        else:
+            g, mu = float(gains.gamma), float(gains.mu)
+            joints.append(_sliding_joint(j, kp, kd, g, mu, float(e0[j])))
     kind = "error dynamics (computed torque)" if c == "ctlqr" else "sliding phase"
     return {"applicable": True, "kind": kind, "joints": joints, "note": ""}
+
+
+def _ct_joint(j: int, kp: float, kd: float) -> dict:
+    """Joint ``j`` (0-based) of computed torque: ``ë + k_d ė + k_p e = 0`` as ``control.ss``."""
+    import control
+
+    A = np.array([[0.0, 1.0], [-kp, -kd]])
+    sys = control.ss(A, [[0.0], [kp]], [[1.0, 0.0]], [[0.0]])
+    poles = np.sort_complex(control.poles(sys))
+    info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
+    wn = math.sqrt(kp)
+    return {
+        "joint": j + 1,
+        "equation": f"ë + {kd:.6g} ė + {kp:.6g} e = 0",
+        "poles": [[float(z.real), float(z.imag)] for z in poles],
+        "natural_frequency": wn,
+        "damping": kd / (2 * wn),
+        "time_constant": 1.0 / float(np.min(np.abs(poles.real))),
+        "settling_time": float(info["SettlingTime"]),
+        "overshoot_percent": float(info["Overshoot"]),
+    }
+
+
+def _sliding_joint(j: int, kp: float, kd: float, g: float, mu: float, ej: float) -> dict:
+    """Joint ``j`` (0-based) on ``s = 0``: ``k_d ė + k_p e + γ sig(e)^μ = 0`` (see
+    :func:`sliding_dynamics`); ``ej = |e_j(0)|``."""
+    import control
+
+    linear = mu == 1.0 or g == 0.0
+    with np.errstate(all="ignore"):  # extreme gains: a or the rate may overflow to inf
+        a = float(np.float64(kp + g) / kd if linear else np.float64(kp) / kd)
+        rate = (
+            np.float64(kp + g * mu * np.float64(ej) ** (mu - 1.0)) / kd
+            if ej > 0 or mu == 1.0
+            else np.float64(kp) / kd
+        )
+    if 1e-6 < a < 1e12:  # python-control's step_info is numerical: keep it in range
+        sys = control.tf([a], [1.0, a])
+        pole = float(np.real(control.poles(sys))[0])
+        info = control.step_info(sys, SettlingTimeThreshold=SETTLE_FRACTION)
+    else:  # python-control cannot take it; the first-order system's exact figures
+        pole = -a
+        info = {"SettlingTime": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf}
+    return {
+        "joint": j + 1,
+        "equation": f"{kd:.6g} ė + {kp:.6g} e + {g:.6g} sig(e)^{mu:.6g} = 0",
+        "kind": "linear" if linear else "linearised at e = 0",
+        "pole": pole,
+        "time_constant": -1.0 / pole if pole else math.inf,
+        "settling_time": float(info["SettlingTime"]),
+        "e0": ej,
+        "rate_at_e0": float(rate),
+        "time_to_2pct_from_e0": _settle_time(kp, kd, g, mu, ej, SETTLE_FRACTION),
+        "linear_time_to_2pct": math.log(1.0 / SETTLE_FRACTION) / a if a else math.inf,
+    }
 
 
 # =========================================================================== the audit
