@@ -465,6 +465,42 @@ def error_form_sdot(
     return laws.surface(e, de, p), sdot
 
 
+def _plant_variables(region: Region, arm: ArmParams, var) -> tuple:
+    """The plant parameter vector over ``region`` (``var(name, box)`` makes a varying one a
+    variable) and ``{name: SX}`` of those that differ from the nominal ``arm``."""
+    nominal = arm.as_dict()
+    plant_vals = []
+    plant_sx = {}
+    for k in ArmParams().names():
+        box = region.plant.get(k, (nominal[k], nominal[k]))
+        if box[0] < box[1] or box[0] != nominal[k]:
+            plant_sx[k] = var(f"plant.{k}", box) if box[0] < box[1] else ca.SX(box[0])
+            plant_vals.append(plant_sx[k])
+        else:
+            plant_vals.append(ca.SX(box[0]))
+    return ca.vertcat(*plant_vals), plant_sx
+
+
+@dataclass
+class _Decoder:
+    """The replay record of a region point ``z``: ``q, dq, t`` (``None`` with reference
+    boxes), the reference values, the plant parameters and ``d``."""
+
+    fref: ca.Function
+    n: int
+    t_index: int | None
+
+    def __call__(self, zv) -> dict:
+        n = self.n
+        qd_, dqd_, ddqd_, x_, pl_, d_ = (np.array(v, float).ravel() for v in self.fref(zv))
+        rec = {"q": x_[:n].tolist(), "dq": x_[n:].tolist()}
+        rec["t"] = float(zv[self.t_index]) if self.t_index is not None else None
+        rec["reference"] = {"qd": qd_.tolist(), "dqd": dqd_.tolist(), "ddqd": ddqd_.tolist()}
+        rec["plant"] = dict(zip(ArmParams().names(), pl_.tolist(), strict=True))
+        rec["d"] = d_.tolist()
+        return rec
+
+
 def build_problem(
     region: Region,
     scn: Scenario,
@@ -520,17 +556,7 @@ def build_problem(
         qbox = IntervalFunction(ca.Function("qbox", [zp], [qd + e]))
         ((qlo, qhi),) = qbox([(np.array(lo), np.array(hi))])
         q = ca.vertcat(*(var(f"q{i + 1}", (qlo[i], qhi[i])) for i in range(n)))
-    nominal = scn.arm.as_dict()
-    plant_vals = []
-    plant_sx = {}
-    for k in ArmParams().names():
-        box = region.plant.get(k, (nominal[k], nominal[k]))
-        if box[0] < box[1] or box[0] != nominal[k]:
-            plant_sx[k] = var(f"plant.{k}", box) if box[0] < box[1] else ca.SX(box[0])
-            plant_vals.append(plant_sx[k])
-        else:
-            plant_vals.append(ca.SX(box[0]))
-    plant = ca.vertcat(*plant_vals)
+    plant, plant_sx = _plant_variables(region, scn.arm, var)
     if region.D > 0:
         d = ca.vertcat(*(var(f"d{i + 1}", (-region.D, region.D)) for i in range(n)))
     else:
@@ -550,19 +576,7 @@ def build_problem(
     F = ca.Function("region_sdot", [z, w, p], [s, sdot], ["z", "w", "p"], ["s", "sdot"])
     fref = ca.Function("ref", [z], [qd, dqd, ddqd, ca.vertcat(qd + e, dqd + de), plant, d])
     switching = "sign" if spec.reaching == "paper" else spec.switching
-
-    def decode(zv):
-        qd_, dqd_, ddqd_, x_, pl_, d_ = (np.array(v, float).ravel() for v in fref(zv))
-        rec = {"q": x_[:n].tolist(), "dq": x_[n:].tolist()}
-        if region.t is not None:
-            rec["t"] = float(zv[names.index("t")])
-        else:
-            rec["t"] = None
-        rec["reference"] = {"qd": qd_.tolist(), "dqd": dqd_.tolist(), "ddqd": ddqd_.tolist()}
-        rec["plant"] = dict(zip(ArmParams().names(), pl_.tolist(), strict=True))
-        rec["d"] = d_.tolist()
-        return rec
-
+    decode = _Decoder(fref, n, names.index("t") if region.t is not None else None)
     return Problem(
         F,
         names,
