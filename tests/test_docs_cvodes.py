@@ -18,6 +18,7 @@ from armsmc.cli.main import main
 from armsmc.experiments import bench
 from armsmc.experiments import reproduce as R
 from armsmc.params import PAPER, preset
+from armsmc.reports import bench as bench_report
 from armsmc.sim.cvodes import simulate_cvodes
 from armsmc.sim.simulate import diagnose, rollout, simulate
 
@@ -218,7 +219,7 @@ def _bench_result(repo_root, quick: bool) -> dict:
 
 
 def test_bench_quick_does_not_judge_full_scale_targets(repo_root, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(bench, "write", lambda result, out_dir: [])
+    monkeypatch.setattr(bench_report, "write", lambda result, out_dir: [])
     for quick in (True, False):
         res = _bench_result(repo_root, quick)
         for t in res["targets"]:
@@ -227,7 +228,7 @@ def test_bench_quick_does_not_judge_full_scale_targets(repo_root, tmp_path, monk
         assert main(["bench", "--quick" if quick else "--repeats=1", "--out-dir",
                      str(tmp_path)]) == 0  # fmt: skip
         out = capsys.readouterr().out
-        md = bench.render_markdown(res).split("## Targets")[1].split("\n## ")[0]
+        md = bench_report.render_markdown(res).split("## Targets")[1].split("\n## ")[0]
         if quick:
             assert "NOT met" not in out and "not measured (quick)" in out
             assert "tuning not measured (quick)" in out and "tuning 0.00 s" not in out

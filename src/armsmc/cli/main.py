@@ -688,7 +688,7 @@ _MODULE_COMMANDS = (
     "tuning.tune",
     "experiments.campaign",
     "experiments.reproduce",
-    "experiments.bench",
+    "cli.bench",
 )
 
 
