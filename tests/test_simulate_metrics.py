@@ -206,7 +206,7 @@ def test_audit_figures_have_units_and_ticks_that_do_not_collide():
 
 
 def test_tune_convergence_is_on_a_log_axis():
-    from armsmc.tuning.tune import convergence_figure
+    from armsmc.reports.tune import convergence_figure
 
     hist = [10.0, 5.0, 4.0] + [3.5] * 20 + [3.4999] * 70 + [3.49985] * 7
     fake = SimpleNamespace(

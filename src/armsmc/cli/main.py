@@ -685,7 +685,7 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 #: :func:`emit_json` from here.
 _MODULE_COMMANDS = (
     "analysis.audit",
-    "tuning.tune",
+    "cli.tune",
     "experiments.campaign",
     "experiments.reproduce",
     "cli.bench",

@@ -16,7 +16,7 @@ Files
     ``scenario_digest`` and ``scenario``, ``armsmc_version``, ``wall_time`` [s] and
     ``evaluations_per_second``. Non-finite numbers are written as ``null``.
 ``<out stem>.png``
-    The convergence plot, beside the result.
+    The convergence plot, beside the result (:mod:`armsmc.reports.tune`).
 checkpoint (``--checkpoint``, default ``<out stem>.checkpoint.json``)
     Written atomically after the initial population and after every iteration: the solver
     state (:meth:`armsmc.tuning.optimize.GreyWolfSolver.get_state`: positions, leaders, iteration,
@@ -24,11 +24,12 @@ checkpoint (``--checkpoint``, default ``<out stem>.checkpoint.json``)
     ends with exactly the result of an uninterrupted run (Ctrl-C or ``kill -9`` at any
     moment). The default checkpoint is deleted when the run completes; one named with
     ``--checkpoint`` is kept.
+
+The command line is :mod:`armsmc.cli.tune`.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import secrets
 import sys
@@ -43,7 +44,7 @@ import numpy as np
 from .. import __version__
 from ..control.registry import controller as controller_entry
 from ..errors import ArmsmcError, ParameterError, check_choice, shorten
-from ..io import atomic_write_json, lock_beside, output_file, output_problem
+from ..io import atomic_write_json
 from ..params import CONTROLLERS, Gains, Scenario, gain_names, validate_bounds
 from ..sim.executors import EXECUTORS, Executor, make_executor
 from .optimize import METHODS, GreyWolfSolver
@@ -61,7 +62,6 @@ __all__ = [
     "default_checkpoint",
     "parse_bounds",
     "read_checkpoint",
-    "register_cli",
     "tune",
     "write_result",
 ]
@@ -494,7 +494,9 @@ def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto
 
 
 def _clean_costs(c: dict) -> dict:
-    return {k: (_finite_or_none(v) if isinstance(v, float) else v) for k, v in c.items()}
+    from ..reports.format import finite_or_none
+
+    return {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in c.items()}
 
 
 def _objective(scn: Scenario, ex: Executor, settings: TuneSettings) -> ArmObjective:
@@ -504,11 +506,6 @@ def _objective(scn: Scenario, ex: Executor, settings: TuneSettings) -> ArmObject
 
 
 # --------------------------------------------------------------------------- result
-
-
-def _finite_or_none(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _none_to_inf(v: float | None) -> float:
@@ -601,14 +598,16 @@ class TuneResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``result.json`` (non-finite numbers as ``None``)."""
+        from ..reports.format import finite_or_none
+
         s = self.settings
         return {
             "format": RESULT_FORMAT,
             "controller": self.controller,
             "gains": self.gains.as_dict(),
-            "J": _finite_or_none(self.J),
-            "initial_J": _finite_or_none(self.initial_J),
-            "history": [_finite_or_none(v) for v in self.history],
+            "J": finite_or_none(self.J),
+            "initial_J": finite_or_none(self.initial_J),
+            "history": [finite_or_none(v) for v in self.history],
             "nfev": self.nfev,
             "nit": self.nit,
             "success": self.success,
@@ -627,7 +626,7 @@ class TuneResult:
             "armsmc_version": __version__,
             "wall_time": self.wall_time,
             "sessions": self.sessions,
-            "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
+            "evaluations_per_second": finite_or_none(self.evaluations_per_second),
             "at_bounds": self.at_bounds(),
             **({"costs": _clean_costs(self.costs)} if self.costs is not None else {}),
             **({"nfev_history": self.nfev_history} if self.nfev_history is not None else {}),
@@ -639,66 +638,13 @@ class TuneResult:
         }
 
 
-def plot_convergence(result: TuneResult, path: str | Path) -> Path:
-    """Write :func:`convergence_figure` of ``result`` as PNG; returns the path."""
-    from ..reports.figures import save_figure
-
-    return save_figure(convergence_figure(result), path)
-
-
-def convergence_figure(result: TuneResult):
-    """Best ``J`` against iteration (iteration 0: the initial population), on a log axis,
-    and below it ``J − J_final`` (log), which shows the late, small improvements that a
-    plot of ``J`` alone draws as a flat line. Returns the matplotlib figure."""
-    from matplotlib.figure import Figure
-
-    from ..reports.figures import plain_log_axis
-
-    y = np.array([result.initial_J, *result.history], dtype=float)
-    it = np.arange(y.size)
-    fig = Figure(figsize=(7, 6.4))
-    ax, gap_ax = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
-    ok = np.isfinite(y)
-    ax.step(it[ok], y[ok], where="post", lw=1.6, label=f"best J ({result.settings.method})")
-    plain_log_axis(ax)
-    ax.set_ylabel("best J = sqrt(∫e1²) + sqrt(∫e2²)")
-    ax.grid(True, which="both", alpha=0.3)
-    s, scn = result.settings, result.scenario
-    ax.set_title(
-        f"{s.method.upper()}, {s.wolves} wolves × {s.iterations} iterations, seed {s.seed}: "
-        f"J = {result.J:.6g}\nscenario '{scn.name}', T = {scn.horizon:g} s, dt = {scn.dt:g} s",
-        fontsize=9,
-    )
-    ax.legend(loc="upper right", fontsize=8)
-    final = y[ok][-1] if ok.any() else np.nan
-    gap = y - final
-    pos = ok & (gap > 0)
-    if pos.any():
-        # Draw up to the iteration that reaches the final value (the gap is 0 from there).
-        last = int(np.flatnonzero(pos)[-1]) + 1
-        sel = ok & (it <= last)
-        g = np.where(gap[sel] > 0, gap[sel], np.nan)
-        gap_ax.step(it[sel], g, where="post", lw=1.6, color="C1")
-        gap_ax.axvline(last, color="k", ls=":", lw=0.9,
-                       label=f"final J reached at iteration {last}")  # fmt: skip
-        gap_ax.set_yscale("log")
-        gap_ax.legend(loc="upper right", fontsize=8)
-    else:
-        gap_ax.text(0.5, 0.5, "no improvement after iteration 0", ha="center",
-                    transform=gap_ax.transAxes)  # fmt: skip
-    gap_ax.set_xlim(ax.get_xlim())
-    gap_ax.set_xlabel("iteration")
-    gap_ax.set_ylabel(f"J − J_final (J_final = {final:.6g})")
-    gap_ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
 def write_result(result: TuneResult, path: str | Path, plot: bool = True) -> list[Path]:
     """Write ``result.json`` (atomically) and, with ``plot``, ``<stem>.png`` beside it."""
     path = Path(path)
     written = [atomic_write_json(path, result.to_dict())]
     if plot:
+        from ..reports.tune import plot_convergence
+
         written.append(plot_convergence(result, path.with_suffix(".png")))
     return written
 
@@ -799,6 +745,8 @@ def _checkpoint_dict(
     settings: TuneSettings, scn: Scenario, state: dict[str, Any], initial_J: float,
     elapsed: float, sessions: int,
 ) -> dict[str, Any]:  # fmt: skip
+    from ..reports.format import finite_or_none
+
     return {
         "format": CHECKPOINT_FORMAT,
         "armsmc_version": __version__,
@@ -806,7 +754,7 @@ def _checkpoint_dict(
         "settings": settings.as_dict(),
         "scenario_digest": scn.digest(),
         "scenario": scn.to_dict(),
-        "initial_J": _finite_or_none(initial_J),
+        "initial_J": finite_or_none(initial_J),
         "elapsed": elapsed,
         "sessions": sessions,
         "solver": state,
@@ -1077,278 +1025,3 @@ def _tune_peer(
     finally:
         if own:
             ex.close()
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
-    if text is None:
-        return None
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        vals = ()
-    if len(vals) != 3:
-        raise ParameterError(
-            f"--emphasis: expected three numbers alpha_F,beta_F,delta_F (e.g. 1.1,1.0,0.9); "
-            f"got {shorten(text)}"
-        )
-    return vals  # type: ignore[return-value]
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``armsmc tune`` to the subcommands of the ``armsmc`` parser."""
-    from ..cli.main import add_scenario_args
-
-    p = sub.add_parser(
-        "tune",
-        help="tune a controller's gains (default the NSMC's) with EGWO or GWO over the "
-        "compiled rollout",
-        description="Tune the gains of a controller (default the paper's NSMC, X = [kp1, "
-        "kd1, …, kpn, kdn, Ks, gamma, mu]; --controller for another one's own vector) to "
-        "minimise J = Σ_i sqrt(∫e_i²) (eq. 27) with the paper's EGWO or Mirjalili's GWO, "
-        "evaluating each population in one call into the compiled rollout. Writes "
-        "result.json (replay it with 'armsmc simulate --gains-file FILE' and the same "
-        "scenario options) and a convergence PNG beside it; checkpoints after every "
-        "iteration so that an interrupted run resumes exactly with --resume.",
-    )
-    add_scenario_args(p, gains=False)
-    g = p.add_argument_group("optimizer")
-    g.add_argument(
-        "--controller",
-        default=TUNED_CONTROLLER,
-        help="whose gains: nsmc (default; kp_i, kd_i, Ks, gamma, mu), pdsmc (kp_i, kd_i, Ks), "
-        "smc (lam_i, Ks), pd (kp_i, kd_i) or ctlqr (its LQR weights qe, qv), each in its "
-        "own default box (README 'Tuning')",
-    )
-    g.add_argument(
-        "--optimizer",
-        default="egwo",
-        help="egwo (default, the paper's), gwo, or a peer in the same budget: de, de-polish "
-        "(scipy's differential_evolution without/with its polish), cma (CMA-ES), random",
-    )
-    g.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
-    g.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
-    g.add_argument(
-        "--seed",
-        type=int,
-        help="seed of the optimizer (default: a fresh random seed, recorded in the result)",
-    )
-    g.add_argument(
-        "--emphasis", help="EGWO's alpha_F,beta_F,delta_F (default 1.1,1.0,0.9; gwo: 1,1,1)"
-    )
-    g.add_argument(
-        "--bounds",
-        help="search box as name=lo:hi pairs, e.g. kp1=1:500,mu=1:3 (default: the "
-        "scenario's for nsmc, the controller's own box otherwise; names those of "
-        "--controller's tuning vector)",
-    )
-    g.add_argument(
-        "--polish",
-        action="store_true",
-        help="after the optimizer, bounded L-BFGS-B on the exact gradient of J from the best "
-        f"wolf, with {POLISH_SHARE:.0%} of the budget",
-    )
-    g.add_argument(
-        "--effort-weight",
-        type=float,
-        default=0.0,
-        help="add this times the control effort sum_j int tau_j^2 dt to J (default 0)",
-    )
-    g.add_argument(
-        "--chattering-weight",
-        type=float,
-        default=0.0,
-        help="add this times the chattering sum_j TV(tau_j)/T to J (default 0)",
-    )
-    g.add_argument(
-        "--max-saturation",
-        type=float,
-        help="with --torque-limit: reject candidates whose torque is on the limit at more "
-        "than this fraction of the samples",
-    )
-    g.add_argument(
-        "--budget",
-        type=int,
-        help="rollout equivalents of the whole run (default wolves x (iterations + 1); a "
-        f"gradient counts {GRAD_COST:g})",
-    )
-    e = p.add_argument_group("execution")
-    e.add_argument(
-        "--executor",
-        default="threads",
-        help=f"{', '.join(EXECUTORS)}: where the rollouts run (default threads: threads "
-        "inside the compiled map)",
-    )
-    e.add_argument("--workers", type=int, help="threads or processes (default: all cores)")
-    o = p.add_argument_group("output")
-    o.add_argument(
-        "--out",
-        type=output_file,
-        default=DEFAULT_OUT,
-        help=f"result JSON (default {DEFAULT_OUT} under the current folder); the convergence "
-        "plot goes beside it as <stem>.png",
-    )
-    o.add_argument(
-        "--checkpoint",
-        type=output_file,
-        help="checkpoint file (default <out stem>.checkpoint.json, deleted when the run "
-        "completes; a file named here is kept)",
-    )
-    o.add_argument("--resume", action="store_true", help="continue the run saved in the checkpoint")
-    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    p.set_defaults(func=_cmd_tune)
-
-
-def _cmd_tune(args: argparse.Namespace) -> int:
-    """``armsmc tune``, holding the lock of its checkpoint: a second ``armsmc tune`` on the
-    same checkpoint (with ``--resume`` or not) is refused while this one runs."""
-    out = Path(args.out)
-    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
-    busy = (
-        f"checkpoint {ckpt} is in use by another 'armsmc tune'; wait for it to finish, or "
-        "give another --out or --checkpoint"
-    )
-    with lock_beside(ckpt, busy):
-        return _tune_command(args)
-
-
-def _tune_command(args: argparse.Namespace) -> int:
-    from ..cli.main import EXIT_OK, UsageError, emit_json, scenario_from_args
-
-    scn, _ = scenario_from_args(args)
-    check_choice("--optimizer", args.optimizer, OPTIMIZERS)
-    check_choice("--executor", args.executor, EXECUTORS)
-    check_choice("--controller", args.controller, CONTROLLERS)
-    settings = TuneSettings(
-        controller=args.controller,
-        method=args.optimizer,
-        wolves=args.wolves,
-        iterations=args.iterations,
-        seed=args.seed,
-        emphasis=_parse_emphasis(args.emphasis),
-        bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
-        polish=args.polish,
-        budget=args.budget,
-        effort_weight=args.effort_weight,
-        chattering_weight=args.chattering_weight,
-        max_saturation=args.max_saturation,
-    )
-    if settings.max_saturation is not None and scn.torque_limit is None:
-        raise UsageError("--max-saturation needs a --torque-limit (nothing saturates without)")
-    out = Path(args.out)
-    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
-    if ckpt.resolve() == out.resolve():
-        raise UsageError(f"--checkpoint must differ from --out; both are {out}")
-    derived = [out.with_suffix(".png")] + ([ckpt] if args.checkpoint is None else [])
-    for path in derived:  # the files written beside --out (--out itself is checked by argparse)
-        problem = output_problem(path, folder=False)
-        if problem:
-            raise UsageError(problem)
-    if not args.resume and ckpt.exists():
-        try:
-            old = read_checkpoint(ckpt)
-            unfinished = old["solver"]["nit"] < old["solver"]["max_iter"]
-        except (TuneError, KeyError, TypeError):
-            unfinished = True
-        if unfinished:
-            raise UsageError(
-                f"checkpoint {ckpt} holds an unfinished run; add --resume to continue it, or "
-                "delete the file to start a new one"
-            )
-        ckpt.unlink()  # a finished run's: the new run replaces it
-    progress = not args.quiet and not args.json and sys.stderr.isatty()
-    try:
-        result = tune(
-            scn,
-            settings,
-            executor=args.executor,
-            workers=args.workers,
-            backend=args.backend,
-            checkpoint=ckpt,
-            resume=args.resume,
-            progress=progress,
-        )
-    except KeyboardInterrupt:
-        try:
-            st = read_checkpoint(ckpt)["solver"]
-            where = f"holds iteration {st['nit']} of {st['max_iter']}"
-        except (TuneError, KeyError, TypeError):
-            where = None
-        if where is None:
-            print("armsmc: interrupted before the first checkpoint; nothing to resume",
-                  file=sys.stderr)  # fmt: skip
-        else:
-            print(
-                f"armsmc: interrupted; the checkpoint {ckpt} {where}; run the same command "
-                "with --resume to continue",
-                file=sys.stderr,
-            )
-        return 130
-    files = write_result(result, out)
-    if args.checkpoint is None and ckpt.exists():
-        ckpt.unlink()
-    data = result.to_dict()
-    if args.json:
-        emit_json({**data, "files": [str(f) for f in files]})
-        return EXIT_OK
-    if args.quiet:
-        return EXIT_OK
-    s = result.settings
-    print(
-        f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
-        f"s): "
-        + (
-            f"{s.total_budget} rollouts in batches of {s.wolves}"
-            if s.method in PEER_METHODS
-            else f"{s.wolves} wolves x {s.optimizer_iterations} iterations"
-        )
-        + f", seed {s.seed}, executor "
-        f"{result.executor.get('executor')} ({result.executor.get('workers')})"
-    )
-    if math.isfinite(result.J):
-        what = "objective" if s.has_costs else "J"
-        print(f"  {what} = {result.J:.10g}   (best initial wolf {result.initial_J:.6g})")
-        c = result.costs or {}
-        if c.get("peak_torque") is not None:
-            pk = ", ".join(f"{v:.4g}" for v in c["peak_torque"])
-            print(
-                f"  tracking J {c['J']:.6g}; peak |tau| {pk} N m; effort "
-                f"{c['effort_total']:.4g} N^2 m^2 s; chattering {c['chattering_total']:.4g} "
-                f"N m/s" + (f"; on the torque limit {c['saturation']:.1%} of the time"
-                            if scn.torque_limit is not None else "")
-            )  # fmt: skip
-    else:
-        print("  J = inf: every rollout diverged; try a smaller --dt or other --bounds")
-    print(
-        f"  nfev {result.nfev}, wall time {result.wall_time:.3g} s"
-        + (f" over {result.sessions} sessions" if result.sessions > 1 else "")
-        + (
-            f", {result.evaluations_per_second:.0f} evaluations/s in the iterations"
-            if math.isfinite(result.evaluations_per_second)
-            else ""
-        )
-    )
-    if result.polish is not None:
-        p = result.polish
-        print(
-            f"  polish: J {p['J_before']:.10g} -> {p['J_after']:.10g} in "
-            f"{p['gradient_evaluations']} gradient evaluations ({p['cost']:g} rollout "
-            f"equivalents); whole run {result.rollout_equivalents:g} of budget "
-            f"{s.total_budget}"
-        )
-    print("  gains: " + ", ".join(f"{k}={v:.6g}" for k, v in result.gains.as_dict().items()))
-    edge = result.at_bounds()
-    if edge:
-        print(
-            "  on the edge of the search box: "
-            + ", ".join(f"{k} at its {side} bound" for k, side in edge.items())
-            + " (widen --bounds to see whether J improves past it)"
-        )
-    for f in files:
-        print(f"  wrote {f}")
-    print(f"  replay: armsmc simulate --gains-file {out} (with the same scenario options)")
-    return EXIT_OK
