@@ -19,6 +19,7 @@ from armsmc.experiments import bench
 from armsmc.experiments import reproduce as R
 from armsmc.params import PAPER, preset
 from armsmc.reports import bench as bench_report
+from armsmc.reports import paper as P
 from armsmc.sim.cvodes import simulate_cvodes
 from armsmc.sim.simulate import diagnose, rollout, simulate
 
@@ -204,7 +205,7 @@ def test_egwo_lower_claim_follows_significance(repo_root):
     # a significant campaign is not overturned by one unlucky seed
     r["tuning"]["gwo"]["history"] = [x * 0.5 for x in r["tuning"]["egwo"]["history"]]
     assert _lower_claim(r)["verdict"] == "holds"
-    md = R.render_readme(r)
+    md = P.render_readme(r)
     assert "one-sided (H1: EGWO lower" in md and "two-sided (the campaign report" in md
 
 

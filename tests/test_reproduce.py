@@ -11,6 +11,7 @@ import pytest
 
 from armsmc.cli.main import main
 from armsmc.experiments import reproduce as R
+from armsmc.reports import paper as P
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +37,7 @@ def test_every_file_is_produced(quick):
     assert set(res["figures"]) == expected
     for f in expected:
         w, h = png_size(out / f)
-        assert (w, h) == (R.FIG_SIZE[0] * R.FIG_DPI, R.FIG_SIZE[1] * R.FIG_DPI)
+        assert (w, h) == (P.FIG_SIZE[0] * P.FIG_DPI, P.FIG_SIZE[1] * P.FIG_DPI)
         assert (out / f).stat().st_size > 10_000
 
 
@@ -221,23 +222,23 @@ def test_readme_findings_follow_the_numbers(quick):
     r = copy.deepcopy(res)
     r["lyapunov"].update(paper="fail", decoupled="pass")
     r["runs"]["nsmc"].update(diverged=True, diagnosis="diverged at t = 0.002 s: stiff")
-    md = R.render_readme(r)
+    md = P.render_readme(r)
     assert "**Eq. 22's sign.** " in md and "drives `s` away from zero" in md
     assert "NSMC row of Table 1 is stiff.** diverged at t = 0.002 s: stiff. At" in md
     r["lyapunov"]["paper"] = "pass"
     r["runs"]["nsmc"].update(diverged=False, diagnosis="", J=4.0)
-    md = R.render_readme(r)
+    md = P.render_readme(r)
     assert "not confirmed by this run" in md and "drives `s` away" not in md
     assert "is stiff" not in md and "runs at dt =" in md
     # The box-edge sentence names exactly the gains on an edge.
     b = {"kp1": [1.0, 500.0], "Ks": [0.1, 50.0], "mu": [1.0, 5.0]}
-    text = R._at_bounds({"kp1": 10.0, "Ks": 50.0, "mu": 1.0}, b)
+    text = P._at_bounds({"kp1": 10.0, "Ks": 50.0, "mu": 1.0}, b)
     assert "Ks = 50 at its upper bound" in text and "mu = 1 at its lower bound" in text
     assert "kp1" not in text and "reaching phase" in text
-    assert "inside the search box" in R._at_bounds({"kp1": 10.0, "Ks": 5.0, "mu": 2.0}, b)
+    assert "inside the search box" in P._at_bounds({"kp1": 10.0, "Ks": 5.0, "mu": 2.0}, b)
     # PD's noise sentence follows its J ratio.
     r["noise_runs"]["pd"]["J"] = 3.0 * r["runs"]["pd"]["J"]
-    assert "PD is hurt by the noise" in R.render_readme(r)
+    assert "PD is hurt by the noise" in P.render_readme(r)
 
 
 def test_lyapunov_claim_quotes_the_region_check(repo_root):

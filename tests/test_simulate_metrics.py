@@ -230,14 +230,14 @@ def _overlaps(fig, legend, ax) -> bool:
 
 
 def test_paper_signal_figures_are_small_multiples_with_legends_off_the_data():
-    from armsmc.experiments import reproduce as R
+    from armsmc.reports import paper as P
     from armsmc.sim.simulate import simulate
 
     scn = PAPER.replace(horizon=0.5)
     sims = {n: simulate(scn, preset(n)) for n in ("smc", "pdsmc", "nsmc", "nsmc-gwo",
                                                     "nsmc-egwo", "ctlqr")}  # fmt: skip
     sims["nsmc-gwo-ours"] = sims["nsmc-egwo-ours"] = sims["ctlqr"]
-    fig = R._signal_axes(sims, [n for n in R.FIGURE_RUNS if n in sims], lambda s: s.e,
+    fig = P._signal_axes(sims, [n for n in P.FIGURE_RUNS if n in sims], lambda s: s.e,
                          "e{j} [rad]", "Fig. 5", reference=False)  # fmt: skip
     axes = fig.axes
     assert len(axes) == 4
@@ -248,11 +248,11 @@ def test_paper_signal_figures_are_small_multiples_with_legends_off_the_data():
         if leg is not None:
             assert all(not _overlaps(fig, leg, b) for b in axes)
     # The two Table 1 tuned runs are told apart by width and dash, not by colour alone.
-    g, e = R._STYLE["nsmc-gwo"], R._STYLE["nsmc-egwo"]
+    g, e = P._STYLE["nsmc-gwo"], P._STYLE["nsmc-egwo"]
     assert g["ls"] != e["ls"] and g.get("lw", 1.1) != e.get("lw", 1.1)
     # The diverging NSMC of Table 1 is labelled so, and does not set the y range.
     labels = [ln.get_label() for ln in axes[0].get_lines()]
     assert any("diverges" in lab for lab in labels)
     assert np.nanmax(np.abs(sims["nsmc"].tau)) > 1e6
-    fig = R._signal_axes(sims, list(sims), lambda s: s.tau, "tau{j} [N m]", "torque")
+    fig = P._signal_axes(sims, list(sims), lambda s: s.tau, "tau{j} [N m]", "torque")
     assert fig.axes[0].get_ylim()[1] < 1e4

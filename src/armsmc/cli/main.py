@@ -687,7 +687,7 @@ _MODULE_COMMANDS = (
     "analysis.audit",
     "cli.tune",
     "experiments.campaign",
-    "experiments.reproduce",
+    "cli.reproduce",
     "cli.bench",
 )
 
