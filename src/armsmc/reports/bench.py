@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -68,8 +69,7 @@ def _f(x, fmt: str = ".3g") -> str:
 
 def render_markdown(result: dict) -> str:
     """``README.md`` of ``reports/bench`` from a :func:`run` result."""
-    r, m, q, sc = result["results"], result["machine"], result["ratios"], result["scenario"]
-    c = r["c_rollout"]
+    m, sc = result["machine"], result["scenario"]
     L = []
     add = L.append
     add("# Benchmark: the paper's rollout and tuning at the speed of the machine\n")
@@ -119,6 +119,16 @@ def render_markdown(result: dict) -> str:
             met = "not measured (quick)"
         add(f"| {t['what']} | {_f(t['value'])} | {sign} {t['target']:g} | {met} |")
 
+    for section in (_md_rollout, _md_batches, _md_solve_ivp, _md_floor, _md_flags,
+                    _md_scaling):  # fmt: skip
+        section(result, add)
+    return "\n".join(L) + "\n"
+
+
+def _md_rollout(result: dict, add: Callable[[str], None]) -> None:
+    """``## One rollout``: the implementations side by side, the ratios, the cold start."""
+    r, q = result["results"], result["ratios"]
+    c = r["c_rollout"]
     add("\n## One rollout\n")
     add("| implementation | median [ms] | min [ms] | runs | J | rel. diff. of J to C |")
     add("|---|---|---|---|---|---|")
@@ -159,6 +169,10 @@ def render_markdown(result: dict) -> str:
         "the library is then cached under the hash of its source and flags.\n"
     )
 
+
+def _md_batches(result: dict, add: Callable[[str], None]) -> None:
+    """``## Batches and tuning``: one core against all cores, the EGWO run."""
+    r, q = result["results"], result["ratios"]
     b = r["c_batch"]
     add("## Batches and tuning (generated C)\n")
     add("| | threads | median per call [ms] | per rollout [ms] | rollouts/s | CPU parallelism |")
@@ -199,6 +213,11 @@ def render_markdown(result: dict) -> str:
         + ".\n"
     )
 
+
+def _md_solve_ivp(result: dict, add: Callable[[str], None]) -> None:
+    """``## solve_ivp``: the adaptive solvers on the same right-hand side, per candidate."""
+    r = result["results"]
+    c = r["c_rollout"]
     if r["solve_ivp"]:
         add("## `scipy.integrate.solve_ivp` on the same right-hand side\n")
         add(
@@ -237,6 +256,10 @@ def render_markdown(result: dict) -> str:
                 )
             add("")
 
+
+def _md_floor(result: dict, add: Callable[[str], None]) -> None:
+    """``## The floor``: operation counts, costs per operation, the bounds."""
+    r, q = result["results"], result["ratios"]
     fl = r["floor"]
     co, ops = fl["costs"], fl["ops_per_step"]
     add("## The floor\n")
@@ -316,6 +339,10 @@ def render_markdown(result: dict) -> str:
             "to the scalar rollout and the VM, so this is left as the next lever.\n"
         )
 
+
+def _md_flags(result: dict, add: Callable[[str], None]) -> None:
+    """``## Compiler flags``: ``-march=native`` and FMA contraction."""
+    r, q = result["results"], result["ratios"]
     add("## Compiler flags\n")
     add("| flags | bare call [ms] | J | rel. diff. of J to the rollout's | bitwise equal |")
     add("|---|---|---|---|---|")
@@ -341,6 +368,10 @@ def render_markdown(result: dict) -> str:
         "already dispatches to FMA/AVX2 variants at run time whatever the flags.\n"
     )
 
+
+def _md_scaling(result: dict, add: Callable[[str], None]) -> None:
+    """``## Scaling``: with the horizon and with the population, the linear fits."""
+    r = result["results"]
     s = r["scaling"]
     add("## Scaling\n")
     add("![cost against horizon and population](scaling.png)\n")
@@ -369,7 +400,6 @@ def render_markdown(result: dict) -> str:
         f"{_f(100 * s['fit_population_all_cores']['quadratic_share_at_max'], '.1f')} %).\n"
     )
     add(f"All numbers, with the configuration, are in `bench.json` (schema `{result['schema']}`).")
-    return "\n".join(L) + "\n"
 
 
 def write(result: dict, out_dir: Path) -> list[Path]:
