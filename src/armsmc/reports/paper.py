@@ -229,8 +229,6 @@ def render_readme(results: dict) -> str:
     """The Markdown report (from the JSON-clean results)."""
     res = _unclean(results)
     inp = res["inputs"]
-    scn = inp["scenario"]
-    runs = res["runs"]
     lines = [
         "# Reproduction of the paper's experiment",
         "",
@@ -255,6 +253,16 @@ def render_readme(results: dict) -> str:
         "## Findings",
         "",
     ]
+    for section in (_findings, _results_tables, _figures_and_assumptions):
+        section(res, lines)
+    return "\n".join(lines)
+
+
+def _findings(res: dict, lines: list[str]) -> None:
+    """``## Findings``: what the paper gets wrong or leaves out, from the numbers."""
+    inp = res["inputs"]
+    scn = inp["scenario"]
+    runs = res["runs"]
     bad = [r for r in res["appendix_a"] if not r["matches"]]
     for r in bad:
         lines.append(
@@ -334,6 +342,13 @@ def render_readme(results: dict) -> str:
             + ("significant" if sig else "not significant")
             + f" at α = {camp['alpha']:g}."
         )
+
+
+def _results_tables(res: dict, lines: list[str]) -> None:
+    """``## Results`` (every run) and Table 1 beside our tuned gains."""
+    inp = res["inputs"]
+    scn = inp["scenario"]
+    runs = res["runs"]
     lines += [
         "",
         "## Results",
@@ -373,6 +388,12 @@ def render_readme(results: dict) -> str:
         lines.append(f"| {label} (seed {res['tuning'][m]['seed']}) | "
                      + " | ".join(_f(g[k], 7) for k in GAIN_NAMES)
                      + f" | {_f(res['tuning'][m]['J'])} |")  # fmt: skip
+
+
+def _figures_and_assumptions(res: dict, lines: list[str]) -> None:
+    """``## Figures`` and ``## Assumptions`` (what the paper is silent on), the inputs."""
+    inp = res["inputs"]
+    scn = inp["scenario"]
     lines += [
         "",
         "## Figures",
@@ -413,4 +434,3 @@ def render_readme(results: dict) -> str:
         f"{inp['seeds']['noise']}. Every number here is in `results.json`.",
         "",
     ]
-    return "\n".join(lines)
