@@ -186,24 +186,38 @@ def _worst_defined(v: list[float]) -> float:
     return math.nan if any(math.isnan(x) for x in v) else max(v)
 
 
+#: The paper's sliding-mode rivals of NSMC-EGWO (claims 1 and 3).
+_RIVALS = ("smc", "pdsmc", "nsmc", "nsmc-gwo")
+
+
+def _fmt_claim(x) -> str:
+    """A number in a claim's evidence: ``.4g``, ``inf``, ``not defined`` for NaN."""
+    if isinstance(x, float) and math.isnan(x):
+        return "not defined"
+    return "inf" if x == math.inf else f"{x:.4g}"
+
+
 def check_claims(results: dict) -> list[dict]:
     """Each claim of the paper (``paper-data.json``) with a verdict and its evidence.
 
     Verdicts are ``holds``, ``fails`` or ``partly`` and are computed only from ``results``.
     """
-    runs = results["runs"]
-    tun = results["tuning"]
     claims: list[dict] = []
+    for section in (_claims_tracking, _claims_overshoot_velocity, _claims_optimizers,
+                    _claims_noise_lyapunov):  # fmt: skip
+        section(results, claims)
+    return claims
+
+
+def _claims_tracking(results: dict, claims: list[dict]) -> None:
+    """Claims 1-2: NSMC-EGWO tracks best; NSMC-GWO is second."""
+    runs = results["runs"]
+    fmt = _fmt_claim
+    rivals = list(_RIVALS)
 
     def J(name):
         return runs[name]["J"]
 
-    def fmt(x):
-        if isinstance(x, float) and math.isnan(x):
-            return "not defined"
-        return "inf" if x == math.inf else f"{x:.4g}"
-
-    rivals = ["smc", "pdsmc", "nsmc", "nsmc-gwo"]
     # 1. NSMC-EGWO best (Table 1 gains, and with our tuning)
     for variant, egwo, gwo in (("Table 1 gains", "nsmc-egwo", "nsmc-gwo"),
                                ("our tuning", "nsmc-egwo-ours", "nsmc-gwo-ours")):  # fmt: skip
@@ -231,6 +245,13 @@ def check_claims(results: dict) -> list[dict]:
         "verdict": "holds" if rank == 2 else "fails",
         "evidence": "ranking by J: " + " < ".join(f"{LABELS[n]} {fmt(J(n))}" for n in order),
     })  # fmt: skip
+
+
+def _claims_overshoot_velocity(results: dict, claims: list[dict]) -> None:
+    """Claims 3-4: overshoot and finite-time settling; velocity settling."""
+    runs = results["runs"]
+    fmt = _fmt_claim
+    rivals = list(_RIVALS)
     # 3. NSMC-EGWO reduces the overshoot and settles in finite time. A run's overshoot is
     # defined only when every joint's error enters the band; rivals without one are left
     # out of the comparison (and said to be), never counted as beaten.
@@ -277,6 +298,12 @@ def check_claims(results: dict) -> list[dict]:
             "evidence": f"velocity settling time (|ė - q̇_d| <= {SETTLE_BAND_V} rad/s): "
             + ", ".join(f"{LABELS[n]} {fmt(v)} s" for n, v in tv.items()),
         })  # fmt: skip
+
+
+def _claims_optimizers(results: dict, claims: list[dict]) -> None:
+    """Claims 5-6: EGWO's convergence and its J against GWO's (with the campaign)."""
+    tun = results["tuning"]
+    fmt = _fmt_claim
     # 5. EGWO reaches its optimum in under 40 iterations; GWO does not reach it within 100
     he, hg = tun["egwo"]["history"], tun["gwo"]["history"]
     it_e = iterations_to_optimum(he)
@@ -319,6 +346,12 @@ def check_claims(results: dict) -> list[dict]:
         "verdict": verdict6,
         "evidence": evidence,
     })  # fmt: skip
+
+
+def _claims_noise_lyapunov(results: dict, claims: list[dict]) -> None:
+    """Claims 7-8: noise suppression; Lyapunov stability (with the region check)."""
+    runs = results["runs"]
+    fmt = _fmt_claim
     # 7. noise suppression
     noise = results["noise_runs"]
     parts = []
