@@ -169,6 +169,40 @@ def _tune_command(args: argparse.Namespace) -> int:
     from .main import EXIT_OK, UsageError, emit_json, scenario_from_args
 
     scn, _ = scenario_from_args(args)
+    settings = _settings_from_args(args)
+    if settings.max_saturation is not None and scn.torque_limit is None:
+        raise UsageError("--max-saturation needs a --torque-limit (nothing saturates without)")
+    out = Path(args.out)
+    ckpt = _checkpoint_for(args, out)
+    progress = not args.quiet and not args.json and sys.stderr.isatty()
+    try:
+        result = tune(
+            scn,
+            settings,
+            executor=args.executor,
+            workers=args.workers,
+            backend=args.backend,
+            checkpoint=ckpt,
+            resume=args.resume,
+            progress=progress,
+        )
+    except KeyboardInterrupt:
+        return _interrupted(ckpt)
+    files = write_result(result, out)
+    if args.checkpoint is None and ckpt.exists():
+        ckpt.unlink()
+    data = result.to_dict()
+    if args.json:
+        emit_json({**data, "files": [str(f) for f in files]})
+        return EXIT_OK
+    if args.quiet:
+        return EXIT_OK
+    _print_summary(result, scn, files, out)
+    return EXIT_OK
+
+
+def _settings_from_args(args: argparse.Namespace) -> TuneSettings:
+    """The :class:`TuneSettings` of the command line (choices checked first)."""
     check_choice("--optimizer", args.optimizer, OPTIMIZERS)
     check_choice("--executor", args.executor, EXECUTORS)
     check_choice("--controller", args.controller, CONTROLLERS)
@@ -186,9 +220,14 @@ def _tune_command(args: argparse.Namespace) -> int:
         chattering_weight=args.chattering_weight,
         max_saturation=args.max_saturation,
     )
-    if settings.max_saturation is not None and scn.torque_limit is None:
-        raise UsageError("--max-saturation needs a --torque-limit (nothing saturates without)")
-    out = Path(args.out)
+    return settings
+
+
+def _checkpoint_for(args: argparse.Namespace, out: Path) -> Path:
+    """The checkpoint of this run, refusing one that would clash with the outputs or hold an
+    unfinished run without ``--resume`` (a finished run's is deleted: the new run replaces it)."""
+    from .main import UsageError
+
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
     if ckpt.resolve() == out.resolve():
         raise UsageError(f"--checkpoint must differ from --out; both are {out}")
@@ -209,43 +248,30 @@ def _tune_command(args: argparse.Namespace) -> int:
                 "delete the file to start a new one"
             )
         ckpt.unlink()  # a finished run's: the new run replaces it
-    progress = not args.quiet and not args.json and sys.stderr.isatty()
+    return ckpt
+
+
+def _interrupted(ckpt: Path) -> int:
+    """Ctrl-C during the run: say what the checkpoint holds; exit code 130."""
     try:
-        result = tune(
-            scn,
-            settings,
-            executor=args.executor,
-            workers=args.workers,
-            backend=args.backend,
-            checkpoint=ckpt,
-            resume=args.resume,
-            progress=progress,
+        st = read_checkpoint(ckpt)["solver"]
+        where = f"holds iteration {st['nit']} of {st['max_iter']}"
+    except (TuneError, KeyError, TypeError):
+        where = None
+    if where is None:
+        print("armsmc: interrupted before the first checkpoint; nothing to resume",
+              file=sys.stderr)  # fmt: skip
+    else:
+        print(
+            f"armsmc: interrupted; the checkpoint {ckpt} {where}; run the same command "
+            "with --resume to continue",
+            file=sys.stderr,
         )
-    except KeyboardInterrupt:
-        try:
-            st = read_checkpoint(ckpt)["solver"]
-            where = f"holds iteration {st['nit']} of {st['max_iter']}"
-        except (TuneError, KeyError, TypeError):
-            where = None
-        if where is None:
-            print("armsmc: interrupted before the first checkpoint; nothing to resume",
-                  file=sys.stderr)  # fmt: skip
-        else:
-            print(
-                f"armsmc: interrupted; the checkpoint {ckpt} {where}; run the same command "
-                "with --resume to continue",
-                file=sys.stderr,
-            )
-        return 130
-    files = write_result(result, out)
-    if args.checkpoint is None and ckpt.exists():
-        ckpt.unlink()
-    data = result.to_dict()
-    if args.json:
-        emit_json({**data, "files": [str(f) for f in files]})
-        return EXIT_OK
-    if args.quiet:
-        return EXIT_OK
+    return 130
+
+
+def _print_summary(result, scn, files: list[Path], out: Path) -> None:
+    """The summary printed at the end of a run (without ``--json`` or ``--quiet``)."""
     s = result.settings
     print(
         f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
@@ -300,4 +326,3 @@ def _tune_command(args: argparse.Namespace) -> int:
     for f in files:
         print(f"  wrote {f}")
     print(f"  replay: armsmc simulate --gains-file {out} (with the same scenario options)")
-    return EXIT_OK
