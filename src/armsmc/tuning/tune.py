@@ -603,39 +603,7 @@ def tune(
     fun = _objective(scn, ex, settings)
     bar = None
     try:
-        if saved is not None:
-            try:
-                solver = GreyWolfSolver.from_state(fun, saved["solver"], batch=True)
-            except ParameterError as exc:
-                raise TuneError(f"checkpoint {ckpt_path}: {exc}") from None
-            same = (
-                solver.method == settings.method
-                and solver.n_agents == settings.wolves
-                and solver.max_iter == settings.optimizer_iterations
-                and tuple(solver.emphasis) == tuple(settings.emphasis)
-                and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
-            )
-            if not same:
-                raise TuneError(
-                    f"checkpoint {ckpt_path} is inconsistent: its solver state does not match "
-                    "its settings"
-                )
-            initial_J = _none_to_inf(saved.get("initial_J"))
-            before = float(saved.get("elapsed", 0.0))
-            sessions = int(saved.get("sessions", 1)) + 1
-        else:
-            solver = GreyWolfSolver(
-                fun,
-                settings.bounds_array,
-                method=settings.method,
-                n_agents=settings.wolves,
-                max_iter=settings.optimizer_iterations,
-                seed=settings.seed,
-                emphasis=settings.emphasis,
-                batch=True,
-            )
-            initial_J = solver.fun_value
-            before, sessions = 0.0, 1
+        solver, initial_J, before, sessions = _solver_for(fun, settings, saved, ckpt_path)
 
         def elapsed() -> float:
             return before + (time.perf_counter() - t_start)
@@ -661,32 +629,13 @@ def tune(
             return bool(callback(intermediate)) if callback is not None else False
 
         res = solver.solve(callback=on_iteration, checkpoint=save)
-        x_best, J_best, pol = res.x, float(res.fun), None
-        if settings.polish and math.isfinite(J_best):
-            # Deterministic from the optimizer's result: a run killed here resumes (the
-            # checkpoint holds the finished optimizer) and polishes to the same point.
-            pol = polish(
-                _fun_grad(scn, backend), res.x, settings.bounds_array,
-                budget=settings.polish_budget,
-            )  # fmt: skip
-            if pol.fun < J_best:
-                x_best, J_best = pol.x, float(pol.fun)
+        x_best, J_best, pol = _polished(scn, settings, res, backend)
         wall = elapsed()
         return TuneResult(
             costs=cost_terms(scn, x_best, settings, backend=backend),
             gains=_gains_of(scn, settings, x_best),
             J=J_best,
-            polish=None
-            if pol is None
-            else {
-                "J_before": float(res.fun),
-                "J_after": min(float(res.fun), float(pol.fun)),
-                "gradient_evaluations": int(pol.nfev),
-                "cost": float(pol.cost),
-                "grad_cost": GRAD_COST,
-                "history": [float(v) for v in pol.history],
-                "message": pol.message,
-            },
+            polish=pol,
             initial_J=float(initial_J),
             history=np.asarray(res.history, dtype=float),
             nfev=int(res.nfev),
@@ -705,6 +654,73 @@ def tune(
             bar.close()
         if own:
             ex.close()
+
+
+def _solver_for(fun, settings: TuneSettings, saved: dict | None, ckpt_path: Path | None):
+    """The solver of this session: restored from the checkpoint ``saved`` (checked against
+    ``settings``) or a new one; with the initial J, the seconds of earlier sessions and the
+    number of this session."""
+    if saved is not None:
+        try:
+            solver = GreyWolfSolver.from_state(fun, saved["solver"], batch=True)
+        except ParameterError as exc:
+            raise TuneError(f"checkpoint {ckpt_path}: {exc}") from None
+        same = (
+            solver.method == settings.method
+            and solver.n_agents == settings.wolves
+            and solver.max_iter == settings.optimizer_iterations
+            and tuple(solver.emphasis) == tuple(settings.emphasis)
+            and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
+        )
+        if not same:
+            raise TuneError(
+                f"checkpoint {ckpt_path} is inconsistent: its solver state does not match "
+                "its settings"
+            )
+        initial_J = _none_to_inf(saved.get("initial_J"))
+        before = float(saved.get("elapsed", 0.0))
+        sessions = int(saved.get("sessions", 1)) + 1
+    else:
+        solver = GreyWolfSolver(
+            fun,
+            settings.bounds_array,
+            method=settings.method,
+            n_agents=settings.wolves,
+            max_iter=settings.optimizer_iterations,
+            seed=settings.seed,
+            emphasis=settings.emphasis,
+            batch=True,
+        )
+        initial_J = solver.fun_value
+        before, sessions = 0.0, 1
+    return solver, initial_J, before, sessions
+
+
+def _polished(scn: Scenario, settings: TuneSettings, res, backend: str):
+    """The optimizer's best ``(x, J)``, or the gradient polish's from it when lower, and the
+    record of the polish (None without one)."""
+    x_best, J_best, pol = res.x, float(res.fun), None
+    if settings.polish and math.isfinite(J_best):
+        # Deterministic from the optimizer's result: a run killed here resumes (the
+        # checkpoint holds the finished optimizer) and polishes to the same point.
+        pol = polish(
+            _fun_grad(scn, backend), res.x, settings.bounds_array,
+            budget=settings.polish_budget,
+        )  # fmt: skip
+        if pol.fun < J_best:
+            x_best, J_best = pol.x, float(pol.fun)
+    if pol is None:
+        return x_best, J_best, None
+    record = {
+        "J_before": float(res.fun),
+        "J_after": min(float(res.fun), float(pol.fun)),
+        "gradient_evaluations": int(pol.nfev),
+        "cost": float(pol.cost),
+        "grad_cost": GRAD_COST,
+        "history": [float(v) for v in pol.history],
+        "message": pol.message,
+    }
+    return x_best, J_best, record
 
 
 def _tune_peer(
