@@ -319,14 +319,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         ``schema``, ``config``, ``scenario``, ``machine``, ``results``, ``ratios``,
         ``targets`` (see ``reports/bench/README.md``).
     """
-    import casadi as ca
-
-    from ..control import laws
-    from ..control.laws import LawSpec
-    from ..params import GAIN_NAMES, PAPER, Gains, preset
-    from ..sim import codegen, simulate
-    from ..sim.codegen import BuildKey, Library
-    from ..tuning import optimize
+    from ..params import PAPER, preset
 
     cfg = config or BenchConfig.make()
     say = progress or (lambda msg: None)
@@ -336,6 +329,70 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     res: dict[str, Any] = {}
     rep, budget = cfg.repeats, cfg.budget_s
 
+    ctx = _Context(cfg, say, scn, g, rep, budget, res)
+    _cold_start(ctx)
+    one, lib, gen_lib, ins, J_c = _one_rollout(ctx)
+    nr = _numpy(ctx, J_c)
+    batch, bounds, cores, rng = _batches(ctx)
+    tuned = _tuning(ctx)
+    if nr is not None:
+        _solve_ivps(ctx, nr, tuned)
+    _flags(ctx, lib, ins, J_c)
+    _floor(ctx, lib, gen_lib, one)
+    _scaling(ctx, bounds, rng, cores)
+    ratios = _ratios(res, one, batch, scn)
+    targets = _targets(ratios)
+    return {
+        "schema": SCHEMA,
+        "config": asdict(cfg),
+        "scenario": {
+            "name": scn.name,
+            "controller": "nsmc",
+            "candidate": "nsmc-egwo",
+            "gains": g.as_dict(),
+            "horizon": scn.horizon,
+            "dt": scn.dt,
+            "n_steps": scn.n_steps,
+            "integrator": "RK4 (fixed step)",
+            "reaching": scn.reaching,
+            "switching": scn.switching,
+            "noise_std": scn.noise_std,
+        },
+        "machine": {
+            **machine(),
+            "loadavg_start": list(load0),
+            "loadavg_end": list(os.getloadavg()),
+        },
+        "results": res,
+        "ratios": ratios,
+        "targets": targets,
+    }
+
+
+@dataclass
+class _Context:
+    """What every stage of :func:`run` reads (and ``res``, the results it adds to)."""
+
+    cfg: BenchConfig
+    say: Callable[[str], None]
+    scn: Any
+    g: Any
+    rep: int
+    budget: float
+    res: dict[str, Any]
+
+
+def _cold_start(ctx: _Context):
+    """The cold start: derivation, code generation and compilation into an empty cache."""
+
+    from ..control import laws
+    from ..control.laws import LawSpec
+    from ..sim import codegen
+    from ..sim.codegen import BuildKey
+
+    say = ctx.say
+    scn = ctx.scn
+    res = ctx.res
     # --- cold start: derivation, code generation, compilation
     say("cold start: derive the model, generate and compile the rollout library")
     t0 = time.perf_counter()
@@ -353,6 +410,18 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         "source_bytes": len(src.encode()),
     }
 
+
+def _one_rollout(ctx: _Context):
+    """One rollout: generated C (API and bare call), the general closed loop and the VM, in turn."""
+
+    from ..sim import simulate
+
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- one rollout: generated C (API and bare call), general closed loop, VM; in turn
     lib = simulate.library(scn, "nsmc", backend="c")
     gen_lib = simulate.library(scn, "nsmc", backend="c", specialise=False)
@@ -376,6 +445,19 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
                                 "rel_diff_J": _rel(outs["general"].J, J_c)}  # fmt: skip
     res["casadi_vm"] = {**one["vm"], "J": outs["vm"].J, "rel_diff_J": _rel(outs["vm"].J, J_c)}
 
+    return one, lib, gen_lib, ins, J_c
+
+
+def _numpy(ctx: _Context, J_c):
+    """The NumPy reference, in turn with C rollouts (None when it is not in the source tree)."""
+
+    from ..sim import simulate
+
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    budget = ctx.budget
+    res = ctx.res
     # --- NumPy reference (in turn with C rollouts, for the ratio) and solve_ivp below
     nr = _numpy_reference()
     if nr is None:
@@ -397,6 +479,22 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         res["numpy_reference"] = {**pair["numpy"], "J": J_np, "rel_diff_J": _rel(J_np, J_c),
                                   "c_in_turn_ms": pair["c"]["median_ms"]}  # fmt: skip
 
+    return nr
+
+
+def _batches(ctx: _Context):
+    """Batches of ``n_batch`` candidates on one core and on all cores."""
+
+    from ..params import GAIN_NAMES
+    from ..sim import simulate
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- batches: one core and all cores
     rng = np.random.default_rng(cfg.seed)
     bounds = np.array([scn.bounds_dict[n] for n in GAIN_NAMES])
@@ -427,6 +525,21 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         }
     res["c_batch"] = batch
 
+    return batch, bounds, cores, rng
+
+
+def _tuning(ctx: _Context):
+    """A full EGWO tuning over batched C rollouts; returns the tuned gains."""
+
+    from ..params import GAIN_NAMES, Gains
+    from ..sim import simulate
+    from ..tuning import optimize
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    res = ctx.res
     # --- tuning
     say(f"C: EGWO tuning {cfg.n_agents} x {cfg.max_iter}")
     lo_hi = [tuple(scn.bounds_dict[n]) for n in GAIN_NAMES]
@@ -456,32 +569,56 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     }
     tuned = Gains.from_vector("nsmc", opt.x)
 
-    # --- solve_ivp, for the paper's candidate and for the tuned one
-    if nr is not None:
-        ivp = []
-        methods = (("RK45", {"max_step": scn.dt}), ("RK45", {}), ("LSODA", {}), ("Radau", {}))
-        for name, cand in (("paper (nsmc-egwo)", g), ("tuned optimum", tuned)):
-            sim = simulate.simulate(scn, cand, backend="c")
-            band = cand.Ks * scn.dt  # |s| that one RK4 step of ṡ = −K_s sign(s) can cross
-            on = np.abs(sim.s) <= band
-            sw = np.diff(np.sign(sim.s), axis=0) != 0
-            entry = {
-                "candidate": name,
-                "gains": cand.as_dict(),
-                "J_rk4": sim.J,
-                "surface_band": band,
-                "reaches_surface_t": [float(sim.t[c].min()) if c.any() else None for c in on.T],
-                "sign_changes_of_s": sw.sum(axis=0).tolist(),
-                "runs": [],
-            }
-            for method, opts in methods:
-                say(f"solve_ivp {method} {opts or 'default tolerances'} ({name})")
-                r = _solve_ivp(nr, cand, scn, method, opts, cfg.ivp_max_nfev)
-                r["rel_diff_J_vs_rk4"] = _rel(r["J"], sim.J) if r["finished"] else None
-                entry["runs"].append(r)
-            ivp.append(entry)
-        res["solve_ivp"] = ivp
+    return tuned
 
+
+def _solve_ivps(ctx: _Context, nr, tuned):
+    """``solve_ivp`` for the paper's candidate and for the tuned one."""
+
+    from ..sim import simulate
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    res = ctx.res
+    # --- solve_ivp, for the paper's candidate and for the tuned one
+    ivp = []
+    methods = (("RK45", {"max_step": scn.dt}), ("RK45", {}), ("LSODA", {}), ("Radau", {}))
+    for name, cand in (("paper (nsmc-egwo)", g), ("tuned optimum", tuned)):
+        sim = simulate.simulate(scn, cand, backend="c")
+        band = cand.Ks * scn.dt  # |s| that one RK4 step of ṡ = −K_s sign(s) can cross
+        on = np.abs(sim.s) <= band
+        sw = np.diff(np.sign(sim.s), axis=0) != 0
+        entry = {
+            "candidate": name,
+            "gains": cand.as_dict(),
+            "J_rk4": sim.J,
+            "surface_band": band,
+            "reaches_surface_t": [float(sim.t[c].min()) if c.any() else None for c in on.T],
+            "sign_changes_of_s": sw.sum(axis=0).tolist(),
+            "runs": [],
+        }
+        for method, opts in methods:
+            say(f"solve_ivp {method} {opts or 'default tolerances'} ({name})")
+            r = _solve_ivp(nr, cand, scn, method, opts, cfg.ivp_max_nfev)
+            r["rel_diff_J_vs_rk4"] = _rel(r["J"], sim.J) if r["finished"] else None
+            entry["runs"].append(r)
+        ivp.append(entry)
+    res["solve_ivp"] = ivp
+
+
+def _flags(ctx: _Context, lib, ins, J_c):
+    """Per-machine flags: the same rollout library, timed in turn with the default build."""
+    import casadi as ca
+
+    from ..sim import codegen
+    from ..sim.codegen import Library
+
+    say = ctx.say
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- per-machine flags (the same rollout library, timed in turn with the default build)
     say("C: -march=native variants")
     variants = {
@@ -504,6 +641,16 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
                                "rel_diff_J": _rel(Jn, J_c),
                                "bitwise_equal_J": Jn == J_c}  # fmt: skip
 
+
+def _floor(ctx: _Context, lib, gen_lib, one):
+    """The floor: operation counts, libm costs, the latency bound, the SIMD estimate."""
+
+    from ..sim import codegen
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    res = ctx.res
     # --- floor
     say("floor: operation counts and libm costs")
     step = codegen.step_function(lib.key.spec)
@@ -534,6 +681,20 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
             "rollout_floor_ms": fs["step_ns"] * scn.n_steps / 1e6,
         }
 
+
+def _scaling(ctx: _Context, bounds, rng, cores):
+    """The scaling of the cost with the horizon and with the population."""
+
+    from ..params import GAIN_NAMES, PAPER
+    from ..sim import simulate
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- scaling
     say("scaling with the horizon and the population")
     hz = []
@@ -571,7 +732,9 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         pop.append(row)
     res["scaling"] = {"horizon": hz, "population": pop, **_linearity(hz, pop)}
 
-    # --- ratios and targets
+
+def _ratios(res: dict[str, Any], one: dict, batch: dict, scn) -> dict[str, Any]:
+    """The ratios between the numbers of this run (and what the floor says they could be)."""
     c_ms = res["c_rollout"]["median_ms"]
     ratios = {
         "c_rollout_ms": c_ms,
@@ -609,6 +772,11 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
             for e in res["solve_ivp"]
             for r in e["runs"]
         }
+    return ratios
+
+
+def _targets(ratios: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each target of :data:`TARGETS` with the measured value and whether it is met."""
     targets = []
     for key, bound, kind, what in TARGETS:
         v = ratios.get(key)
@@ -616,31 +784,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         targets.append(
             {"name": key, "what": what, "value": v, "target": bound, "kind": kind, "met": met}
         )
-    return {
-        "schema": SCHEMA,
-        "config": asdict(cfg),
-        "scenario": {
-            "name": scn.name,
-            "controller": "nsmc",
-            "candidate": "nsmc-egwo",
-            "gains": g.as_dict(),
-            "horizon": scn.horizon,
-            "dt": scn.dt,
-            "n_steps": scn.n_steps,
-            "integrator": "RK4 (fixed step)",
-            "reaching": scn.reaching,
-            "switching": scn.switching,
-            "noise_std": scn.noise_std,
-        },
-        "machine": {
-            **machine(),
-            "loadavg_start": list(load0),
-            "loadavg_end": list(os.getloadavg()),
-        },
-        "results": res,
-        "ratios": ratios,
-        "targets": targets,
-    }
+    return targets
 
 
 def _cold_compile(source: str) -> float:
