@@ -64,7 +64,37 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "iteration so that an interrupted run resumes exactly with --resume.",
     )
     add_scenario_args(p, gains=False)
-    g = p.add_argument_group("optimizer")
+    _add_optimizer_args(p.add_argument_group("optimizer"))
+    e = p.add_argument_group("execution")
+    e.add_argument(
+        "--executor",
+        default="threads",
+        help=f"{', '.join(EXECUTORS)}: where the rollouts run (default threads: threads "
+        "inside the compiled map)",
+    )
+    e.add_argument("--workers", type=int, help="threads or processes (default: all cores)")
+    o = p.add_argument_group("output")
+    o.add_argument(
+        "--out",
+        type=output_file,
+        default=DEFAULT_OUT,
+        help=f"result JSON (default {DEFAULT_OUT} under the current folder); the convergence "
+        "plot goes beside it as <stem>.png",
+    )
+    o.add_argument(
+        "--checkpoint",
+        type=output_file,
+        help="checkpoint file (default <out stem>.checkpoint.json, deleted when the run "
+        "completes; a file named here is kept)",
+    )
+    o.add_argument("--resume", action="store_true", help="continue the run saved in the checkpoint")
+    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.set_defaults(func=_cmd_tune)
+
+
+def _add_optimizer_args(g) -> None:
+    """The options of the ``optimizer`` group of ``armsmc tune``."""
     g.add_argument(
         "--controller",
         default=TUNED_CONTROLLER,
@@ -124,32 +154,6 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         help="rollout equivalents of the whole run (default wolves x (iterations + 1); a "
         f"gradient counts {GRAD_COST:g})",
     )
-    e = p.add_argument_group("execution")
-    e.add_argument(
-        "--executor",
-        default="threads",
-        help=f"{', '.join(EXECUTORS)}: where the rollouts run (default threads: threads "
-        "inside the compiled map)",
-    )
-    e.add_argument("--workers", type=int, help="threads or processes (default: all cores)")
-    o = p.add_argument_group("output")
-    o.add_argument(
-        "--out",
-        type=output_file,
-        default=DEFAULT_OUT,
-        help=f"result JSON (default {DEFAULT_OUT} under the current folder); the convergence "
-        "plot goes beside it as <stem>.png",
-    )
-    o.add_argument(
-        "--checkpoint",
-        type=output_file,
-        help="checkpoint file (default <out stem>.checkpoint.json, deleted when the run "
-        "completes; a file named here is kept)",
-    )
-    o.add_argument("--resume", action="store_true", help="continue the run saved in the checkpoint")
-    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    p.set_defaults(func=_cmd_tune)
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
