@@ -580,17 +580,7 @@ def tune(
             raise TuneError(f"--resume: {settings.method} runs keep no checkpoint (rerun it)")
         return _tune_peer(scn, settings.resolve(scn), executor, workers, backend, t_start)
     ckpt_path = None if checkpoint is None else Path(checkpoint)
-    if resume and ckpt_path is None:
-        raise TuneError("resume needs a checkpoint file")
-    saved = None
-    if resume:
-        try:
-            saved = read_checkpoint(ckpt_path)
-        except TuneError as exc:
-            raise TuneError(f"--resume: {exc}") from None
-        settings = _check_resume(ckpt_path, saved, settings, scn)
-    else:
-        settings = settings.resolve(scn)
+    settings, saved = _session_settings(scn, settings, resume, ckpt_path)
 
     own = isinstance(executor, str)
     ex = make_executor(executor, workers, backend=backend) if own else executor
@@ -654,6 +644,21 @@ def tune(
             bar.close()
         if own:
             ex.close()
+
+
+def _session_settings(
+    scn: Scenario, settings: TuneSettings, resume: bool, ckpt_path: Path | None
+) -> tuple[TuneSettings, dict[str, Any] | None]:
+    """The resolved settings of this session and the checkpoint it resumes (None: a new run)."""
+    if resume and ckpt_path is None:
+        raise TuneError("resume needs a checkpoint file")
+    if not resume:
+        return settings.resolve(scn), None
+    try:
+        saved = read_checkpoint(ckpt_path)
+    except TuneError as exc:
+        raise TuneError(f"--resume: {exc}") from None
+    return _check_resume(ckpt_path, saved, settings, scn), saved
 
 
 def _solver_for(fun, settings: TuneSettings, saved: dict | None, ckpt_path: Path | None):
