@@ -731,10 +731,10 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 #: :func:`emit_json` from here.
 _MODULE_COMMANDS = (
     "cli.audit",
-    "tuning.tune",
+    "cli.tune",
     "experiments.campaign",
-    "experiments.reproduce",
-    "experiments.bench",
+    "cli.reproduce",
+    "cli.bench",
 )
 
 

@@ -27,26 +27,24 @@ EGWO gains of Table 1, T = 10 s, dt = 1 ms, RK4, no disturbance):
 Also: the same library compiled with ``-march=native`` (and with ``-ffp-contract=off``) to
 show what per-machine flags would buy and what FMA contraction does to the results; the
 floor (operations per RK4 step counted in the generated step function, times what this CPU
-needs per operation, measured by a small C program compiled here); and the scaling of the
-cost with the horizon and with the population size (a PNG).
+needs per operation, measured by a small C program compiled here; :mod:`armsmc.experiments.floor`);
+and the scaling of the cost with the horizon and with the population size (a PNG).
 
 Times are medians over repeats (``time.perf_counter``); ratios are taken between numbers of
 the same run. The machine (CPU model, cores, load average), the Python, NumPy, SciPy and
 CasADi versions, the compiler and its flags are recorded. Outputs: ``bench.json``,
 ``README.md`` and ``scaling.png`` in ``--out-dir`` (default ``runs/bench``; ``--quick``,
-for tests, uses a tiny horizon and writes nothing unless ``--out-dir`` is given).
+for tests, uses a tiny horizon and writes nothing unless ``--out-dir`` is given), written
+by :mod:`armsmc.reports.bench`; the command line is :mod:`armsmc.cli.bench`.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import math
 import os
 import platform
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -57,7 +55,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
-from ..io import output_folder
+from .floor import (
+    _cpuinfo,
+    critical_path,
+    floor_estimate,
+    libm_costs,
+    op_counts,
+    simd_costs,
+)
 
 __all__ = [
     "BenchConfig",
@@ -65,10 +70,7 @@ __all__ = [
     "floor_estimate",
     "machine",
     "op_counts",
-    "register_cli",
     "run",
-    "render_markdown",
-    "write",
 ]
 
 SCHEMA = "armsmc.bench/1"
@@ -150,35 +152,6 @@ class BenchConfig:
 
 
 # --------------------------------------------------------------------------- machine
-
-
-def _cpuinfo() -> dict[str, str]:
-    info: dict[str, str] = {}
-    cores = set()
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return info
-    block: dict[str, str] = {}
-    for line in [*text.splitlines(), ""]:
-        if not line.strip():
-            if block:
-                cores.add(
-                    (
-                        block.get("physical id", "0"),
-                        block.get("core id", block.get("processor", "0")),
-                    )
-                )
-                for k in ("model name", "cpu MHz", "cache size", "flags"):
-                    if k in block and k not in info:
-                        info[k] = block[k]
-            block = {}
-            continue
-        if ":" in line:
-            k, v = line.split(":", 1)
-            block[k.strip()] = v.strip()
-    info["physical cores"] = str(len(cores))
-    return info
 
 
 def machine(cc: str | None = None) -> dict[str, Any]:
@@ -327,353 +300,7 @@ def _solve_ivp(nr, gains, scn, method: str, options: dict, max_nfev: int) -> dic
 # --------------------------------------------------------------------------- floor
 
 
-#: CasADi operation codes by category, for :func:`op_counts`.
-def _op_groups() -> dict[str, tuple[int, ...]]:
-    import casadi as ca
-
-    def ops(*names):
-        return tuple(getattr(ca, f"OP_{n}") for n in names if hasattr(ca, f"OP_{n}"))
-
-    return {
-        "pow": ops("POW", "CONSTPOW"),
-        "sin": ops("SIN"),
-        "cos": ops("COS"),
-        "other_libm": ops("TANH", "EXP", "LOG", "SQRT", "ATAN2", "TAN", "ASIN", "ACOS", "ATAN"),
-        "div": ops("DIV"),
-        "arith": ops(
-            "ADD",
-            "SUB",
-            "MUL",
-            "NEG",
-            "SQ",
-            "TWICE",
-            "FABS",
-            "SIGN",
-            "FMIN",
-            "FMAX",
-            "LT",
-            "LE",
-            "EQ",
-            "NE",
-            "NOT",
-            "AND",
-            "OR",
-            "IF_ELSE_ZERO",
-            "INV",
-            "COPYSIGN",
-            "FLOOR",
-            "CEIL",
-            "FMOD",
-        ),
-        "data": ops("CONST", "INPUT", "OUTPUT", "PARAMETER"),
-    }
-
-
-def op_counts(step) -> dict[str, int]:
-    """Operations of one evaluation of an SX function (e.g. ``armsmc_step``) by category.
-
-    The SX instruction list is the generated C function statement by statement, so this is
-    the count of ``pow``, ``sin``, ``cos``, other libm calls, divisions, other arithmetic
-    and comparisons, and data moves (constants, inputs, outputs) of the generated code.
-    """
-    groups = _op_groups()
-    where = {op: name for name, codes in groups.items() for op in codes}
-    counts = dict.fromkeys(groups, 0)
-    counts["unknown"] = 0
-    for k in range(step.n_instructions()):
-        counts[where.get(step.instruction_id(k), "unknown")] += 1
-    return counts
-
-
-_MICRO_C = r"""
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-static volatile double sink;
-static void report(const char *name, double best, long n) {
-  printf("%s %.6g\n", name, best / n * 1e9);
-}
-#define BEST(NAME, INIT, BODY, RESULT)                                      \
-  {                                                                         \
-    double best = 1e9;                                                      \
-    for (int r = 0; r < 5; ++r) {                                           \
-      INIT;                                                                 \
-      double t0 = now();                                                    \
-      for (long i = 0; i < n; ++i) { BODY; }                                \
-      t0 = now() - t0;                                                      \
-      sink = (RESULT);                                                      \
-      if (t0 < best) best = t0;                                             \
-    }                                                                       \
-    report(NAME, best, n);                                                  \
-  }
-int main(int argc, char **argv) {
-  long n = atol(argv[1]);
-  const double x = 0.37, y = 0.0031, c = 0.999999, d = 1e-7;
-  double acc, a0, a1, a2, a3, a4, a5, a6, a7;
-  BEST("pow_ns", acc = 0, acc += pow(x + i * 1e-9, y), acc)
-  BEST("sincos_ns", acc = 0, double a = x + i * 1e-7; acc += sin(a) + cos(a), acc)
-  BEST("sin_ns", acc = 0, acc += sin(x + i * 1e-7), acc)
-  BEST("div_ns", acc = 0, acc += 1.0 / (x + i * 1e-9), acc)
-  BEST("flop_x16_ns", (a0 = 1, a1 = 1.1, a2 = 1.2, a3 = 1.3, a4 = 1.4, a5 = 1.5, a6 = 1.6,
-       a7 = 1.7), (a0 = a0 * c + d, a1 = a1 * c + d, a2 = a2 * c + d, a3 = a3 * c + d,
-       a4 = a4 * c + d, a5 = a5 * c + d, a6 = a6 * c + d, a7 = a7 * c + d),
-       a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7)
-  BEST("flop_chain_x2_ns", a0 = 1, a0 = a0 * c + d, a0)
-  /* Latencies: each call's argument is the previous call's result (plus one multiply
-     and one add, which the caller subtracts), values held near 0.37 by k = 1e-3. */
-  const double k = 1e-3, m = 1.125;
-  BEST("pow_chain_ns", a0 = x, a0 = pow(a0, m) * k + x, a0)
-  BEST("sincos_chain_ns", a0 = x, a0 = (sin(a0) + cos(a0)) * k + x, a0)
-  BEST("sin_chain_ns", a0 = x, a0 = sin(a0) * k + x, a0)
-  BEST("div_chain_ns", a0 = x, a0 = x / (a0 + 1.5), a0)
-  return 0;
-}
-"""
-
-
-def libm_costs(n: int = 2_000_000) -> dict[str, float]:
-    """What this CPU needs per ``pow``, ``sin``+``cos``, ``sin``, division and plain
-    floating-point operation (throughput of independent operations, and the latency of a
-    dependent chain), measured by a small C program built with the same compiler and
-    optimisation flags as the rollouts (best of 5 runs of ``n`` iterations)."""
-    from ..sim import codegen
-
-    cc = codegen.compiler()
-    if cc is None:
-        raise ParameterError("the floor estimate needs a C compiler")
-    flags = [f for f in codegen.CFLAGS if f not in ("-shared", "-fPIC")]
-    with tempfile.TemporaryDirectory(prefix="armsmc-bench-") as tmp:
-        src, exe = Path(tmp) / "micro.c", Path(tmp) / "micro"
-        src.write_text(_MICRO_C)
-        subprocess.run(
-            [cc, *flags, str(src), "-o", str(exe), "-lm"],
-            check=True,
-            capture_output=True,
-            timeout=120,
-        )
-        out = subprocess.run(
-            [str(exe), str(n)], check=True, capture_output=True, text=True, timeout=600
-        ).stdout
-    vals = {k: float(v) for k, v in (ln.split() for ln in out.splitlines() if ln.strip())}
-    flop_lat = vals["flop_chain_x2_ns"] / 2.0
-    return {
-        "pow_ns": vals["pow_ns"],
-        "sincos_ns": vals["sincos_ns"],
-        "sin_ns": vals["sin_ns"],
-        "div_ns": vals["div_ns"],
-        "flop_ns": vals["flop_x16_ns"] / 16.0,
-        "flop_latency_ns": flop_lat,
-        # Latencies of dependent calls (the chain's multiply and add taken off).
-        "pow_latency_ns": max(vals["pow_chain_ns"] - 2 * flop_lat, flop_lat),
-        "sincos_latency_ns": max(vals["sincos_chain_ns"] - 3 * flop_lat, flop_lat),
-        "sin_latency_ns": max(vals["sin_chain_ns"] - 2 * flop_lat, flop_lat),
-        "div_latency_ns": max(vals["div_chain_ns"] - flop_lat, flop_lat),
-    }
-
-
-_MICRO_SIMD_C = r"""
-#include <immintrin.h>
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-__m256d _ZGVdN4vv_pow(__m256d, __m256d);
-__m256d _ZGVdN4v_sin(__m256d);
-__m256d _ZGVdN4v_cos(__m256d);
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-#define M 4096
-static double a[M], b[M], r[M];
-static volatile double sink;
-#define BEST(NAME, BODY)                                                     \
-  {                                                                          \
-    double best = 1e9;                                                       \
-    for (int rep = 0; rep < reps; ++rep) {                                   \
-      double t0 = now();                                                     \
-      for (int i = 0; i < M; i += 4) { BODY; }                               \
-      t0 = now() - t0;                                                       \
-      sink = r[rep % M];                                                     \
-      if (t0 < best) best = t0;                                              \
-    }                                                                        \
-    printf("%s %.6g\n", NAME, best / M * 1e9);                               \
-  }
-int main(int argc, char **argv) {
-  int reps = atoi(argv[1]);
-  for (int i = 0; i < M; ++i) { a[i] = 1e-6 + i * 1.3e-3; b[i] = 0.0031 + (i % 7) * 0.5; }
-  BEST("pow_ns", _mm256_storeu_pd(r + i, _ZGVdN4vv_pow(_mm256_loadu_pd(a + i),
-                                                        _mm256_loadu_pd(b + i))))
-  long long worst = 0;
-  for (int i = 0; i < M; ++i) {
-    double s = pow(a[i], b[i]);
-    long long x, y;
-    memcpy(&x, &r[i], 8);
-    memcpy(&y, &s, 8);
-    if (llabs(x - y) > worst) worst = llabs(x - y);
-  }
-  printf("pow_max_ulp %lld\n", worst);
-  BEST("sincos_ns", __m256d x = _mm256_loadu_pd(a + i);
-       _mm256_storeu_pd(r + i, _mm256_add_pd(_ZGVdN4v_sin(x), _ZGVdN4v_cos(x))))
-  BEST("sin_ns", _mm256_storeu_pd(r + i, _ZGVdN4v_sin(_mm256_loadu_pd(a + i))))
-  BEST("div_ns", _mm256_storeu_pd(r + i, _mm256_div_pd(_mm256_set1_pd(1.0),
-                                                       _mm256_loadu_pd(a + i))))
-  {
-    __m256d c = _mm256_set1_pd(0.999999), d = _mm256_set1_pd(1e-7);
-    __m256d x0 = _mm256_set1_pd(1), x1 = x0, x2 = x0, x3 = x0, x4 = x0, x5 = x0, x6 = x0,
-            x7 = x0;
-    double best = 1e9;
-    long n = 200000;
-    for (int rep = 0; rep < 5; ++rep) {
-      double t0 = now();
-      for (long i = 0; i < n; ++i) {
-        x0 = _mm256_add_pd(_mm256_mul_pd(x0, c), d); x1 = _mm256_add_pd(_mm256_mul_pd(x1, c), d);
-        x2 = _mm256_add_pd(_mm256_mul_pd(x2, c), d); x3 = _mm256_add_pd(_mm256_mul_pd(x3, c), d);
-        x4 = _mm256_add_pd(_mm256_mul_pd(x4, c), d); x5 = _mm256_add_pd(_mm256_mul_pd(x5, c), d);
-        x6 = _mm256_add_pd(_mm256_mul_pd(x6, c), d); x7 = _mm256_add_pd(_mm256_mul_pd(x7, c), d);
-      }
-      t0 = now() - t0;
-      double o[4];
-      __m256d lo = _mm256_add_pd(_mm256_add_pd(x0, x1), _mm256_add_pd(x2, x3));
-      __m256d hi = _mm256_add_pd(_mm256_add_pd(x4, x5), _mm256_add_pd(x6, x7));
-      _mm256_storeu_pd(o, _mm256_add_pd(lo, hi));
-      sink = o[0];
-      if (t0 < best) best = t0;
-    }
-    printf("flop_ns %.6g\n", best / (n * 64.0) * 1e9);
-  }
-  return 0;
-}
-"""
-
-
-def simd_costs(reps: int = 200) -> dict[str, float] | None:
-    """Per-element costs of the same operations evaluated four at a time (AVX2 vectors,
-    glibc's ``libmvec`` for ``pow``, ``sin``, ``cos``), as if four rollouts of a batch ran in
-    the lanes of one vector; ``pow_max_ulp`` is the largest difference of libmvec's ``pow``
-    from the scalar ``pow`` on the test arguments. None when the CPU, the compiler or the C
-    library cannot do it. An estimate for the floor section only: the rollouts do not use it.
-    """
-    from ..sim import codegen
-
-    cc = codegen.compiler()
-    if cc is None or "avx2" not in _cpuinfo().get("flags", "").split():
-        return None
-    flags = [f for f in codegen.CFLAGS if f not in ("-shared", "-fPIC")]
-    with tempfile.TemporaryDirectory(prefix="armsmc-bench-") as tmp:
-        src, exe = Path(tmp) / "simd.c", Path(tmp) / "simd"
-        src.write_text(_MICRO_SIMD_C)
-        build = subprocess.run(
-            [
-                cc,
-                *flags,
-                "-mavx2",
-                "-mfma",
-                "-ffp-contract=off",
-                str(src),
-                "-o",
-                str(exe),
-                "-lmvec",
-                "-lm",
-            ],
-            capture_output=True,
-            timeout=120,
-        )
-        if build.returncode != 0:
-            return None
-        run_ = subprocess.run([str(exe), str(reps)], capture_output=True, text=True, timeout=600)
-        if run_.returncode != 0:
-            return None
-    return {k: float(v) for k, v in (ln.split() for ln in run_.stdout.splitlines() if ln.strip())}
-
-
-def floor_estimate(counts: dict[str, int], costs: dict[str, float]) -> dict[str, float]:
-    """Lower bound of the time per step: every libm call at its measured cost, every
-    division and other arithmetic operation at the measured throughput, all overlapped
-    perfectly; and the share of the libm calls in it."""
-    pairs = min(counts["sin"], counts["cos"])  # gcc merges sin and cos of one argument
-    single = counts["sin"] + counts["cos"] - 2 * pairs
-    libm = (
-        counts["pow"] * costs["pow_ns"]
-        + pairs * costs["sincos_ns"]
-        + (single + counts["other_libm"]) * costs["sin_ns"]
-    )
-    arith = counts["div"] * costs["div_ns"] + counts["arith"] * costs["flop_ns"]
-    return {
-        "libm_ns": libm,
-        "arith_ns": arith,
-        "step_ns": libm + arith,
-        "libm_share": libm / (libm + arith),
-    }
-
-
-def critical_path(step, costs: dict[str, float], steps: int = 40) -> dict[str, float]:
-    """Latency bound of a chain of RK4 steps: the steady-state time per step of the
-    longest dependence path through ``step``'s SX instruction list, from the carried state
-    (input 0) of one step to that of the next, every operation taking its measured latency
-    (``costs`` of :func:`libm_costs`: ``pow``, ``sin``/``cos`` (one ``sincos``), other libm
-    calls as ``sin``, divisions, and every other operation one dependent add/multiply).
-
-    Inputs other than the state (gains, parameters, the time and the disturbance of the
-    step) are ready at once: their work overlaps with earlier steps on an out-of-order CPU.
-    The recurrence is evaluated for ``steps`` steps and the growth per step over the last
-    half returned as ``step_ns``; ``first_step_ns`` is the path of one step from scratch.
-    If the measured time is well above this bound and near the throughput floor of
-    :func:`floor_estimate`, the rollout is limited by how many operations it does, not by
-    how they depend on each other.
-    """
-    import casadi as ca
-
-    groups = _op_groups()
-    lat = {}
-    for name, key in (("pow", "pow_latency_ns"), ("sin", "sincos_latency_ns"),
-                      ("cos", "sincos_latency_ns"), ("other_libm", "sin_latency_ns"),
-                      ("div", "div_latency_ns")):  # fmt: skip
-        for op in groups[name]:
-            lat[op] = costs[key]
-    default = costs["flop_latency_ns"]
-    prog = [
-        (step.instruction_id(k), step.instruction_input(k), step.instruction_output(k))
-        for k in range(step.n_instructions())
-    ]
-    n_w = step.sz_w()
-    t_x = np.zeros(step.nnz_in(0))
-    ends = []
-    for _ in range(steps):
-        w = np.zeros(n_w)
-        out = np.zeros(step.nnz_out(0))
-        for op, ins, outs in prog:
-            if op == ca.OP_CONST or op == ca.OP_PARAMETER:
-                w[outs[0]] = 0.0
-            elif op == ca.OP_INPUT:
-                w[outs[0]] = t_x[ins[1]] if ins[0] == 0 else 0.0
-            elif op == ca.OP_OUTPUT:
-                if outs[0] == 0:
-                    out[outs[1]] = w[ins[0]]
-            else:
-                w[outs[0]] = max(w[j] for j in ins if j >= 0) + lat.get(op, default)
-        t_x = out
-        ends.append(float(out.max()))
-    half = steps // 2
-    return {
-        "step_ns": (ends[-1] - ends[half - 1]) / (steps - half),
-        "first_step_ns": ends[0],
-    }
-
-
 # --------------------------------------------------------------------------- run
-
-
-def _progress(msg: str) -> None:
-    print(f"bench: {msg}", file=sys.stderr, flush=True)
 
 
 def run(config: BenchConfig | None = None, progress: Callable[[str], None] | None = None) -> dict:
@@ -692,14 +319,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         ``schema``, ``config``, ``scenario``, ``machine``, ``results``, ``ratios``,
         ``targets`` (see ``reports/bench/README.md``).
     """
-    import casadi as ca
-
-    from ..control import laws
-    from ..control.laws import LawSpec
-    from ..params import GAIN_NAMES, PAPER, Gains, preset
-    from ..sim import codegen, simulate
-    from ..sim.codegen import BuildKey, Library
-    from ..tuning import optimize
+    from ..params import PAPER, preset
 
     cfg = config or BenchConfig.make()
     say = progress or (lambda msg: None)
@@ -709,6 +329,70 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     res: dict[str, Any] = {}
     rep, budget = cfg.repeats, cfg.budget_s
 
+    ctx = _Context(cfg, say, scn, g, rep, budget, res)
+    _cold_start(ctx)
+    one, lib, gen_lib, ins, J_c = _one_rollout(ctx)
+    nr = _numpy(ctx, J_c)
+    batch, bounds, cores, rng = _batches(ctx)
+    tuned = _tuning(ctx)
+    if nr is not None:
+        _solve_ivps(ctx, nr, tuned)
+    _flags(ctx, lib, ins, J_c)
+    _floor(ctx, lib, gen_lib, one)
+    _scaling(ctx, bounds, rng, cores)
+    ratios = _ratios(res, one, batch, scn)
+    targets = _targets(ratios)
+    return {
+        "schema": SCHEMA,
+        "config": asdict(cfg),
+        "scenario": {
+            "name": scn.name,
+            "controller": "nsmc",
+            "candidate": "nsmc-egwo",
+            "gains": g.as_dict(),
+            "horizon": scn.horizon,
+            "dt": scn.dt,
+            "n_steps": scn.n_steps,
+            "integrator": "RK4 (fixed step)",
+            "reaching": scn.reaching,
+            "switching": scn.switching,
+            "noise_std": scn.noise_std,
+        },
+        "machine": {
+            **machine(),
+            "loadavg_start": list(load0),
+            "loadavg_end": list(os.getloadavg()),
+        },
+        "results": res,
+        "ratios": ratios,
+        "targets": targets,
+    }
+
+
+@dataclass
+class _Context:
+    """What every stage of :func:`run` reads (and ``res``, the results it adds to)."""
+
+    cfg: BenchConfig
+    say: Callable[[str], None]
+    scn: Any
+    g: Any
+    rep: int
+    budget: float
+    res: dict[str, Any]
+
+
+def _cold_start(ctx: _Context):
+    """The cold start: derivation, code generation and compilation into an empty cache."""
+
+    from ..control import laws
+    from ..control.laws import LawSpec
+    from ..sim import codegen
+    from ..sim.codegen import BuildKey
+
+    say = ctx.say
+    scn = ctx.scn
+    res = ctx.res
     # --- cold start: derivation, code generation, compilation
     say("cold start: derive the model, generate and compile the rollout library")
     t0 = time.perf_counter()
@@ -726,6 +410,18 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         "source_bytes": len(src.encode()),
     }
 
+
+def _one_rollout(ctx: _Context):
+    """One rollout: generated C (API and bare call), the general closed loop and the VM, in turn."""
+
+    from ..sim import simulate
+
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- one rollout: generated C (API and bare call), general closed loop, VM; in turn
     lib = simulate.library(scn, "nsmc", backend="c")
     gen_lib = simulate.library(scn, "nsmc", backend="c", specialise=False)
@@ -749,6 +445,19 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
                                 "rel_diff_J": _rel(outs["general"].J, J_c)}  # fmt: skip
     res["casadi_vm"] = {**one["vm"], "J": outs["vm"].J, "rel_diff_J": _rel(outs["vm"].J, J_c)}
 
+    return one, lib, gen_lib, ins, J_c
+
+
+def _numpy(ctx: _Context, J_c):
+    """The NumPy reference, in turn with C rollouts (None when it is not in the source tree)."""
+
+    from ..sim import simulate
+
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    budget = ctx.budget
+    res = ctx.res
     # --- NumPy reference (in turn with C rollouts, for the ratio) and solve_ivp below
     nr = _numpy_reference()
     if nr is None:
@@ -770,6 +479,22 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         res["numpy_reference"] = {**pair["numpy"], "J": J_np, "rel_diff_J": _rel(J_np, J_c),
                                   "c_in_turn_ms": pair["c"]["median_ms"]}  # fmt: skip
 
+    return nr
+
+
+def _batches(ctx: _Context):
+    """Batches of ``n_batch`` candidates on one core and on all cores."""
+
+    from ..params import GAIN_NAMES
+    from ..sim import simulate
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- batches: one core and all cores
     rng = np.random.default_rng(cfg.seed)
     bounds = np.array([scn.bounds_dict[n] for n in GAIN_NAMES])
@@ -800,6 +525,21 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         }
     res["c_batch"] = batch
 
+    return batch, bounds, cores, rng
+
+
+def _tuning(ctx: _Context):
+    """A full EGWO tuning over batched C rollouts; returns the tuned gains."""
+
+    from ..params import GAIN_NAMES, Gains
+    from ..sim import simulate
+    from ..tuning import optimize
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    res = ctx.res
     # --- tuning
     say(f"C: EGWO tuning {cfg.n_agents} x {cfg.max_iter}")
     lo_hi = [tuple(scn.bounds_dict[n]) for n in GAIN_NAMES]
@@ -829,32 +569,56 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     }
     tuned = Gains.from_vector("nsmc", opt.x)
 
-    # --- solve_ivp, for the paper's candidate and for the tuned one
-    if nr is not None:
-        ivp = []
-        methods = (("RK45", {"max_step": scn.dt}), ("RK45", {}), ("LSODA", {}), ("Radau", {}))
-        for name, cand in (("paper (nsmc-egwo)", g), ("tuned optimum", tuned)):
-            sim = simulate.simulate(scn, cand, backend="c")
-            band = cand.Ks * scn.dt  # |s| that one RK4 step of ṡ = −K_s sign(s) can cross
-            on = np.abs(sim.s) <= band
-            sw = np.diff(np.sign(sim.s), axis=0) != 0
-            entry = {
-                "candidate": name,
-                "gains": cand.as_dict(),
-                "J_rk4": sim.J,
-                "surface_band": band,
-                "reaches_surface_t": [float(sim.t[c].min()) if c.any() else None for c in on.T],
-                "sign_changes_of_s": sw.sum(axis=0).tolist(),
-                "runs": [],
-            }
-            for method, opts in methods:
-                say(f"solve_ivp {method} {opts or 'default tolerances'} ({name})")
-                r = _solve_ivp(nr, cand, scn, method, opts, cfg.ivp_max_nfev)
-                r["rel_diff_J_vs_rk4"] = _rel(r["J"], sim.J) if r["finished"] else None
-                entry["runs"].append(r)
-            ivp.append(entry)
-        res["solve_ivp"] = ivp
+    return tuned
 
+
+def _solve_ivps(ctx: _Context, nr, tuned):
+    """``solve_ivp`` for the paper's candidate and for the tuned one."""
+
+    from ..sim import simulate
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    res = ctx.res
+    # --- solve_ivp, for the paper's candidate and for the tuned one
+    ivp = []
+    methods = (("RK45", {"max_step": scn.dt}), ("RK45", {}), ("LSODA", {}), ("Radau", {}))
+    for name, cand in (("paper (nsmc-egwo)", g), ("tuned optimum", tuned)):
+        sim = simulate.simulate(scn, cand, backend="c")
+        band = cand.Ks * scn.dt  # |s| that one RK4 step of ṡ = −K_s sign(s) can cross
+        on = np.abs(sim.s) <= band
+        sw = np.diff(np.sign(sim.s), axis=0) != 0
+        entry = {
+            "candidate": name,
+            "gains": cand.as_dict(),
+            "J_rk4": sim.J,
+            "surface_band": band,
+            "reaches_surface_t": [float(sim.t[c].min()) if c.any() else None for c in on.T],
+            "sign_changes_of_s": sw.sum(axis=0).tolist(),
+            "runs": [],
+        }
+        for method, opts in methods:
+            say(f"solve_ivp {method} {opts or 'default tolerances'} ({name})")
+            r = _solve_ivp(nr, cand, scn, method, opts, cfg.ivp_max_nfev)
+            r["rel_diff_J_vs_rk4"] = _rel(r["J"], sim.J) if r["finished"] else None
+            entry["runs"].append(r)
+        ivp.append(entry)
+    res["solve_ivp"] = ivp
+
+
+def _flags(ctx: _Context, lib, ins, J_c):
+    """Per-machine flags: the same rollout library, timed in turn with the default build."""
+    import casadi as ca
+
+    from ..sim import codegen
+    from ..sim.codegen import Library
+
+    say = ctx.say
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- per-machine flags (the same rollout library, timed in turn with the default build)
     say("C: -march=native variants")
     variants = {
@@ -877,6 +641,16 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
                                "rel_diff_J": _rel(Jn, J_c),
                                "bitwise_equal_J": Jn == J_c}  # fmt: skip
 
+
+def _floor(ctx: _Context, lib, gen_lib, one):
+    """The floor: operation counts, libm costs, the latency bound, the SIMD estimate."""
+
+    from ..sim import codegen
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    res = ctx.res
     # --- floor
     say("floor: operation counts and libm costs")
     step = codegen.step_function(lib.key.spec)
@@ -907,6 +681,20 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
             "rollout_floor_ms": fs["step_ns"] * scn.n_steps / 1e6,
         }
 
+
+def _scaling(ctx: _Context, bounds, rng, cores):
+    """The scaling of the cost with the horizon and with the population."""
+
+    from ..params import GAIN_NAMES, PAPER
+    from ..sim import simulate
+
+    cfg = ctx.cfg
+    say = ctx.say
+    scn = ctx.scn
+    g = ctx.g
+    rep = ctx.rep
+    budget = ctx.budget
+    res = ctx.res
     # --- scaling
     say("scaling with the horizon and the population")
     hz = []
@@ -944,7 +732,9 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         pop.append(row)
     res["scaling"] = {"horizon": hz, "population": pop, **_linearity(hz, pop)}
 
-    # --- ratios and targets
+
+def _ratios(res: dict[str, Any], one: dict, batch: dict, scn) -> dict[str, Any]:
+    """The ratios between the numbers of this run (and what the floor says they could be)."""
     c_ms = res["c_rollout"]["median_ms"]
     ratios = {
         "c_rollout_ms": c_ms,
@@ -982,6 +772,11 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
             for e in res["solve_ivp"]
             for r in e["runs"]
         }
+    return ratios
+
+
+def _targets(ratios: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each target of :data:`TARGETS` with the measured value and whether it is met."""
     targets = []
     for key, bound, kind, what in TARGETS:
         v = ratios.get(key)
@@ -989,31 +784,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         targets.append(
             {"name": key, "what": what, "value": v, "target": bound, "kind": kind, "met": met}
         )
-    return {
-        "schema": SCHEMA,
-        "config": asdict(cfg),
-        "scenario": {
-            "name": scn.name,
-            "controller": "nsmc",
-            "candidate": "nsmc-egwo",
-            "gains": g.as_dict(),
-            "horizon": scn.horizon,
-            "dt": scn.dt,
-            "n_steps": scn.n_steps,
-            "integrator": "RK4 (fixed step)",
-            "reaching": scn.reaching,
-            "switching": scn.switching,
-            "noise_std": scn.noise_std,
-        },
-        "machine": {
-            **machine(),
-            "loadavg_start": list(load0),
-            "loadavg_end": list(os.getloadavg()),
-        },
-        "results": res,
-        "ratios": ratios,
-        "targets": targets,
-    }
+    return targets
 
 
 def _cold_compile(source: str) -> float:
@@ -1058,444 +829,3 @@ def _linearity(hz: list[dict], pop: list[dict]) -> dict:
             [p["n"] for p in pop], [p[label]["median_ms"] for p in pop]
         )
     return out
-
-
-# --------------------------------------------------------------------------- output
-
-
-def plot_scaling(result: dict, path: Path) -> Path:
-    """Cost against horizon (one rollout) and against population (one batch call)."""
-    from ..reports.figures import _plt, save_figure
-
-    plt = _plt()
-    sc = result["results"]["scaling"]
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-    n = np.array([h["n_steps"] for h in sc["horizon"]], float)
-    t = np.array([h["median_ms"] for h in sc["horizon"]])
-    f = sc["fit_horizon"]
-    ax[0].plot(n, t, "o", label="measured (median)")
-    xs = np.linspace(0, n.max(), 50)
-    ax[0].plot(
-        xs,
-        f["intercept"] + f["slope"] * xs,
-        "-",
-        lw=1,
-        label=f"linear fit: {1e6 * f['slope']:.0f} ns/step",
-    )
-    ax[0].set_xlabel("RK4 steps N (dt = 1 ms)")
-    ax[0].set_ylabel("one rollout [ms]")
-    ax[0].set_title("cost against horizon (generated C, one core)")
-    p = np.array([r["n"] for r in sc["population"]], float)
-    xs = np.linspace(0, p.max(), 50)
-    for label, mark in (("one_core", "o"), ("all_cores", "s")):
-        y = np.array([r[label]["median_ms"] for r in sc["population"]])
-        fp = sc[f"fit_population_{label}"]
-        ax[1].plot(p, y, mark, label=f"{label.replace('_', ' ')} (median)")
-        ax[1].plot(
-            xs,
-            fp["intercept"] + fp["slope"] * xs,
-            "-",
-            lw=1,
-            label=f"fit: {fp['slope']:.2f} ms/rollout",
-        )
-    ax[1].set_xlabel("population size n (one armsmc_batch call)")
-    ax[1].set_ylabel("batch wall time [ms]")
-    ax[1].set_title(f"cost against population (T = {result['scenario']['horizon']:g} s)")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=8)
-        a.set_xlim(left=0)
-        a.set_ylim(bottom=0)
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-def _f(x, fmt: str = ".3g") -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
-    return format(x, fmt)
-
-
-def render_markdown(result: dict) -> str:
-    """``README.md`` of ``reports/bench`` from a :func:`run` result."""
-    r, m, q, sc = result["results"], result["machine"], result["ratios"], result["scenario"]
-    c = r["c_rollout"]
-    L = []
-    add = L.append
-    add("# Benchmark: the paper's rollout and tuning at the speed of the machine\n")
-    add(
-        "Generated by `armsmc bench` (do not edit; `armsmc bench --out-dir reports/bench` "
-        "refreshes the committed report). "
-        + (
-            "**Quick run: tiny horizon, the targets do not apply.** "
-            if result["config"]["quick"]
-            else ""
-        )
-        + f"Scenario: the paper's, NSMC with the EGWO gains of Table 1, T = {sc['horizon']:g} s, "
-        f"dt = {sc['dt']:g} s ({sc['n_steps']} RK4 steps), {sc['reaching']} reaching, "
-        f"`{sc['switching']}` switching, no disturbance. Times are medians over repeats in one "
-        "process; every ratio is between numbers of this same run.\n"
-    )
-    add("## Machine\n")
-    add("| | |\n|---|---|")
-    load = ", ".join(f"{v:.2f}" for v in m["loadavg_start"])
-    load_end = ", ".join(f"{v:.2f}" for v in m["loadavg_end"])
-    for k, v in (
-        ("CPU", m["cpu_model"]),
-        ("logical CPUs / physical cores", f"{m['logical_cpus']} / {m['physical_cores']}"),
-        ("clock (reported)", f"{_f(m['cpu_mhz'], '.0f')} MHz"),
-        ("virtual machine", "yes" if m["virtualised"] else "no"),
-        ("SIMD", ", ".join(m["simd"])),
-        ("OS", m["os"]),
-        ("Python", m["python"]),
-        ("NumPy / SciPy / CasADi", f"{m['numpy']} / {m['scipy']} / {m['casadi']}"),
-        ("compiler", m["compiler"]),
-        ("flags", "`" + " ".join(m["cflags"]) + "`"),
-        ("load average (1, 5, 15 min) at start / end", f"{load} / {load_end}"),
-    ):
-        add(f"| {k} | {v} |")
-    add(
-        "\nThe machine is shared: other work running at the same time shows in the load "
-        "average and in the measured CPU parallelism of the all-cores batch below.\n"
-    )
-
-    add("## Targets\n")
-    add("| target | measured | bound | met |\n|---|---|---|---|")
-    quick = result["config"]["quick"]
-    for t in result["targets"]:
-        sign = "≤" if t["kind"] == "max" else "≥"
-        met = {True: "yes", False: "**no**", None: "—"}[t["met"]]
-        if quick:  # the targets are for the full-scale run
-            met = "not measured (quick)"
-        add(f"| {t['what']} | {_f(t['value'])} | {sign} {t['target']:g} | {met} |")
-
-    add("\n## One rollout\n")
-    add("| implementation | median [ms] | min [ms] | runs | J | rel. diff. of J to C |")
-    add("|---|---|---|---|---|---|")
-    rows = [
-        ("generated C, `simulate.rollout` (specialised: plant = nominal)", c, None),
-        ("generated C, bare `armsmc_rollout` call (buffer)", c["raw_call"], None),
-        (
-            "generated C, general closed loop (no specialisation)",
-            r["c_rollout_general"],
-            r["c_rollout_general"]["rel_diff_J"],
-        ),
-        ("CasADi VM (same functions)", r["casadi_vm"], r["casadi_vm"]["rel_diff_J"]),
-    ]
-    if r["numpy_reference"] is not None:
-        rows.append(
-            (
-                "NumPy reference (`benchmarks/numpy_reference.py`)",
-                r["numpy_reference"],
-                r["numpy_reference"]["rel_diff_J"],
-            )
-        )
-    for name, d, rel in rows:
-        J = d.get("J", c["J"])
-        add(
-            f"| {name} | {_f(d['median_ms'])} | {_f(d['min_ms'])} | {d['runs']} | "
-            f"{_f(J, '.10g')} | {_f(rel, '.1e') if rel is not None else '(C)'} |"
-        )
-    add(
-        f"\nRatios: NumPy / C = **{_f(q.get('numpy_over_c'), '.0f')}×**, VM / C = "
-        f"**{_f(q['vm_over_c'], '.2f')}×**, general / specialised C = "
-        f"{_f(q['general_over_specialised'], '.2f')}×.\n"
-    )
-    cs = r["cold_start"]
-    add(
-        f"A cold start adds {_f(cs['derive_s'], '.2f')} s for the model (the SymPy "
-        f"derivation, or its cached result), {_f(cs['generate_s'], '.2f')} s to generate the C "
-        f"({cs['source_bytes'] // 1000} kB) and {_f(cs['compile_s'], '.2f')} s to compile it; "
-        "the library is then cached under the hash of its source and flags.\n"
-    )
-
-    b = r["c_batch"]
-    add("## Batches and tuning (generated C)\n")
-    add("| | threads | median per call [ms] | per rollout [ms] | rollouts/s | CPU parallelism |")
-    add("|---|---|---|---|---|---|")
-    for label in ("one_core", "all_cores"):
-        d = b[label]
-        add(
-            f"| batch of {d['n']}, {label.replace('_', ' ')} | {d['threads']} | "
-            f"{_f(d['median_ms'])} | {_f(d['ms_per_rollout'])} | {_f(d['rollouts_per_s'], '.0f')} "
-            f"| {_f(d['cpu_parallelism'], '.2f')} |"
-        )
-    t = r["tuning"]
-    one_c, all_c = b["one_core"], b["all_cores"]
-    cpu_one = one_c["ms_per_rollout"] * one_c["cpu_parallelism"]
-    cpu_all = all_c["ms_per_rollout"] * all_c["cpu_parallelism"]
-    busy = all_c["cpu_parallelism"] < 0.8 * all_c["threads"]
-    add(
-        f"\nAll cores / one core: **{_f(q['all_cores_over_one_core'], '.2f')}×** in wall "
-        "time. CPU parallelism is the process's CPU time over wall time while the batch ran: "
-        f"{_f(all_c['cpu_parallelism'], '.2f')} with {all_c['threads']} threads"
-        + (
-            ", so the other cores were largely taken by other work during this run and the "
-            "wall-time ratio measures the machine's load rather than the code"
-            if busy
-            else ""
-        )
-        + f". CPU time per rollout: {_f(cpu_one)} ms on one thread, {_f(cpu_all)} ms with "
-        f"{all_c['threads']} (equal CPU time means the threads add no work of their own; "
-        "on idle cores the wall-time ratio then approaches the thread count).\n"
-    )
-    add(
-        f"EGWO tuning, {t['n_agents']} wolves × {t['max_iter']} iterations "
-        f"({t['nfev']} rollouts, seed {t['seed']}, batch over all cores): "
-        f"**{_f(t['wall_s'], '.2f')} s** wall ({_f(t['rollouts_per_s'], '.0f')} rollouts/s, "
-        f"CPU parallelism {_f(t['cpu_parallelism'], '.2f')}; the library was already "
-        f"compiled). Best J = {_f(t['J'], '.6g')} at "
-        + ", ".join(f"{k} = {v:.4g}" for k, v in t["x"].items())
-        + ".\n"
-    )
-
-    if r["solve_ivp"]:
-        add("## `scipy.integrate.solve_ivp` on the same right-hand side\n")
-        add(
-            "The right-hand side is the NumPy reference's `closed_loop_rhs` (same equations as "
-            "the RK4 rollout; d = 0), z' = e∘e integrated alongside for J. With the `sign` "
-            "switching law the right-hand side is discontinuous on the sliding surface s = 0: "
-            "once a trajectory reaches it, adaptive solvers shrink their step to resolve each "
-            "crossing (and stiffness detection in LSODA/Radau misfires), whereas the "
-            "fixed-step RK4 rollout settles within one step's reach of it, |s| ≤ K_s·dt (its "
-            "four stages straddle s = 0 and their weighted sum cancels). A run that needed "
-            f"more than {result['config']['ivp_max_nfev']} right-hand-side evaluations was "
-            "stopped.\n"
-        )
-        for e in r["solve_ivp"]:
-            reach = ", ".join(
-                "never" if v is None else f"at t = {v:.3g} s" for v in e["reaches_surface_t"]
-            )
-            sw = ", ".join(str(v) for v in e["sign_changes_of_s"])
-            add(
-                f"**{e['candidate']}** (RK4 J = {_f(e['J_rk4'], '.8g')}; along the RK4 "
-                f"trajectory s1, s2 reach the band |s| ≤ K_s·dt = {e['surface_band']:.3g}: "
-                f"{reach}; sign changes of s1, s2: {sw})\n"
-            )
-            add(
-                "| method | options | wall [ms] | / C rollout | finished | t reached [s] | "
-                "RHS evaluations | J | rel. diff. of J to RK4 |"
-            )
-            add("|---|---|---|---|---|---|---|---|---|")
-            for run_ in e["runs"]:
-                rat = run_["ms"] / c["median_ms"]
-                add(
-                    f"| {run_['method']} | {_opts(run_['options'])} | {_f(run_['ms'], '.4g')} "
-                    f"| {_f(rat, '.0f')}× | {'yes' if run_['finished'] else '**no**'} | "
-                    f"{_f(run_['t_reached'], '.4g')} | {run_['nfev']} | "
-                    f"{_f(run_['J'], '.8g')} | {_f(run_['rel_diff_J_vs_rk4'], '.1e')} |"
-                )
-            add("")
-
-    fl = r["floor"]
-    co, ops = fl["costs"], fl["ops_per_step"]
-    add("## The floor\n")
-    add(
-        f"Operations of one RK4 step in the generated step function (`{fl['step_function']}`, "
-        "counted in its SX instruction list, which the generated C follows statement by "
-        f"statement): {ops['pow']} `pow`, {ops['sin']} `sin`, {ops['cos']} `cos` (gcc merges "
-        f"each sin/cos pair into one `sincos`), {ops['other_libm']} other libm calls, "
-        f"{ops['div']} divisions, {ops['arith']} other arithmetic/logic operations, "
-        f"{ops['data']} data moves. The general closed loop has "
-        f"{fl['ops_per_step_general']['pow']} `pow`, {fl['ops_per_step_general']['sin']} "
-        f"`sin`, {fl['ops_per_step_general']['cos']} `cos`, "
-        f"{fl['ops_per_step_general']['div']} divisions and "
-        f"{fl['ops_per_step_general']['arith']} other operations.\n"
-    )
-    add(
-        f"This CPU, measured with the same compiler and flags: `pow` {_f(co['pow_ns'])} ns, "
-        f"`sin`+`cos` {_f(co['sincos_ns'])} ns, `sin` {_f(co['sin_ns'])} ns, a division "
-        f"{_f(co['div_ns'])} ns (throughput), a scalar add/multiply {_f(co['flop_ns'])} ns "
-        f"at full throughput ({_f(1 / co['flop_ns'], '.2g')} G op/s) and "
-        f"{_f(co['flop_latency_ns'])} ns in a dependent chain.\n"
-    )
-    add(
-        f"Floor (every operation at throughput, perfectly overlapped): "
-        f"{_f(fl['libm_ns'], '.0f')} ns of libm calls + {_f(fl['arith_ns'], '.0f')} ns of "
-        f"arithmetic = **{_f(fl['step_ns'], '.0f')} ns per step**, "
-        f"{_f(fl['rollout_floor_ms'])} ms per rollout. Measured: "
-        f"{_f(fl['measured_step_ns'], '.0f')} ns per step (bare call), "
-        f"**{_f(fl['measured_over_floor'], '.2f')}× the floor**. The libm calls are "
-        f"{_f(100 * fl['libm_share'], '.0f')} % of the floor; the VM calls the same libm "
-        "functions, which bounds how far the C can pull ahead of it: a C rollout that spent "
-        "no time at all outside those calls would be "
-        f"{_f(q['vm_over_libm_floor'], '.2f')}× faster than the VM (measured: "
-        f"{_f(q['vm_over_c'], '.2f')}×).\n"
-    )
-    cp, cpg = fl.get("critical_path"), fl.get("critical_path_general")
-    if cp is not None:
-        bound = "below" if cp["step_ns"] < fl["step_ns"] else "above"
-        add(
-            "Latency bound: the longest chain of dependent operations from one step's state "
-            "to the next, every operation at its measured latency (`pow` "
-            f"{_f(co['pow_latency_ns'])} ns, `sincos` {_f(co['sincos_latency_ns'])} ns, a "
-            f"division {_f(co['div_latency_ns'])} ns, an add/multiply "
-            f"{_f(co['flop_latency_ns'])} ns), takes **{_f(cp['step_ns'], '.0f')} ns per "
-            f"step** in steady state (the general closed loop: "
-            f"{_f(cpg['step_ns'], '.0f')} ns), {bound} the throughput floor of "
-            f"{_f(fl['step_ns'], '.0f')} ns: the reference trajectory's `sin`/`cos` and most "
-            "of each step's arithmetic do not depend on the previous step and overlap with "
-            "it, so the rollout is bound by how many operations it does rather than by how "
-            "they depend on each other.\n"
-        )
-        need = q["c_step_ns_for_vm_target"]
-        add(
-            f"What the VM / C ≥ 5 target asks: a C rollout of at most "
-            f"{_f(r['casadi_vm']['median_ms'] / 5)} ms through the Python API, i.e. "
-            f"{_f(need, '.0f')} ns per step in the bare call after the measured "
-            f"{_f(max(q['c_rollout_ms'] - q['c_raw_call_ms'], 0.0), '.2g')} ms of call "
-            f"overhead — {_f(need / fl['step_ns'], '.2f')}× the throughput floor, which "
-            "assumes every libm call and every operation perfectly overlapped. At the floor "
-            f"itself the ratio would be {_f(q['vm_over_c_at_floor'], '.2f')}×. The VM "
-            "interprets the same instruction list and calls the same libm functions, so "
-            "the ratio is capped by the libm share of the step; fewer operations per step "
-            "(or the vector lanes below) would move both numbers.\n"
-        )
-    si = fl.get("simd_estimate")
-    if si is not None:
-        sco = si["costs"]
-        add(
-            "Beyond scalar code (an estimate, not what runs): evaluating four rollouts of a "
-            "batch in the lanes of AVX2 vectors, with glibc's libmvec (`pow` "
-            f"{_f(sco['pow_ns'])} ns, `sin`+`cos` {_f(sco['sincos_ns'])} ns per element here; "
-            f"its `pow` differs from the scalar one by up to {sco['pow_max_ulp']:.0f} ulp), "
-            f"would have a floor of {_f(si['step_ns'], '.0f')} ns per step and rollout, "
-            f"{_f(si['rollout_floor_ms'])} ms per rollout — "
-            f"{_f(fl['step_ns'] / si['step_ns'], '.1f')}× below the scalar floor. CasADi "
-            "generates scalar code, and the lanes would no longer give bit-identical results "
-            "to the scalar rollout and the VM, so this is left as the next lever.\n"
-        )
-
-    add("## Compiler flags\n")
-    add("| flags | bare call [ms] | J | rel. diff. of J to the rollout's | bitwise equal |")
-    add("|---|---|---|---|---|")
-    for label, d in r["flags"].items():
-        name = " ".join(d["flags"]) + ("` (default)" if label == "default" else "`")
-        add(
-            f"| `{name} | {_f(d['median_ms'])} | {_f(d['J'], '.17g')} | "
-            f"{_f(d['rel_diff_J'], '.1e')} | {'yes' if d['bitwise_equal_J'] else 'no'} |"
-        )
-    nat = r["flags"]["march_native"]
-    fma = (
-        "here J came out bit for bit the same"
-        if nat["bitwise_equal_J"]
-        else f"here J moved by {_f(nat['rel_diff_J'], '.1e')} (relative)"
-    )
-    add(
-        "\nThe default build uses portable flags (no `-march=native`; never `-ffast-math`, "
-        "which removes the NaN/inf tests of the divergence latch). With `-march=native` gcc "
-        "may contract `a*b + c` into fused multiply-adds (its default `-ffp-contract=fast`), "
-        f"which changes rounding: {fma}; the `-ffp-contract=off` row separates that effect "
-        f"from the instruction set. Speed-up of `-march=native`: "
-        f"{_f(q['march_native_speedup'], '.2f')}× — the time is in libm calls, which glibc "
-        "already dispatches to FMA/AVX2 variants at run time whatever the flags.\n"
-    )
-
-    s = r["scaling"]
-    add("## Scaling\n")
-    add("![cost against horizon and population](scaling.png)\n")
-    add("| horizon [s] | steps | one rollout [ms] | ns per step |\n|---|---|---|---|")
-    for h in s["horizon"]:
-        add(
-            f"| {h['horizon']:g} | {h['n_steps']} | {_f(h['median_ms'])} | "
-            f"{_f(h['ns_per_step'], '.0f')} |"
-        )
-    add("\n| population | one core [ms] | per rollout | all cores [ms] | per rollout |")
-    add("|---|---|---|---|---|")
-    for p in s["population"]:
-        a, b2 = p["one_core"], p["all_cores"]
-        add(
-            f"| {p['n']} | {_f(a['median_ms'])} | {_f(a['ms_per_rollout'])} | "
-            f"{_f(b2['median_ms'])} | {_f(b2['ms_per_rollout'])} |"
-        )
-    fh = s["fit_horizon"]
-    add(
-        f"\nLinear fits: {_f(1e6 * fh['slope'], '.0f')} ns per step (a quadratic term would "
-        f"account for {_f(100 * fh['quadratic_share_at_max'], '.1f')} % of the largest "
-        "horizon's time); per rollout in a batch "
-        f"{_f(s['fit_population_one_core']['slope'])} ms on one core, "
-        f"{_f(s['fit_population_all_cores']['slope'])} ms on all cores (quadratic share "
-        f"{_f(100 * s['fit_population_one_core']['quadratic_share_at_max'], '.1f')} %, "
-        f"{_f(100 * s['fit_population_all_cores']['quadratic_share_at_max'], '.1f')} %).\n"
-    )
-    add(f"All numbers, with the configuration, are in `bench.json` (schema `{result['schema']}`).")
-    return "\n".join(L) + "\n"
-
-
-def write(result: dict, out_dir: Path) -> list[Path]:
-    """Write ``bench.json``, ``README.md`` and ``scaling.png`` to ``out_dir`` (atomically)."""
-    from ..cli.main import _jsonable
-    from ..io import atomic_write_json, atomic_write_text
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return [
-        atomic_write_json(out_dir / "bench.json", _jsonable(result)),
-        atomic_write_text(out_dir / "README.md", render_markdown(result)),
-        plot_scaling(result, out_dir / "scaling.png"),
-    ]
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``armsmc bench`` to the subcommands of the ``armsmc`` parser."""
-    p = sub.add_parser(
-        "bench",
-        help="benchmark rollouts and tuning: generated C vs the VM, NumPy and solve_ivp",
-        description="Measure, in one process, on the paper scenario (NSMC, EGWO gains, "
-        "T = 10 s, dt = 1 ms, RK4): the NumPy reference, scipy's solve_ivp on the same "
-        "right-hand side, CasADi's VM and the generated C (one rollout, batches on one and "
-        "on all cores, a full 20 x 100 EGWO tuning), per-machine compiler flags, the floor "
-        "estimate and the scaling with horizon and population. Writes bench.json, "
-        "README.md and scaling.png to --out-dir.",
-    )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="tiny horizon and few repeats (for tests); writes nothing unless --out-dir is given",
-    )
-    p.add_argument(
-        "--out-dir",
-        type=output_folder,
-        help="output folder (default runs/bench; none with --quick); --out-dir reports/bench "
-        "regenerates the committed report",
-    )
-    p.add_argument("--repeats", type=int, help="repeats of the fast measurements")
-    p.set_defaults(func=_cmd_bench)
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from ..cli.main import EXIT_OK, emit_json
-
-    cfg = BenchConfig.make(quick=args.quick, repeats=args.repeats)
-    out_dir = (
-        args.out_dir if args.out_dir is not None else (None if args.quick else Path("runs/bench"))
-    )
-    result = run(cfg, progress=_progress)
-    written = write(result, out_dir) if out_dir is not None else []
-    if args.json:
-        emit_json({**result, "written": [str(p) for p in written]})
-        return EXIT_OK
-    q = result["ratios"]
-    quick = result["config"]["quick"]
-    tuning = "not measured (quick)" if quick else f"{q['tuning_wall_s']:.2f} s"
-    print(
-        f"one rollout (C): {q['c_rollout_ms']:.3g} ms; NumPy / C = "
-        f"{q.get('numpy_over_c', math.nan):.0f}x; VM / C = {q['vm_over_c']:.2f}x; "
-        f"all cores / one core = {q['all_cores_over_one_core']:.2f}x; tuning "
-        f"{tuning}"
-    )
-    for t in result["targets"]:
-        bound = f"{'<=' if t['kind'] == 'max' else '>='} {t['target']:g}"
-        if quick:  # the targets are for the full-scale run: a quick run does not measure them
-            print(f"  not measured (quick): {t['what']} (target {bound})")
-            continue
-        print(f"  {'met' if t['met'] else 'NOT met'}: {t['what']} = {t['value']:.4g} ({bound})")
-    for path in written:
-        print(f"wrote {path}")
-    return EXIT_OK

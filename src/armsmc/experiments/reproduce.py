@@ -8,7 +8,8 @@ figure → ``README.md`` with the assumptions, the tables, the findings and a ve
 each claim of the paper, and ``results.json`` with every number.
 
 Claim verdicts are computed from ``results.json`` by :func:`check_claims` — never written by
-hand — so a result in which a claim fails flips its verdict.
+hand — so a result in which a claim fails flips its verdict. The README and the figures are
+rendered by :mod:`armsmc.reports.paper`; the command line is :mod:`armsmc.cli.reproduce`.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ from ..analysis.metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
 from ..analysis.metrics import overshoot as overshoot  # re-exported
 from ..analysis.metrics import settling_time as settling_time  # re-exported
 from ..errors import ParameterError
-from ..io import atomic_write_json, atomic_write_text, jsonable, output_folder
-from ..params import DEFAULT_BOUNDS, GAIN_NAMES, PAPER, Gains, Scenario, preset
+from ..io import atomic_write_json, atomic_write_text, jsonable
+from ..params import DEFAULT_BOUNDS, PAPER, Gains, Scenario, preset
 
 #: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
 NOISE_TOLERANCE = 1.10
@@ -185,24 +186,38 @@ def _worst_defined(v: list[float]) -> float:
     return math.nan if any(math.isnan(x) for x in v) else max(v)
 
 
+#: The paper's sliding-mode rivals of NSMC-EGWO (claims 1 and 3).
+_RIVALS = ("smc", "pdsmc", "nsmc", "nsmc-gwo")
+
+
+def _fmt_claim(x) -> str:
+    """A number in a claim's evidence: ``.4g``, ``inf``, ``not defined`` for NaN."""
+    if isinstance(x, float) and math.isnan(x):
+        return "not defined"
+    return "inf" if x == math.inf else f"{x:.4g}"
+
+
 def check_claims(results: dict) -> list[dict]:
     """Each claim of the paper (``paper-data.json``) with a verdict and its evidence.
 
     Verdicts are ``holds``, ``fails`` or ``partly`` and are computed only from ``results``.
     """
-    runs = results["runs"]
-    tun = results["tuning"]
     claims: list[dict] = []
+    for section in (_claims_tracking, _claims_overshoot_velocity, _claims_optimizers,
+                    _claims_noise_lyapunov):  # fmt: skip
+        section(results, claims)
+    return claims
+
+
+def _claims_tracking(results: dict, claims: list[dict]) -> None:
+    """Claims 1-2: NSMC-EGWO tracks best; NSMC-GWO is second."""
+    runs = results["runs"]
+    fmt = _fmt_claim
+    rivals = list(_RIVALS)
 
     def J(name):
         return runs[name]["J"]
 
-    def fmt(x):
-        if isinstance(x, float) and math.isnan(x):
-            return "not defined"
-        return "inf" if x == math.inf else f"{x:.4g}"
-
-    rivals = ["smc", "pdsmc", "nsmc", "nsmc-gwo"]
     # 1. NSMC-EGWO best (Table 1 gains, and with our tuning)
     for variant, egwo, gwo in (("Table 1 gains", "nsmc-egwo", "nsmc-gwo"),
                                ("our tuning", "nsmc-egwo-ours", "nsmc-gwo-ours")):  # fmt: skip
@@ -230,6 +245,13 @@ def check_claims(results: dict) -> list[dict]:
         "verdict": "holds" if rank == 2 else "fails",
         "evidence": "ranking by J: " + " < ".join(f"{LABELS[n]} {fmt(J(n))}" for n in order),
     })  # fmt: skip
+
+
+def _claims_overshoot_velocity(results: dict, claims: list[dict]) -> None:
+    """Claims 3-4: overshoot and finite-time settling; velocity settling."""
+    runs = results["runs"]
+    fmt = _fmt_claim
+    rivals = list(_RIVALS)
     # 3. NSMC-EGWO reduces the overshoot and settles in finite time. A run's overshoot is
     # defined only when every joint's error enters the band; rivals without one are left
     # out of the comparison (and said to be), never counted as beaten.
@@ -276,6 +298,12 @@ def check_claims(results: dict) -> list[dict]:
             "evidence": f"velocity settling time (|ė - q̇_d| <= {SETTLE_BAND_V} rad/s): "
             + ", ".join(f"{LABELS[n]} {fmt(v)} s" for n, v in tv.items()),
         })  # fmt: skip
+
+
+def _claims_optimizers(results: dict, claims: list[dict]) -> None:
+    """Claims 5-6: EGWO's convergence and its J against GWO's (with the campaign)."""
+    tun = results["tuning"]
+    fmt = _fmt_claim
     # 5. EGWO reaches its optimum in under 40 iterations; GWO does not reach it within 100
     he, hg = tun["egwo"]["history"], tun["gwo"]["history"]
     it_e = iterations_to_optimum(he)
@@ -318,6 +346,12 @@ def check_claims(results: dict) -> list[dict]:
         "verdict": verdict6,
         "evidence": evidence,
     })  # fmt: skip
+
+
+def _claims_noise_lyapunov(results: dict, claims: list[dict]) -> None:
+    """Claims 7-8: noise suppression; Lyapunov stability (with the region check)."""
+    runs = results["runs"]
+    fmt = _fmt_claim
     # 7. noise suppression
     noise = results["noise_runs"]
     parts = []
@@ -484,6 +518,8 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
 
     t0 = time.perf_counter()
     say("report: figures and README.md")
+    from ..reports.paper import render_readme, write_figures
+
     figures = write_figures(out, sims, noisy, tuning)
     results["figures"] = figures
     timings["report"] = time.perf_counter() - t0
@@ -517,414 +553,7 @@ def load_results(path: Path) -> dict:
     return _unclean(json.loads(Path(path).read_text(encoding="utf-8")))
 
 
-# --------------------------------------------------------------------------- figures
-
-FIG_SIZE = (10, 7)
-FIG_DPI = 100
-# Within a panel every run has its own colour and dash pattern. GWO and EGWO with the same
-# gains family nearly coincide, so GWO is a wide pale band and EGWO a dashed line on top:
-# where they overlap one sees both.
-_STYLE = {
-    "smc": dict(color="tab:orange", ls="-"),
-    "pdsmc": dict(color="tab:green", ls=(0, (6, 2, 1, 2))),
-    "nsmc": dict(color="tab:red", ls="-", lw=1.4),
-    "nsmc-gwo": dict(color="tab:purple", ls="-", lw=4.0, alpha=0.45),
-    "nsmc-egwo": dict(color="tab:blue", ls=(0, (4, 2)), lw=1.4),
-    "nsmc-gwo-ours": dict(color="tab:purple", ls="-", lw=4.0, alpha=0.45),
-    "nsmc-egwo-ours": dict(color="tab:blue", ls=(0, (4, 2)), lw=1.4),
-    "pd": dict(color="tab:gray", ls=":"),
-    "ctlqr": dict(color="black", ls="-.", lw=1.2),
-    "nsmc-dt1e-4": dict(color="tab:brown", ls=":"),
-}
-FIGURE_RUNS = ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo", "nsmc-gwo-ours",
-               "nsmc-egwo-ours", "ctlqr")  # fmt: skip
-#: The panels (columns) of Figs. 4-6 and the torque figure: at most five runs each.
-FIGURE_PANELS = (
-    ("Table 1 gains (the paper's)", ("smc", "pdsmc", "nsmc", "nsmc-gwo", "nsmc-egwo")),
-    ("our tuning and the CT/LQR baseline", ("nsmc-gwo-ours", "nsmc-egwo-ours", "ctlqr")),
-)
-
-
-def _figure_label(sim, name: str) -> str:
-    label = LABELS[name]
-    if sim.diverged:
-        label += f" — diverges at t = {sim.t_diverged:.3g} s"
-    return label
-
-
-def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False):
-    """Write :func:`_signal_axes`' figure to ``path``."""
-    from ..reports.figures import save_figure
-
-    save_figure(_signal_axes(sims, names, signal, ylabel, title, reference=reference),
-                path, dpi=FIG_DPI)  # fmt: skip
-
-
-def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
-    """Small multiples: one column per group of :data:`FIGURE_PANELS` (runs not in
-    ``names`` left out), one row per joint, the legend of each column under it, outside
-    the data. A run that diverges is drawn but does not set the y range (its values
-    before the divergence would squash the others). Returns the figure."""
-    from ..reports.figures import _plt
-
-    plt = _plt()
-    panels = [(head, [n for n in group if n in names]) for head, group in FIGURE_PANELS]
-    panels = [(h, g) for h, g in panels if g]
-    fig, ax = plt.subplots(2, len(panels), figsize=FIG_SIZE, sharex=True,
-                           squeeze=False)  # fmt: skip
-    for c, (head, group) in enumerate(panels):
-        for j in range(2):
-            a = ax[j, c]
-            lo, hi = np.inf, -np.inf
-            if reference:
-                any_sim = sims[group[0]]
-                a.plot(any_sim.t, any_sim.qd[:, j], color="k", lw=2.6, alpha=0.25,
-                       label="reference")  # fmt: skip
-                lo, hi = np.nanmin(any_sim.qd[:, j]), np.nanmax(any_sim.qd[:, j])
-            for n in group:
-                sim = sims[n]
-                st = _STYLE[n]
-                y = signal(sim)[:, j]
-                a.plot(sim.t, y, lw=st.get("lw", 1.1), color=st["color"], ls=st["ls"],
-                       alpha=st.get("alpha", 1.0), label=_figure_label(sim, n))  # fmt: skip
-                if not sim.diverged and np.isfinite(y).any():
-                    lo, hi = min(lo, np.nanmin(y)), max(hi, np.nanmax(y))
-            if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
-                pad = 0.06 * (hi - lo)
-                a.set_ylim(lo - pad, hi + pad)
-            a.set_ylabel(ylabel.format(j=j + 1))
-            a.grid(True, alpha=0.3)
-        ax[0, c].set_title(head, fontsize=10)
-        ax[1, c].set_xlabel("t [s]")
-        ax[1, c].legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8,
-                        frameon=False)  # fmt: skip
-    fig.suptitle(title)
-    fig.tight_layout()
-    return fig
-
-
-def _convergence_axes(tuning: dict):
-    """Fig. 7: best J per iteration (log) and, below, J − J_final of each run (log), which
-    shows the small late improvements that the first panel draws as a flat line."""
-    from ..reports.figures import _plt, plain_log_axis
-
-    plt = _plt()
-    fig, (ax, gap_ax) = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
-    for m, ls, color in (("gwo", "--", "tab:purple"), ("egwo", "-", "tab:blue")):
-        h = np.asarray(tuning[m]["history"], float)
-        it = np.arange(1, len(h) + 1)
-        label = f"{m.upper()} (seed {tuning[m]['seed']}), final J = {h[-1]:.5g}"
-        ax.plot(it, h, ls=ls, lw=1.6, color=color, label=label)
-        gap = h - h[-1]
-        if (gap > 0).any():
-            last = int(np.flatnonzero(gap > 0)[-1]) + 1
-            g = np.where(gap > 0, gap, np.nan)[: last + 1]
-            gap_ax.step(it[: last + 1], g, where="post", ls=ls, lw=1.6, color=color,
-                        label=f"{m.upper()}: final J reached at iteration {last + 1}")  # fmt: skip
-    ax.set_ylabel("best objective J (eq. 27)")
-    plain_log_axis(ax)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    ax.set_title("Fig. 7: convergence of GWO and EGWO")
-    if gap_ax.lines:
-        gap_ax.set_yscale("log")
-        gap_ax.legend()
-    gap_ax.set_xlabel("iteration")
-    gap_ax.set_ylabel("J − final J of the run")
-    gap_ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
-def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]:
-    """The PNGs of the report; returns their file names."""
-    from ..reports.figures import _plt, save_figure
-
-    names = [n for n in FIGURE_RUNS if n in sims]
-    files = []
-    _signal_figure(
-        sims,
-        names,
-        lambda s: s.q,
-        "q{j} [rad]",
-        "Fig. 4: joint tracking",
-        out / "fig4_tracking.png",
-        reference=True,
-    )
-    files.append("fig4_tracking.png")
-    _signal_figure(
-        sims,
-        names,
-        lambda s: s.e,
-        "e{j} = q{j} - qd{j} [rad]",
-        "Fig. 5: tracking error",
-        out / "fig5_error.png",
-    )
-    files.append("fig5_error.png")
-    _signal_figure(
-        sims,
-        names,
-        lambda s: s.dq,
-        "dq{j}/dt [rad/s]",
-        "Fig. 6: joint velocities",
-        out / "fig6_velocity.png",
-    )
-    files.append("fig6_velocity.png")
-    _signal_figure(sims, names, lambda s: s.tau, "tau{j} [N m]",
-                   "Joint torques (not in the paper)", out / "fig_torque.png")  # fmt: skip
-    files.append("fig_torque.png")
-
-    fig = _convergence_axes(tuning)
-    save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI)
-    files.append("fig7_convergence.png")
-
-    plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=FIG_SIZE, sharex=True)
-    for j in range(2):
-        for n, color in (("nsmc-egwo", "tab:blue"), ("nsmc-egwo-ours", "tab:green")):
-            ax[j].plot(sims[n].t, sims[n].e[:, j], color=color, lw=1.0, alpha=0.5,
-                       label=f"{LABELS[n]}, no noise")  # fmt: skip
-            ax[j].plot(noisy[n].t, noisy[n].e[:, j], color=color, lw=1.0, ls="--",
-                       label=f"{LABELS[n]}, d = {noisy[n].scenario.noise_std:g} randn")  # fmt: skip
-        ax[j].set_ylabel(f"e{j + 1} [rad]")
-        ax[j].grid(True, alpha=0.3)
-    ax[1].set_xlabel("t [s]")
-    ax[0].legend(fontsize=7)
-    fig.suptitle("Fig. 8: tracking error under the random disturbance of eq. 29")
-    fig.tight_layout()
-    save_figure(fig, out / "fig8_noise.png", dpi=FIG_DPI)
-    files.append("fig8_noise.png")
-    return files
-
-
-# --------------------------------------------------------------------------- README
-
-
-def _f(x, digits: int = 4) -> str:
-    if isinstance(x, str):
-        return x
-    if x is None:
-        return "—"
-    if isinstance(x, float) and math.isnan(x):
-        return "—"
-    if isinstance(x, float) and math.isinf(x):
-        return "∞"
-    return f"{x:.{digits}g}"
-
-
-def _at_bounds(gains: dict, bounds: dict, rtol: float = 1e-6) -> str:
-    """A sentence naming the tuned gains that sit on an edge of the search box, or ""."""
-    edges = []
-    for k, (lo, hi) in bounds.items():
-        v = gains.get(k)
-        if v is None:
-            continue
-        tol = rtol * max(abs(lo), abs(hi), 1.0)
-        if abs(v - hi) <= tol:
-            edges.append(f"{k} = {_f(v)} at its upper bound")
-        elif abs(v - lo) <= tol:
-            edges.append(f"{k} = {_f(v)} at its lower bound")
-    if not edges:
-        return " Every tuned gain lies inside the search box."
-    text = " The tuned gains sit on the edge of the search box (" + ", ".join(edges) + ")"
-    if any(e.startswith("Ks ") and "upper" in e for e in edges):
-        text += ": the decoupled reaching phase, about |s(0)|/K_s long, is what limits the "
-        text += "sliding controllers on this objective"
-    return text + "."
-
-
-def render_readme(results: dict) -> str:
-    """The Markdown report (from the JSON-clean results)."""
-    res = _unclean(results)
-    inp = res["inputs"]
-    scn = inp["scenario"]
-    runs = res["runs"]
-    lines = [
-        "# Reproduction of the paper's experiment",
-        "",
-        '"New Sliding Mode Control of 2-DOF Robot Manipulator Based on Extended Grey Wolf '
-        'Optimizer" — re-run end to end by `armsmc reproduce`'
-        + (
-            " (**quick mode: short horizon, few iterations — not the paper's settings**)"
-            if inp["quick"]
-            else ""
-        )
-        + ". Generated; do not edit.",  # fmt: skip
-        "",
-        "## Verdicts on the paper's claims",
-        "",
-        "| # | claim | verdict | evidence |",
-        "|---|---|---|---|",
-    ]
-    for i, c in enumerate(res["claims"], 1):
-        lines.append(f"| {i} | {c['claim']} | **{c['verdict']}** | {c['evidence']} |")
-    lines += [
-        "",
-        "## Findings",
-        "",
-    ]
-    bad = [r for r in res["appendix_a"] if not r["matches"]]
-    for r in bad:
-        lines.append(
-            f"- **Appendix A, term {r['term']}, is wrong.** Printed `{r['printed']}`; the "
-            f"Euler–Lagrange equations give `{r['derived']}` (difference `{r['difference']}`)."
-            " armsmc uses the derived model (see `symbolic/arm2dof.md`)."
-        )
-    ly = res["lyapunov"]
-    if ly["paper"] == "fail" and ly["decoupled"] == "pass":
-        head, what = "Eq. 22's sign.", "drives `s` away from zero"
-    else:
-        head, what = "Eq. 22's sign (not confirmed by this run).", "was audited"
-    lines.append(
-        f"- **{head}** With `e = q − q_d`, the printed reaching law `u_s = +K_s sign(s)` "
-        f"{what}: the audit of NSMC-EGWO (Table 1) says **{ly['paper']}**. "
-        f"With the sign corrected and the term decoupled (`−B K_v⁻¹ K_s sign s`, what the "
-        f"Lyapunov argument of eqs. 17–22 needs) it says **{ly['decoupled']}**; as a plain "
-        f"torque (`−K_s sign s`) **{ly['torque']}**."
-    )
-    e1 = runs["nsmc-egwo"]
-    lines.append(
-        f"- **Table 1's gains under the equations as printed.** With decoupled reaching the "
-        f"surface is reached only after about `|s(0)|/K_s`; NSMC-EGWO (Table 1) has J = "
-        f"{_f(e1['J'])}, its error in the last second is still up to "
-        f"{_f(max(e1['max_abs_error_last_second']))} rad, while plain PD reaches J = "
-        f"{_f(runs['pd']['J'])} and the CT/LQR baseline J = {_f(runs['ctlqr']['J'])}."
-    )
-    ours = runs["nsmc-egwo-ours"]
-    beaten = [k for k in ("pd", "ctlqr") if runs[k]["J"] < ours["J"]]
-    if beaten:
-        lines.append(
-            f"- **Beyond the paper's comparison set.** Even tuned, NSMC-EGWO (J = "
-            f"{_f(ours['J'])}) is beaten by "
-            + " and ".join(f"{LABELS[k]} (J = {_f(runs[k]['J'])})" for k in beaten)
-            + "."
-            + _at_bounds(ours["gains"], inp["optimizer"]["bounds"])
-        )
-    pdn = res["noise_runs"]["pd"]
-    pd_ratio = pdn["J"] / runs["pd"]["J"] if runs["pd"]["J"] > 0 else math.inf
-    robust = pd_ratio <= NOISE_TOLERANCE
-    lines.append(
-        f"- **PD under the eq. 29 noise.** The abstract says PD is not robust against "
-        f"disturbances; here PD's J goes from {_f(runs['pd']['J'])} to {_f(pdn['J'])} with "
-        f"d = {inp['noise_std']:g}·randn (ratio {_f(pd_ratio)}): "
-        + (f"within {NOISE_TOLERANCE:g}× — a white disturbance held over each step largely "
-           "averages out in the error." if robust else
-           f"more than {NOISE_TOLERANCE:g}×, so here too PD is hurt by the noise.")
-    )  # fmt: skip
-    n, n_small = runs["nsmc"], runs["nsmc-dt1e-4"]
-    if n["diverged"]:
-        lines.append(
-            f"- **The NSMC row of Table 1 is stiff.** {n['diagnosis'].rstrip('.')}. At "
-            f"dt = 0.1 ms it "
-            + ("runs" if not n_small["diverged"] else "diverges too")
-            + f": J = {_f(n_small['J'])}."
-        )
-    else:
-        lines.append(
-            f"- **The NSMC row of Table 1** runs at dt = {scn['dt']:g} s here (J = "
-            f"{_f(n['J'])}); at dt = 0.1 ms J = {_f(n_small['J'])}."
-        )
-    tg, te = res["tuning"]["gwo"], res["tuning"]["egwo"]
-    lines.append(
-        f"- **Our tuning** (same objective, bounds below, {inp['optimizer']['wolves']} wolves × "
-        f"{inp['optimizer']['iterations']} iterations): GWO J = {_f(tg['J'])}, EGWO J = "
-        f"{_f(te['J'])}, against {_f(e1['J'])} for Table 1's NSMC-EGWO gains."
-    )
-    camp = res.get("campaign")
-    if camp:
-        sig = camp["pvalue_egwo_less"] < camp["alpha"]
-        lines.append(
-            f"- **EGWO against GWO over {camp['n_egwo']} + {camp['n_gwo']} seeded runs** "
-            f"(`{camp['source']}`): median J {_f(camp['median_egwo'])} (EGWO) vs "
-            f"{_f(camp['median_gwo'])} (GWO); Wilcoxon rank-sum p = "
-            f"{camp['pvalue_egwo_less']:.3g} one-sided (H1: EGWO lower, the paper's claim), "
-            f"p = {camp['pvalue_two_sided']:.3g} two-sided (the campaign report's verdict) — "
-            + ("significant" if sig else "not significant")
-            + f" at α = {camp['alpha']:g}."
-        )
-    lines += [
-        "",
-        "## Results",
-        "",
-        f"T = {scn['horizon']:g} s, dt = {scn['dt']:g} s, reaching `{scn['reaching']}`, "
-        f"switching `{scn['switching']}`, no disturbance unless stated. Settling: "
-        f"|e| ≤ {SETTLE_BAND} rad (|ė| ≤ {SETTLE_BAND_V} rad/s) from then on, worst joint.",
-        "",
-        "| controller | J | ISE₁ | ISE₂ | settling [s] | velocity settling [s] | "
-        "peak τ₁ [N m] | peak τ₂ [N m] | effort Σ∫τ² dt [N² m² s] | "
-        "chattering Σ TV(τ)/T [N m/s] | audit |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, r in list(runs.items()) + [(f"{k} (noise)", v) for k, v in
-                                         res["noise_runs"].items()]:  # fmt: skip
-        label = r["label"] + (f", d = {inp['noise_std']:g}·randn" if "(noise)" in name else "")
-        lines.append(
-            f"| {label} | {_f(r['J'])} | {_f(r['ise'][0])} | {_f(r['ise'][1])} | "
-            f"{_f(_worst(r['settling_time']))} | {_f(_worst(r['velocity_settling_time']))} | "
-            f"{_f(r['peak_torque'][0])} | {_f(r['peak_torque'][1])} | "
-            f"{_f(r.get('effort_total'))} | {_f(_sum(r.get('chattering')))} | "
-            f"{r['audit']['verdict']} |"
-        )
-    lines += [
-        "",
-        "## Table 1 as printed, beside our tuned gains",
-        "",
-        "| | " + " | ".join(GAIN_NAMES) + " | J (ours, eq. 27) |",
-        "|---|" + "---|" * (len(GAIN_NAMES) + 1),
-    ]
-    for key, label in (("nsmc-gwo", "NSMC-GWO, Table 1"), ("nsmc-egwo", "NSMC-EGWO, Table 1")):
-        g = res["table1"][key]
-        lines.append(f"| {label} | " + " | ".join(_f(g[k], 7) for k in GAIN_NAMES)
-                     + f" | {_f(runs[key]['J'])} |")  # fmt: skip
-    for m, label in (("gwo", "NSMC-GWO, ours"), ("egwo", "NSMC-EGWO, ours")):
-        g = res["tuning"][m]["gains"]
-        lines.append(f"| {label} (seed {res['tuning'][m]['seed']}) | "
-                     + " | ".join(_f(g[k], 7) for k in GAIN_NAMES)
-                     + f" | {_f(res['tuning'][m]['J'])} |")  # fmt: skip
-    lines += [
-        "",
-        "## Figures",
-        "",
-    ]
-    for fname in res.get("figures", []):
-        lines.append(f"![{fname}]({fname})")
-        lines.append("")
-    noise_claim = next(
-        (i for i, c in enumerate(res["claims"], 1) if "noise" in c["claim"]), "on noise"
-    )
-    lines += [
-        "## Assumptions (the paper is silent)",
-        "",
-        "| quantity | value | why |",
-        "|---|---|---|",
-        f"| arm parameters | M1 = {scn['arm']['M1']:g} kg, M2 = {scn['arm']['M2']:g} kg, "
-        f"L1 = {scn['arm']['L1']:g} m, L2 = {scn['arm']['L2']:g} m, g = {scn['arm']['g']:g} "
-        "m/s² | not given in the paper |",
-        f"| horizon T | {scn['horizon']:g} s | eq. 27 integrates to ∞ |",
-        f"| step dt | {scn['dt']:g} s, fixed-step RK4 | not given |",
-        f"| switching w(s) | {scn['switching']} | eq. 22 |",
-        f"| reaching term | {scn['reaching']}: −B K_v⁻¹ K_s w(s) | eq. 22's sign is wrong "
-        "(finding above) |",
-        "| `e^μ` of eq. 14 | sig(e)^μ = sign(e)·\\|e\\|^μ, μ ≥ 1 | e^μ is undefined for e < 0 |",
-        "| K_s, γ, μ | one value for both joints | Table 1 gives one |",
-        f"| disturbance | d_k ~ {inp['noise_std']:g}·N(0,1) per joint, held over each step, "
-        f"seed {inp['seeds']['noise']} | eq. 29 |",
-        "| tuning bounds | "
-        + ", ".join(f"{k} ∈ [{v[0]:g}, {v[1]:g}]" for k, v in inp["optimizer"]["bounds"].items())
-        + " | they contain Table 1 |",  # fmt: skip
-        f"| settling band | {SETTLE_BAND} rad, {SETTLE_BAND_V} rad/s | for the tables |",
-        f"| noise suppressed | J with noise ≤ {NOISE_TOLERANCE:g} × J without | for claim "
-        f"{noise_claim} |",
-        "",
-        f"Inputs: armsmc {inp['armsmc_version']}, scenario digest `{inp['scenario_digest']}`, "
-        f"seeds GWO {inp['seeds']['gwo']}, EGWO {inp['seeds']['egwo']}, noise "
-        f"{inp['seeds']['noise']}. Every number here is in `results.json`.",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------- CLI
+# --------------------------------------------------------------------------- freshness
 
 
 def check_inputs(out: Path, settings: Settings) -> list[str]:
@@ -938,89 +567,6 @@ def check_inputs(out: Path, settings: Settings) -> list[str]:
         return ["results.json is unreadable"]
     now = _clean(settings.inputs())
     return [k for k in now if recorded.get(k) != now[k]]
-
-
-#: Where ``armsmc reproduce`` writes by default (``runs/`` is not committed), and the
-#: committed report that ``--check`` checks and ``--out reports/paper`` regenerates.
-RUNS_OUT = Path("runs/paper")
-RUNS_QUICK_OUT = Path("runs/paper-quick")
-COMMITTED_OUT = Path("reports/paper")
-
-
-def register_cli(sub) -> None:
-    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, emit_json
-
-    p = sub.add_parser(
-        "reproduce",
-        help="re-run the paper's whole experiment and write runs/paper/",
-        description="Derive, generate code, tune NSMC with GWO and EGWO, simulate and audit "
-        "every controller, and write README.md, results.json, timings.json and the figures "
-        f"into {RUNS_OUT}/ (--quick: {RUNS_QUICK_OUT}/). The committed report is "
-        f"{COMMITTED_OUT}/: regenerate it with --out {COMMITTED_OUT}.",
-    )
-    p.add_argument(
-        "--out",
-        type=output_folder,
-        help=f"output folder (default {RUNS_OUT}, with --quick {RUNS_QUICK_OUT}; with --check "
-        f"{COMMITTED_OUT}, the committed report)",
-    )
-    p.add_argument("--quick", action="store_true", help="short horizon, few iterations")
-    p.add_argument("--seed", type=int, help="seed of both tuning runs (default 1)")
-    p.add_argument(
-        "--check",
-        action="store_true",
-        help="exit 1 if the inputs recorded in --out differ from this version's",
-    )
-    p.add_argument(
-        "--campaign",
-        help="summary.json of an 'armsmc campaign' whose EGWO-vs-GWO test the report quotes "
-        "(default reports/campaign/paper-30/summary.json if present; 'none' for no campaign)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.add_argument("--json", action="store_true", help="print the claims as JSON")
-
-    def run(args) -> int:
-        if args.out is None:
-            args.out = COMMITTED_OUT if args.check else (RUNS_QUICK_OUT if args.quick else RUNS_OUT)
-        settings = Settings.quick_settings() if args.quick else Settings()
-        if args.seed is not None:
-            if args.seed < 0:
-                raise ParameterError(f"--seed must be >= 0; got {args.seed}")
-            import dataclasses
-
-            settings = dataclasses.replace(settings, seed_gwo=args.seed, seed_egwo=args.seed)
-        if args.campaign is not None:
-            import dataclasses
-
-            camp = None if args.campaign.lower() == "none" else args.campaign
-            if camp is not None and not Path(camp).is_file():
-                raise ParameterError(f"--campaign: no file {camp}")
-            settings = dataclasses.replace(settings, campaign=camp)
-        if args.check:
-            stale = check_inputs(args.out, settings)
-            if args.json:
-                emit_json({"check": "stale" if stale else "fresh", "stale": stale})
-            elif stale:
-                import sys
-
-                print(
-                    f"stale: {', '.join(stale)} in {args.out}/results.json differ; run "
-                    f"'armsmc reproduce --out {args.out}' and commit {args.out}/",
-                    file=sys.stderr,
-                )
-            else:
-                print(f"fresh: {args.out}/results.json records this version's inputs")
-            return EXIT_CHECK_FAILED if stale else EXIT_OK
-        results = reproduce(args.out, settings, progress=not args.quiet and not args.json)
-        if args.json:
-            emit_json({"claims": results["claims"], "out": str(args.out)})
-        else:
-            for c in results["claims"]:
-                print(f"{c['verdict']:>7}  {c['claim']}")
-            print(f"report: {args.out / 'README.md'}")
-        return EXIT_OK
-
-    p.set_defaults(func=run)
 
 
 __all__ = ["reproduce", "check_claims", "Settings", "DEFAULT_BOUNDS"]

@@ -16,7 +16,7 @@ Files
     ``scenario_digest`` and ``scenario``, ``armsmc_version``, ``wall_time`` [s] and
     ``evaluations_per_second``. Non-finite numbers are written as ``null``.
 ``<out stem>.png``
-    The convergence plot, beside the result.
+    The convergence plot, beside the result (:mod:`armsmc.reports.tune`).
 checkpoint (``--checkpoint``, default ``<out stem>.checkpoint.json``)
     Written atomically after the initial population and after every iteration: the solver
     state (:meth:`armsmc.tuning.optimize.GreyWolfSolver.get_state`: positions, leaders, iteration,
@@ -24,13 +24,13 @@ checkpoint (``--checkpoint``, default ``<out stem>.checkpoint.json``)
     ends with exactly the result of an uninterrupted run (Ctrl-C or ``kill -9`` at any
     moment). The default checkpoint is deleted when the run completes; one named with
     ``--checkpoint`` is kept.
+
+The command line is :mod:`armsmc.cli.tune`.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import secrets
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -42,18 +42,26 @@ import numpy as np
 
 from .. import __version__
 from ..control.registry import controller as controller_entry
-from ..errors import ArmsmcError, ParameterError, check_choice, shorten
-from ..io import atomic_write_json, lock_beside, output_file, output_problem
-from ..params import CONTROLLERS, Gains, Scenario, gain_names, validate_bounds
+from ..errors import ArmsmcError, ParameterError
+from ..io import atomic_write_json
+from ..params import Gains, Scenario
 from ..sim.executors import EXECUTORS, Executor, make_executor
-from .optimize import METHODS, GreyWolfSolver
+from .optimize import GreyWolfSolver
 from .peers import PEER_METHODS
 from .polish import GRAD_COST, polish
-
-#: Every ``--optimizer``: the paper's two and the peers of :mod:`armsmc.tuning.peers`.
-OPTIMIZERS = (*METHODS, *PEER_METHODS)
+from .settings import (
+    OPTIMIZERS,
+    POLISH_SHARE,
+    TUNED_CONTROLLER,
+    TuneSettings,
+    parse_bounds,
+    tuning_bounds,
+)
 
 __all__ = [
+    "OPTIMIZERS",
+    "POLISH_SHARE",
+    "TUNED_CONTROLLER",
     "ArmObjective",
     "TuneError",
     "TuneResult",
@@ -61,15 +69,11 @@ __all__ = [
     "default_checkpoint",
     "parse_bounds",
     "read_checkpoint",
-    "register_cli",
     "tune",
+    "tuning_bounds",
     "write_result",
 ]
 
-#: The controller whose gains are tuned.
-TUNED_CONTROLLER = "nsmc"
-#: Share of the budget that ``--polish`` gives the gradient polish (the rest: GWO/EGWO).
-POLISH_SHARE = 0.2
 RESULT_FORMAT = "armsmc.tune.result/1"
 CHECKPOINT_FORMAT = "armsmc.tune.checkpoint/1"
 DEFAULT_OUT = Path("runs/tune-result.json")  # runs/ is not committed
@@ -77,291 +81,6 @@ DEFAULT_OUT = Path("runs/tune-result.json")  # runs/ is not committed
 
 class TuneError(ArmsmcError, ValueError):
     """A tuning run cannot start or resume as asked (bad checkpoint, other settings)."""
-
-
-# --------------------------------------------------------------------------- settings
-
-
-def parse_bounds(text: str) -> dict[str, tuple[float, float]]:
-    """Bounds from ``"kp1=1:500,mu=1:3"`` (names of :data:`~armsmc.params.GAIN_NAMES`).
-
-    Only the syntax is checked here; :func:`tuning_bounds` checks names and values.
-
-    Examples
-    --------
-    >>> parse_bounds("kp1=1:500, mu=1:2.5")
-    {'kp1': (1.0, 500.0), 'mu': (1.0, 2.5)}
-    """
-    out: dict[str, tuple[float, float]] = {}
-    for item in text.split(","):
-        item = item.strip()
-        if not item:
-            continue
-        name, sep, rng = item.partition("=")
-        name = name.strip()
-        lo, sep2, hi = rng.partition(":")
-        if not sep or not sep2 or not name:
-            raise ParameterError(
-                f"--bounds: expected name=lo:hi (e.g. kp1=1:500); got {shorten(item)}"
-            )
-        try:
-            pair = (float(lo), float(hi))
-        except ValueError:
-            raise ParameterError(
-                f"--bounds: {shorten(name, quote=False)} needs two numbers lo:hi; got "
-                f"{shorten(rng.strip())}"
-            ) from None
-        if name in out:
-            raise ParameterError(f"--bounds: {shorten(name, quote=False)} is given twice")
-        out[name] = pair
-    if not out:
-        raise ParameterError(f"--bounds: expected name=lo:hi pairs; got {shorten(text)}")
-    return out
-
-
-def tuning_bounds(
-    scn: Scenario, overrides: Mapping[str, tuple[float, float]] | None = None
-) -> dict[str, tuple[float, float]]:
-    """The scenario's bounds with ``overrides`` applied, validated (lo < hi, mu >= 1, ...)."""
-    b = scn.bounds_dict
-    b.update(overrides or {})
-    return validate_bounds(b, scn.n)
-
-
-def _joints_named(names) -> int:
-    """The joint count the gain names imply (the highest ``kp``/``kd`` index, at least 2:
-    a box of the paper's names is the paper's arm)."""
-    idx = [int(k[2:]) for k in names if k[:2] in ("kp", "kd") and k[2:].isdigit()]
-    return max([2, *idx])
-
-
-@dataclass(frozen=True)
-class TuneSettings:
-    """Settings of one tuning run (validated on construction).
-
-    Attributes
-    ----------
-    method : {"egwo", "gwo"}
-        The paper's extended GWO (default) or Mirjalili's GWO.
-    wolves : int
-        Population size, >= 3 (paper: 20).
-    iterations : int
-        Iterations, >= 1 (paper: 100); a run costs ``wolves * (iterations + 1)`` rollouts.
-    seed : int or None
-        Seed of the optimizer's generator; None draws a fresh one (recorded in the result).
-    emphasis : (float, float, float) or None
-        EGWO's ``(alpha_F, beta_F, delta_F)``; None for the method's default.
-    bounds : dict or None
-        Name → ``(lo, hi)`` for some of :data:`~armsmc.params.GAIN_NAMES`, over the
-        scenario's bounds; None for the scenario's.
-    polish : bool
-        Follow the GWO/EGWO run by bounded L-BFGS-B on the exact gradient
-        (:mod:`armsmc.tuning.polish`), from the best wolf. Off: today's run, bit for bit.
-    budget : int or None
-        Rollout equivalents of the whole run (a gradient costs
-        :data:`armsmc.tuning.polish.GRAD_COST`); default ``wolves * (iterations + 1)``, the cost of
-        the plain run. With ``polish`` the optimizer gets ``1 − POLISH_SHARE`` of it (its
-        iterations are cut to fit) and the polish the rest; without, the budget fixes the
-        iterations (``budget // wolves − 1``).
-    effort_weight, chattering_weight : float
-        Optional terms of the objective (>= 0, default 0): the tuned quantity becomes
-        ``J + effort_weight · Σ_j ∫τ_j² dt + chattering_weight · Σ_j TV(τ_j)/T`` (effort in
-        N² m² s, chattering the total variation of τ per second, as ``armsmc simulate``
-        prints them). Each candidate is then simulated with its torque (one trajectory per
-        row, serially), so a run is slower; the exact-gradient polish does not apply.
-    max_saturation : float or None
-        With a torque limit in the scenario: a candidate whose torque sits on the limit at
-        more than this fraction of the samples (any joint) is rejected (its objective is
-        ``inf``). None: no constraint.
-    controller : str
-        The controller whose own gains are tuned (:mod:`armsmc.control.registry`: pd, smc,
-        pdsmc, nsmc, ctlqr; default the paper's NSMC). ``bounds`` then name its tuning
-        vector; NSMC's box is the scenario's, the others' their registry default.
-    """
-
-    method: str = "egwo"
-    wolves: int = 20
-    iterations: int = 100
-    seed: int | None = None
-    emphasis: tuple[float, float, float] | None = None
-    bounds: Mapping[str, tuple[float, float]] | None = None
-    polish: bool = False
-    budget: int | None = None
-    effort_weight: float = 0.0
-    chattering_weight: float = 0.0
-    max_saturation: float | None = None
-    controller: str = TUNED_CONTROLLER
-
-    def __post_init__(self) -> None:
-        check_choice("method", self.method, OPTIMIZERS)
-        check_choice("controller", self.controller, CONTROLLERS)
-        if self.polish and self.controller != TUNED_CONTROLLER:
-            raise ParameterError(
-                f"polish needs the exact gradient, which armsmc generates for the NSMC gain "
-                f"vector only; got controller {self.controller}"
-            )
-        if self.method in PEER_METHODS and (self.polish or self.emphasis is not None):
-            raise ParameterError(
-                f"polish and emphasis are options of gwo/egwo, not of {self.method}"
-                + (" (de-polish is DE with its own polish)" if self.polish else "")
-            )
-        for name, minimum in (("wolves", 3), ("iterations", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
-                raise ParameterError(f"{name} must be an integer >= {minimum}; got {v!r}")
-            object.__setattr__(self, name, int(v))
-        s = self.seed
-        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
-            raise ParameterError(f"seed must be an integer >= 0 or None; got {s!r}")
-        if s is not None:
-            object.__setattr__(self, "seed", int(s))
-        if self.emphasis is not None:
-            try:
-                e = tuple(float(v) for v in self.emphasis)
-            except (TypeError, ValueError):
-                e = ()
-            if len(e) != 3 or not all(math.isfinite(v) for v in e):
-                raise ParameterError(
-                    f"emphasis must be three finite numbers alpha_F,beta_F,delta_F; got "
-                    f"{self.emphasis!r}"
-                )
-            if self.method == "gwo" and e != METHODS["gwo"]:
-                raise ParameterError(
-                    f"emphasis must be 1,1,1 (or not given) with method gwo; got {self.emphasis!r}"
-                )
-            object.__setattr__(self, "emphasis", e)
-        if self.bounds is not None:
-            b = {str(k): (float(v[0]), float(v[1])) for k, v in dict(self.bounds).items()}
-            reg = controller_entry(self.controller)
-            if self.controller == TUNED_CONTROLLER:
-                validate_bounds(b, _joints_named(b))  # names and values; the scenario the rest
-            else:
-                n = reg.joints(b) if any(k[-1].isdigit() for k in b) else None
-                reg.box(n or 1, {k: v for k, v in b.items() if not k[-1].isdigit()})
-                if n:
-                    reg.box(n, b)
-            object.__setattr__(self, "bounds", b)
-        if not isinstance(self.polish, bool):
-            raise ParameterError(f"polish must be True or False; got {self.polish!r}")
-        for name in ("effort_weight", "chattering_weight"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < math.inf:
-                raise ParameterError(f"{name} must be a finite number >= 0; got {v!r}")
-            object.__setattr__(self, name, float(v))
-        m = self.max_saturation
-        if m is not None:
-            if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 <= m <= 1:
-                raise ParameterError(f"max_saturation must be a fraction in [0, 1]; got {m!r}")
-            object.__setattr__(self, "max_saturation", float(m))
-        if self.polish and self.has_costs:
-            raise ParameterError(
-                "polish needs the exact gradient of J, which the effort, chattering and "
-                "saturation terms do not have; drop --polish or the cost terms"
-            )
-        if self.budget is not None:
-            b = self.budget
-            least = 2 * self.wolves + (math.ceil(GRAD_COST) if self.polish else 0)
-            if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < least:
-                raise ParameterError(
-                    f"budget must be an integer >= {least} (two populations of {self.wolves}"
-                    f"{' and one gradient' if self.polish else ''}); got {b!r}"
-                )
-            object.__setattr__(self, "budget", int(b))
-
-    @property
-    def has_costs(self) -> bool:
-        """Whether the objective has terms beyond the tracking J (see the attributes)."""
-        return bool(self.effort_weight or self.chattering_weight) or (
-            self.max_saturation is not None
-        )
-
-    @property
-    def total_budget(self) -> int:
-        """Rollout equivalents of the whole run."""
-        return self.budget if self.budget is not None else self.wolves * (self.iterations + 1)
-
-    @property
-    def optimizer_iterations(self) -> int:
-        """Iterations of GWO/EGWO under the budget (see ``budget``)."""
-        if self.budget is None and not self.polish:
-            return self.iterations
-        B = self.total_budget
-        share = B - max(POLISH_SHARE * B, math.ceil(GRAD_COST)) if self.polish else B
-        return max(1, int(share // self.wolves) - 1)
-
-    @property
-    def polish_budget(self) -> float:
-        """Rollout equivalents left for the polish (0 without it)."""
-        if not self.polish:
-            return 0.0
-        return float(self.total_budget - self.wolves * (self.optimizer_iterations + 1))
-
-    def resolve(self, scn: Scenario) -> TuneSettings:
-        """A copy with the seed drawn (if None), the default emphasis and the bounds of
-        every gain (2n + 3 for n joints)."""
-        if self.controller == TUNED_CONTROLLER:
-            box = tuning_bounds(scn, self.bounds)
-        else:
-            box = controller_entry(self.controller).box(scn.n, self.bounds)
-        return replace(
-            self,
-            seed=secrets.randbelow(2**32) if self.seed is None else self.seed,
-            emphasis=self.emphasis or METHODS.get(self.method),
-            bounds=box,
-        )
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain dict (``bounds`` as name → ``[lo, hi]``); ``polish`` and ``budget`` only
-        when used (so a plain run's settings, and their hash, are today's)."""
-        d = {
-            "method": self.method,
-            "wolves": self.wolves,
-            "iterations": self.iterations,
-            "seed": self.seed,
-            "emphasis": None if self.emphasis is None else list(self.emphasis),
-            "bounds": None
-            if self.bounds is None
-            else {k: [float(v[0]), float(v[1])] for k, v in self.bounds.items()},
-        }
-        if self.polish:
-            d["polish"] = True
-        if self.budget is not None:
-            d["budget"] = self.budget
-        if self.controller != TUNED_CONTROLLER:
-            d["controller"] = self.controller
-        if self.has_costs:
-            d["costs"] = {
-                "effort_weight": self.effort_weight,
-                "chattering_weight": self.chattering_weight,
-                "max_saturation": self.max_saturation,
-            }
-        return d
-
-    @property
-    def bounds_array(self) -> list[tuple[float, float]]:
-        """The bounds in the order of the tuning vector (after :meth:`resolve`)."""
-        names = self.tuning_names
-        if self.bounds is None or set(self.bounds) != set(names):
-            raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
-        return [tuple(self.bounds[n]) for n in names]  # type: ignore[misc]
-
-    @property
-    def joints(self) -> int:
-        """The joint count of the resolved box (1 for CT/LQR's shared weights)."""
-        if self.bounds is None:
-            raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
-        if self.controller == TUNED_CONTROLLER:
-            return max(1, (len(self.bounds) - 3) // 2)
-        return controller_entry(self.controller).joints(self.bounds) or 1
-
-    @property
-    def tuning_names(self) -> tuple[str, ...]:
-        """The names of the tuned vector, in order (after :meth:`resolve`)."""
-        if self.controller == TUNED_CONTROLLER:
-            return gain_names(self.joints)
-        if self.controller == "ctlqr":
-            return controller_entry("ctlqr").tuning_names(1)
-        return controller_entry(self.controller).tuning_names(self.joints)
 
 
 # --------------------------------------------------------------------------- objective
@@ -494,7 +213,9 @@ def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto
 
 
 def _clean_costs(c: dict) -> dict:
-    return {k: (_finite_or_none(v) if isinstance(v, float) else v) for k, v in c.items()}
+    from ..reports.format import finite_or_none
+
+    return {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in c.items()}
 
 
 def _objective(scn: Scenario, ex: Executor, settings: TuneSettings) -> ArmObjective:
@@ -504,11 +225,6 @@ def _objective(scn: Scenario, ex: Executor, settings: TuneSettings) -> ArmObject
 
 
 # --------------------------------------------------------------------------- result
-
-
-def _finite_or_none(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _none_to_inf(v: float | None) -> float:
@@ -601,14 +317,16 @@ class TuneResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``result.json`` (non-finite numbers as ``None``)."""
+        from ..reports.format import finite_or_none
+
         s = self.settings
         return {
             "format": RESULT_FORMAT,
             "controller": self.controller,
             "gains": self.gains.as_dict(),
-            "J": _finite_or_none(self.J),
-            "initial_J": _finite_or_none(self.initial_J),
-            "history": [_finite_or_none(v) for v in self.history],
+            "J": finite_or_none(self.J),
+            "initial_J": finite_or_none(self.initial_J),
+            "history": [finite_or_none(v) for v in self.history],
             "nfev": self.nfev,
             "nit": self.nit,
             "success": self.success,
@@ -627,7 +345,7 @@ class TuneResult:
             "armsmc_version": __version__,
             "wall_time": self.wall_time,
             "sessions": self.sessions,
-            "evaluations_per_second": _finite_or_none(self.evaluations_per_second),
+            "evaluations_per_second": finite_or_none(self.evaluations_per_second),
             "at_bounds": self.at_bounds(),
             **({"costs": _clean_costs(self.costs)} if self.costs is not None else {}),
             **({"nfev_history": self.nfev_history} if self.nfev_history is not None else {}),
@@ -639,66 +357,13 @@ class TuneResult:
         }
 
 
-def plot_convergence(result: TuneResult, path: str | Path) -> Path:
-    """Write :func:`convergence_figure` of ``result`` as PNG; returns the path."""
-    from ..reports.figures import save_figure
-
-    return save_figure(convergence_figure(result), path)
-
-
-def convergence_figure(result: TuneResult):
-    """Best ``J`` against iteration (iteration 0: the initial population), on a log axis,
-    and below it ``J − J_final`` (log), which shows the late, small improvements that a
-    plot of ``J`` alone draws as a flat line. Returns the matplotlib figure."""
-    from matplotlib.figure import Figure
-
-    from ..reports.figures import plain_log_axis
-
-    y = np.array([result.initial_J, *result.history], dtype=float)
-    it = np.arange(y.size)
-    fig = Figure(figsize=(7, 6.4))
-    ax, gap_ax = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
-    ok = np.isfinite(y)
-    ax.step(it[ok], y[ok], where="post", lw=1.6, label=f"best J ({result.settings.method})")
-    plain_log_axis(ax)
-    ax.set_ylabel("best J = sqrt(∫e1²) + sqrt(∫e2²)")
-    ax.grid(True, which="both", alpha=0.3)
-    s, scn = result.settings, result.scenario
-    ax.set_title(
-        f"{s.method.upper()}, {s.wolves} wolves × {s.iterations} iterations, seed {s.seed}: "
-        f"J = {result.J:.6g}\nscenario '{scn.name}', T = {scn.horizon:g} s, dt = {scn.dt:g} s",
-        fontsize=9,
-    )
-    ax.legend(loc="upper right", fontsize=8)
-    final = y[ok][-1] if ok.any() else np.nan
-    gap = y - final
-    pos = ok & (gap > 0)
-    if pos.any():
-        # Draw up to the iteration that reaches the final value (the gap is 0 from there).
-        last = int(np.flatnonzero(pos)[-1]) + 1
-        sel = ok & (it <= last)
-        g = np.where(gap[sel] > 0, gap[sel], np.nan)
-        gap_ax.step(it[sel], g, where="post", lw=1.6, color="C1")
-        gap_ax.axvline(last, color="k", ls=":", lw=0.9,
-                       label=f"final J reached at iteration {last}")  # fmt: skip
-        gap_ax.set_yscale("log")
-        gap_ax.legend(loc="upper right", fontsize=8)
-    else:
-        gap_ax.text(0.5, 0.5, "no improvement after iteration 0", ha="center",
-                    transform=gap_ax.transAxes)  # fmt: skip
-    gap_ax.set_xlim(ax.get_xlim())
-    gap_ax.set_xlabel("iteration")
-    gap_ax.set_ylabel(f"J − J_final (J_final = {final:.6g})")
-    gap_ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
 def write_result(result: TuneResult, path: str | Path, plot: bool = True) -> list[Path]:
     """Write ``result.json`` (atomically) and, with ``plot``, ``<stem>.png`` beside it."""
     path = Path(path)
     written = [atomic_write_json(path, result.to_dict())]
     if plot:
+        from ..reports.tune import plot_convergence
+
         written.append(plot_convergence(result, path.with_suffix(".png")))
     return written
 
@@ -799,6 +464,8 @@ def _checkpoint_dict(
     settings: TuneSettings, scn: Scenario, state: dict[str, Any], initial_J: float,
     elapsed: float, sessions: int,
 ) -> dict[str, Any]:  # fmt: skip
+    from ..reports.format import finite_or_none
+
     return {
         "format": CHECKPOINT_FORMAT,
         "armsmc_version": __version__,
@@ -806,7 +473,7 @@ def _checkpoint_dict(
         "settings": settings.as_dict(),
         "scenario_digest": scn.digest(),
         "scenario": scn.to_dict(),
-        "initial_J": _finite_or_none(initial_J),
+        "initial_J": finite_or_none(initial_J),
         "elapsed": elapsed,
         "sessions": sessions,
         "solver": state,
@@ -913,17 +580,7 @@ def tune(
             raise TuneError(f"--resume: {settings.method} runs keep no checkpoint (rerun it)")
         return _tune_peer(scn, settings.resolve(scn), executor, workers, backend, t_start)
     ckpt_path = None if checkpoint is None else Path(checkpoint)
-    if resume and ckpt_path is None:
-        raise TuneError("resume needs a checkpoint file")
-    saved = None
-    if resume:
-        try:
-            saved = read_checkpoint(ckpt_path)
-        except TuneError as exc:
-            raise TuneError(f"--resume: {exc}") from None
-        settings = _check_resume(ckpt_path, saved, settings, scn)
-    else:
-        settings = settings.resolve(scn)
+    settings, saved = _session_settings(scn, settings, resume, ckpt_path)
 
     own = isinstance(executor, str)
     ex = make_executor(executor, workers, backend=backend) if own else executor
@@ -936,39 +593,7 @@ def tune(
     fun = _objective(scn, ex, settings)
     bar = None
     try:
-        if saved is not None:
-            try:
-                solver = GreyWolfSolver.from_state(fun, saved["solver"], batch=True)
-            except ParameterError as exc:
-                raise TuneError(f"checkpoint {ckpt_path}: {exc}") from None
-            same = (
-                solver.method == settings.method
-                and solver.n_agents == settings.wolves
-                and solver.max_iter == settings.optimizer_iterations
-                and tuple(solver.emphasis) == tuple(settings.emphasis)
-                and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
-            )
-            if not same:
-                raise TuneError(
-                    f"checkpoint {ckpt_path} is inconsistent: its solver state does not match "
-                    "its settings"
-                )
-            initial_J = _none_to_inf(saved.get("initial_J"))
-            before = float(saved.get("elapsed", 0.0))
-            sessions = int(saved.get("sessions", 1)) + 1
-        else:
-            solver = GreyWolfSolver(
-                fun,
-                settings.bounds_array,
-                method=settings.method,
-                n_agents=settings.wolves,
-                max_iter=settings.optimizer_iterations,
-                seed=settings.seed,
-                emphasis=settings.emphasis,
-                batch=True,
-            )
-            initial_J = solver.fun_value
-            before, sessions = 0.0, 1
+        solver, initial_J, before, sessions = _solver_for(fun, settings, saved, ckpt_path)
 
         def elapsed() -> float:
             return before + (time.perf_counter() - t_start)
@@ -994,32 +619,13 @@ def tune(
             return bool(callback(intermediate)) if callback is not None else False
 
         res = solver.solve(callback=on_iteration, checkpoint=save)
-        x_best, J_best, pol = res.x, float(res.fun), None
-        if settings.polish and math.isfinite(J_best):
-            # Deterministic from the optimizer's result: a run killed here resumes (the
-            # checkpoint holds the finished optimizer) and polishes to the same point.
-            pol = polish(
-                _fun_grad(scn, backend), res.x, settings.bounds_array,
-                budget=settings.polish_budget,
-            )  # fmt: skip
-            if pol.fun < J_best:
-                x_best, J_best = pol.x, float(pol.fun)
+        x_best, J_best, pol = _polished(scn, settings, res, backend)
         wall = elapsed()
         return TuneResult(
             costs=cost_terms(scn, x_best, settings, backend=backend),
             gains=_gains_of(scn, settings, x_best),
             J=J_best,
-            polish=None
-            if pol is None
-            else {
-                "J_before": float(res.fun),
-                "J_after": min(float(res.fun), float(pol.fun)),
-                "gradient_evaluations": int(pol.nfev),
-                "cost": float(pol.cost),
-                "grad_cost": GRAD_COST,
-                "history": [float(v) for v in pol.history],
-                "message": pol.message,
-            },
+            polish=pol,
             initial_J=float(initial_J),
             history=np.asarray(res.history, dtype=float),
             nfev=int(res.nfev),
@@ -1038,6 +644,88 @@ def tune(
             bar.close()
         if own:
             ex.close()
+
+
+def _session_settings(
+    scn: Scenario, settings: TuneSettings, resume: bool, ckpt_path: Path | None
+) -> tuple[TuneSettings, dict[str, Any] | None]:
+    """The resolved settings of this session and the checkpoint it resumes (None: a new run)."""
+    if resume and ckpt_path is None:
+        raise TuneError("resume needs a checkpoint file")
+    if not resume:
+        return settings.resolve(scn), None
+    try:
+        saved = read_checkpoint(ckpt_path)
+    except TuneError as exc:
+        raise TuneError(f"--resume: {exc}") from None
+    return _check_resume(ckpt_path, saved, settings, scn), saved
+
+
+def _solver_for(fun, settings: TuneSettings, saved: dict | None, ckpt_path: Path | None):
+    """The solver of this session: restored from the checkpoint ``saved`` (checked against
+    ``settings``) or a new one; with the initial J, the seconds of earlier sessions and the
+    number of this session."""
+    if saved is not None:
+        try:
+            solver = GreyWolfSolver.from_state(fun, saved["solver"], batch=True)
+        except ParameterError as exc:
+            raise TuneError(f"checkpoint {ckpt_path}: {exc}") from None
+        same = (
+            solver.method == settings.method
+            and solver.n_agents == settings.wolves
+            and solver.max_iter == settings.optimizer_iterations
+            and tuple(solver.emphasis) == tuple(settings.emphasis)
+            and solver.bounds.tolist() == [list(b) for b in settings.bounds_array]
+        )
+        if not same:
+            raise TuneError(
+                f"checkpoint {ckpt_path} is inconsistent: its solver state does not match "
+                "its settings"
+            )
+        initial_J = _none_to_inf(saved.get("initial_J"))
+        before = float(saved.get("elapsed", 0.0))
+        sessions = int(saved.get("sessions", 1)) + 1
+    else:
+        solver = GreyWolfSolver(
+            fun,
+            settings.bounds_array,
+            method=settings.method,
+            n_agents=settings.wolves,
+            max_iter=settings.optimizer_iterations,
+            seed=settings.seed,
+            emphasis=settings.emphasis,
+            batch=True,
+        )
+        initial_J = solver.fun_value
+        before, sessions = 0.0, 1
+    return solver, initial_J, before, sessions
+
+
+def _polished(scn: Scenario, settings: TuneSettings, res, backend: str):
+    """The optimizer's best ``(x, J)``, or the gradient polish's from it when lower, and the
+    record of the polish (None without one)."""
+    x_best, J_best, pol = res.x, float(res.fun), None
+    if settings.polish and math.isfinite(J_best):
+        # Deterministic from the optimizer's result: a run killed here resumes (the
+        # checkpoint holds the finished optimizer) and polishes to the same point.
+        pol = polish(
+            _fun_grad(scn, backend), res.x, settings.bounds_array,
+            budget=settings.polish_budget,
+        )  # fmt: skip
+        if pol.fun < J_best:
+            x_best, J_best = pol.x, float(pol.fun)
+    if pol is None:
+        return x_best, J_best, None
+    record = {
+        "J_before": float(res.fun),
+        "J_after": min(float(res.fun), float(pol.fun)),
+        "gradient_evaluations": int(pol.nfev),
+        "cost": float(pol.cost),
+        "grad_cost": GRAD_COST,
+        "history": [float(v) for v in pol.history],
+        "message": pol.message,
+    }
+    return x_best, J_best, record
 
 
 def _tune_peer(
@@ -1077,278 +765,3 @@ def _tune_peer(
     finally:
         if own:
             ex.close()
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
-    if text is None:
-        return None
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        vals = ()
-    if len(vals) != 3:
-        raise ParameterError(
-            f"--emphasis: expected three numbers alpha_F,beta_F,delta_F (e.g. 1.1,1.0,0.9); "
-            f"got {shorten(text)}"
-        )
-    return vals  # type: ignore[return-value]
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``armsmc tune`` to the subcommands of the ``armsmc`` parser."""
-    from ..cli.main import add_scenario_args
-
-    p = sub.add_parser(
-        "tune",
-        help="tune a controller's gains (default the NSMC's) with EGWO or GWO over the "
-        "compiled rollout",
-        description="Tune the gains of a controller (default the paper's NSMC, X = [kp1, "
-        "kd1, …, kpn, kdn, Ks, gamma, mu]; --controller for another one's own vector) to "
-        "minimise J = Σ_i sqrt(∫e_i²) (eq. 27) with the paper's EGWO or Mirjalili's GWO, "
-        "evaluating each population in one call into the compiled rollout. Writes "
-        "result.json (replay it with 'armsmc simulate --gains-file FILE' and the same "
-        "scenario options) and a convergence PNG beside it; checkpoints after every "
-        "iteration so that an interrupted run resumes exactly with --resume.",
-    )
-    add_scenario_args(p, gains=False)
-    g = p.add_argument_group("optimizer")
-    g.add_argument(
-        "--controller",
-        default=TUNED_CONTROLLER,
-        help="whose gains: nsmc (default; kp_i, kd_i, Ks, gamma, mu), pdsmc (kp_i, kd_i, Ks), "
-        "smc (lam_i, Ks), pd (kp_i, kd_i) or ctlqr (its LQR weights qe, qv), each in its "
-        "own default box (README 'Tuning')",
-    )
-    g.add_argument(
-        "--optimizer",
-        default="egwo",
-        help="egwo (default, the paper's), gwo, or a peer in the same budget: de, de-polish "
-        "(scipy's differential_evolution without/with its polish), cma (CMA-ES), random",
-    )
-    g.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
-    g.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
-    g.add_argument(
-        "--seed",
-        type=int,
-        help="seed of the optimizer (default: a fresh random seed, recorded in the result)",
-    )
-    g.add_argument(
-        "--emphasis", help="EGWO's alpha_F,beta_F,delta_F (default 1.1,1.0,0.9; gwo: 1,1,1)"
-    )
-    g.add_argument(
-        "--bounds",
-        help="search box as name=lo:hi pairs, e.g. kp1=1:500,mu=1:3 (default: the "
-        "scenario's for nsmc, the controller's own box otherwise; names those of "
-        "--controller's tuning vector)",
-    )
-    g.add_argument(
-        "--polish",
-        action="store_true",
-        help="after the optimizer, bounded L-BFGS-B on the exact gradient of J from the best "
-        f"wolf, with {POLISH_SHARE:.0%} of the budget",
-    )
-    g.add_argument(
-        "--effort-weight",
-        type=float,
-        default=0.0,
-        help="add this times the control effort sum_j int tau_j^2 dt to J (default 0)",
-    )
-    g.add_argument(
-        "--chattering-weight",
-        type=float,
-        default=0.0,
-        help="add this times the chattering sum_j TV(tau_j)/T to J (default 0)",
-    )
-    g.add_argument(
-        "--max-saturation",
-        type=float,
-        help="with --torque-limit: reject candidates whose torque is on the limit at more "
-        "than this fraction of the samples",
-    )
-    g.add_argument(
-        "--budget",
-        type=int,
-        help="rollout equivalents of the whole run (default wolves x (iterations + 1); a "
-        f"gradient counts {GRAD_COST:g})",
-    )
-    e = p.add_argument_group("execution")
-    e.add_argument(
-        "--executor",
-        default="threads",
-        help=f"{', '.join(EXECUTORS)}: where the rollouts run (default threads: threads "
-        "inside the compiled map)",
-    )
-    e.add_argument("--workers", type=int, help="threads or processes (default: all cores)")
-    o = p.add_argument_group("output")
-    o.add_argument(
-        "--out",
-        type=output_file,
-        default=DEFAULT_OUT,
-        help=f"result JSON (default {DEFAULT_OUT} under the current folder); the convergence "
-        "plot goes beside it as <stem>.png",
-    )
-    o.add_argument(
-        "--checkpoint",
-        type=output_file,
-        help="checkpoint file (default <out stem>.checkpoint.json, deleted when the run "
-        "completes; a file named here is kept)",
-    )
-    o.add_argument("--resume", action="store_true", help="continue the run saved in the checkpoint")
-    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    p.set_defaults(func=_cmd_tune)
-
-
-def _cmd_tune(args: argparse.Namespace) -> int:
-    """``armsmc tune``, holding the lock of its checkpoint: a second ``armsmc tune`` on the
-    same checkpoint (with ``--resume`` or not) is refused while this one runs."""
-    out = Path(args.out)
-    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
-    busy = (
-        f"checkpoint {ckpt} is in use by another 'armsmc tune'; wait for it to finish, or "
-        "give another --out or --checkpoint"
-    )
-    with lock_beside(ckpt, busy):
-        return _tune_command(args)
-
-
-def _tune_command(args: argparse.Namespace) -> int:
-    from ..cli.main import EXIT_OK, UsageError, emit_json, scenario_from_args
-
-    scn, _ = scenario_from_args(args)
-    check_choice("--optimizer", args.optimizer, OPTIMIZERS)
-    check_choice("--executor", args.executor, EXECUTORS)
-    check_choice("--controller", args.controller, CONTROLLERS)
-    settings = TuneSettings(
-        controller=args.controller,
-        method=args.optimizer,
-        wolves=args.wolves,
-        iterations=args.iterations,
-        seed=args.seed,
-        emphasis=_parse_emphasis(args.emphasis),
-        bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
-        polish=args.polish,
-        budget=args.budget,
-        effort_weight=args.effort_weight,
-        chattering_weight=args.chattering_weight,
-        max_saturation=args.max_saturation,
-    )
-    if settings.max_saturation is not None and scn.torque_limit is None:
-        raise UsageError("--max-saturation needs a --torque-limit (nothing saturates without)")
-    out = Path(args.out)
-    ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
-    if ckpt.resolve() == out.resolve():
-        raise UsageError(f"--checkpoint must differ from --out; both are {out}")
-    derived = [out.with_suffix(".png")] + ([ckpt] if args.checkpoint is None else [])
-    for path in derived:  # the files written beside --out (--out itself is checked by argparse)
-        problem = output_problem(path, folder=False)
-        if problem:
-            raise UsageError(problem)
-    if not args.resume and ckpt.exists():
-        try:
-            old = read_checkpoint(ckpt)
-            unfinished = old["solver"]["nit"] < old["solver"]["max_iter"]
-        except (TuneError, KeyError, TypeError):
-            unfinished = True
-        if unfinished:
-            raise UsageError(
-                f"checkpoint {ckpt} holds an unfinished run; add --resume to continue it, or "
-                "delete the file to start a new one"
-            )
-        ckpt.unlink()  # a finished run's: the new run replaces it
-    progress = not args.quiet and not args.json and sys.stderr.isatty()
-    try:
-        result = tune(
-            scn,
-            settings,
-            executor=args.executor,
-            workers=args.workers,
-            backend=args.backend,
-            checkpoint=ckpt,
-            resume=args.resume,
-            progress=progress,
-        )
-    except KeyboardInterrupt:
-        try:
-            st = read_checkpoint(ckpt)["solver"]
-            where = f"holds iteration {st['nit']} of {st['max_iter']}"
-        except (TuneError, KeyError, TypeError):
-            where = None
-        if where is None:
-            print("armsmc: interrupted before the first checkpoint; nothing to resume",
-                  file=sys.stderr)  # fmt: skip
-        else:
-            print(
-                f"armsmc: interrupted; the checkpoint {ckpt} {where}; run the same command "
-                "with --resume to continue",
-                file=sys.stderr,
-            )
-        return 130
-    files = write_result(result, out)
-    if args.checkpoint is None and ckpt.exists():
-        ckpt.unlink()
-    data = result.to_dict()
-    if args.json:
-        emit_json({**data, "files": [str(f) for f in files]})
-        return EXIT_OK
-    if args.quiet:
-        return EXIT_OK
-    s = result.settings
-    print(
-        f"{s.method.upper()} on scenario '{scn.name}' (T = {scn.horizon:g} s, dt = {scn.dt:g} "
-        f"s): "
-        + (
-            f"{s.total_budget} rollouts in batches of {s.wolves}"
-            if s.method in PEER_METHODS
-            else f"{s.wolves} wolves x {s.optimizer_iterations} iterations"
-        )
-        + f", seed {s.seed}, executor "
-        f"{result.executor.get('executor')} ({result.executor.get('workers')})"
-    )
-    if math.isfinite(result.J):
-        what = "objective" if s.has_costs else "J"
-        print(f"  {what} = {result.J:.10g}   (best initial wolf {result.initial_J:.6g})")
-        c = result.costs or {}
-        if c.get("peak_torque") is not None:
-            pk = ", ".join(f"{v:.4g}" for v in c["peak_torque"])
-            print(
-                f"  tracking J {c['J']:.6g}; peak |tau| {pk} N m; effort "
-                f"{c['effort_total']:.4g} N^2 m^2 s; chattering {c['chattering_total']:.4g} "
-                f"N m/s" + (f"; on the torque limit {c['saturation']:.1%} of the time"
-                            if scn.torque_limit is not None else "")
-            )  # fmt: skip
-    else:
-        print("  J = inf: every rollout diverged; try a smaller --dt or other --bounds")
-    print(
-        f"  nfev {result.nfev}, wall time {result.wall_time:.3g} s"
-        + (f" over {result.sessions} sessions" if result.sessions > 1 else "")
-        + (
-            f", {result.evaluations_per_second:.0f} evaluations/s in the iterations"
-            if math.isfinite(result.evaluations_per_second)
-            else ""
-        )
-    )
-    if result.polish is not None:
-        p = result.polish
-        print(
-            f"  polish: J {p['J_before']:.10g} -> {p['J_after']:.10g} in "
-            f"{p['gradient_evaluations']} gradient evaluations ({p['cost']:g} rollout "
-            f"equivalents); whole run {result.rollout_equivalents:g} of budget "
-            f"{s.total_budget}"
-        )
-    print("  gains: " + ", ".join(f"{k}={v:.6g}" for k, v in result.gains.as_dict().items()))
-    edge = result.at_bounds()
-    if edge:
-        print(
-            "  on the edge of the search box: "
-            + ", ".join(f"{k} at its {side} bound" for k, side in edge.items())
-            + " (widen --bounds to see whether J improves past it)"
-        )
-    for f in files:
-        print(f"  wrote {f}")
-    print(f"  replay: armsmc simulate --gains-file {out} (with the same scenario options)")
-    return EXIT_OK
