@@ -128,7 +128,7 @@ def _add_optimizer_args(g) -> None:
         "--polish",
         action="store_true",
         help="after the optimizer, bounded L-BFGS-B on the exact gradient of J from the best "
-        f"wolf, with {POLISH_SHARE:.0%} of the budget",
+        f"wolf, with {POLISH_SHARE:.0%}% of the budget",
     )
     g.add_argument(
         "--effort-weight",
