@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.audit import (
-    SYMBOLIC_TOL,
     AuditReport,
     fmt,
     index_json,
@@ -28,6 +27,7 @@ from ..analysis.audit import (
     table1_reports,
     verdict_note,
 )
+from ..analysis.symbolic import SYMBOLIC_TOL
 from ..io import atomic_write_text
 from ..params import SLIDING
 
