@@ -11,6 +11,7 @@ import pytest
 
 from armsmc.analysis import audit
 from armsmc.analysis import region as R
+from armsmc.analysis import region_problem as RP
 from armsmc.analysis.interval import IntervalFunction
 from armsmc.control import laws
 from armsmc.errors import ParameterError
@@ -143,7 +144,7 @@ def test_interval_unknown_op_is_named():
 def _paper_region(**kw):
     base = dict(e=((-math.pi, math.pi),) * 2, de=((-10.0, 10.0),) * 2, t=(0.0, 10.0))
     base.update(kw)
-    return R.Region(**base)
+    return RP.Region(**base)
 
 
 @pytest.mark.parametrize("reaching", ["decoupled", "torque", "paper"])
@@ -152,7 +153,7 @@ def test_error_form_equals_audit_sdot(reaching):
     reg = _paper_region(plant={"M1": (0.7, 1.3), "M2": (0.8, 1.2)}, D=3.0)
     f = audit.sdot_function(laws.LawSpec.for_scenario(scn))
     for form in ("error", "direct"):
-        pr = R.build_problem(reg, scn, form=form)
+        pr = RP.build_problem(reg, scn, form=form)
         Z = R.sobol(pr, 32, 1)
         s, sd = pr.eval(Z, P_EGWO)
         for k in range(Z.shape[1]):
@@ -176,19 +177,19 @@ def test_error_form_equals_audit_sdot(reaching):
 
 def test_nominal_decoupled_is_certified():
     reg = _paper_region(eta=0.1)
-    pr = R.build_problem(reg, PAPER)
+    pr = RP.build_problem(reg, PAPER)
     assert R.falsify(pr, P_EGWO, reg) == []
-    res = R.certify(pr, P_EGWO, reg, R.Settings(budget=100))
+    res = R.certify(pr, P_EGWO, reg, RP.Settings(budget=100))
     assert res.verdict == "certified" and res.certified_fraction == 1.0
     # η above K_s cannot hold: ṡ_i = −K_s sign(s_i) gives exactly −K_s
     reg2 = _paper_region(eta=P_EGWO[4] * 1.01)
-    assert R.certify(pr, P_EGWO, reg2, R.Settings(budget=50)).verdict == "refuted"
+    assert R.certify(pr, P_EGWO, reg2, RP.Settings(budget=50)).verdict == "refuted"
 
 
 def test_paper_reaching_refuted_and_replays(tmp_path):
     scn = PAPER.replace(reaching="paper")
     reg = _paper_region()
-    rep = R.run(scn, preset("nsmc-egwo"), reg, R.Settings(samples=512, budget=100), answers=False)
+    rep = R.run(scn, preset("nsmc-egwo"), reg, RP.Settings(samples=512, budget=100), answers=False)
     assert rep.verdict == "refuted" and rep.counterexamples
     for c in rep.cex_dicts()[:3]:
         assert c["margin"] > 0
@@ -211,19 +212,17 @@ def test_mutated_equivalent_control_is_refuted():
         return laws.surface(e, de, p), Ke * de + Kv * (ddq - ddqd) + dphi * de
 
     reg = _paper_region()
-    original = R.sliding_sdot
+    original = RP.sliding_sdot
     try:
-        R.sliding_sdot = mutated
-        pr = R.build_problem(reg, PAPER, form="direct")
+        RP.sliding_sdot = mutated
+        pr = RP.build_problem(reg, PAPER, form="direct")
     finally:
-        R.sliding_sdot = original
-    cex = R.falsify(pr, P_EGWO, reg, R.Settings(samples=256))
+        RP.sliding_sdot = original
+    cex = R.falsify(pr, P_EGWO, reg, RP.Settings(samples=256))
     assert cex and cex[0].margin > 0
     # the unmutated law passes the same search
-    assert (
-        R.falsify(R.build_problem(reg, PAPER, form="direct"), P_EGWO, reg, R.Settings(samples=256))
-        == []
-    )
+    direct = RP.build_problem(reg, PAPER, form="direct")
+    assert R.falsify(direct, P_EGWO, reg, RP.Settings(samples=256)) == []
 
 
 # --------------------------------------------------------------------------- known answer
@@ -246,7 +245,7 @@ def _pendulum_problem(m0=1.0, L=1.0, g=9.81, p_mass=0.2, D=0.5):
     F = ca.Function("pend", [z, w, p], [s, sdot], ["z", "w", "p"], ["s", "sdot"])
     lo = np.array([-1.0, -1.0, -math.pi, -2.0, m0 * (1 - p_mass), -D])
     hi = np.array([1.0, 1.0, math.pi, 2.0, m0 * (1 + p_mass), D])
-    pr = R.Problem(F, ["e", "de", "qd", "ddqd", "m", "d"], lo, hi, meta={"reaching": "decoupled"})
+    pr = RP.Problem(F, ["e", "de", "qd", "ddqd", "m", "d"], lo, hi, meta={"reaching": "decoupled"})
     return pr
 
 
@@ -255,7 +254,7 @@ def test_one_joint_known_minimum_ks():
     pr = _pendulum_problem(p_mass=pmass, D=D)
     A = 2.0 + Ke / Kv * 1.0 + 9.81  # sup |q̈_d − K_e ė / K_v − g sin q / L|
     exact = Kv * pmass * A + (1 + pmass) * (Kv * D + eta)
-    reg = R.Region(
+    reg = RP.Region(
         e=((-1, 1),),
         de=((-1, 1),),
         t=None,
@@ -266,7 +265,7 @@ def test_one_joint_known_minimum_ks():
         eta=eta,
     )
     p = np.array([Ke, Kv, 1.0, 1.0, 1.0, 0.0, 1.0])
-    st = R.Settings(budget=20000, ks_rtol=0.02, samples=1024)
+    st = RP.Settings(budget=20000, ks_rtol=0.02, samples=1024)
     an = R.analytic_ks(pr, p, reg, st)
     assert an["Ks"] == pytest.approx(exact, rel=1e-3)
     res = R.min_ks(pr, p, reg, st, hi=an["Ks"])
@@ -277,7 +276,7 @@ def test_one_joint_known_minimum_ks():
 
 @pytest.mark.parametrize("lift", [False, True])
 def test_certified_boxes_contain_no_violation(lift):
-    reg = R.Region(
+    reg = RP.Region(
         e=((-0.5, 0.5),) * 2,
         de=((-1.0, 1.0),) * 2,
         t=(0.0, 1.0),
@@ -285,9 +284,9 @@ def test_certified_boxes_contain_no_violation(lift):
         D=1.0,
         eta=0.1,
     )
-    pr = R.build_problem(reg, PAPER, lift=lift)
+    pr = RP.build_problem(reg, PAPER, lift=lift)
     p = R._with_ks(P_EGWO, 60.0)
-    res = R.certify(pr, p, reg, R.Settings(budget=3000))
+    res = R.certify(pr, p, reg, RP.Settings(budget=3000))
     cert = [(lo, hi) for lo, hi, st in res.leaves if st == "certified"]
     assert 0 < res.certified_fraction < 1 and len(cert) > 10
     rng = np.random.default_rng(3)
@@ -302,13 +301,13 @@ def test_certified_boxes_contain_no_violation(lift):
 
 
 def test_region_file_parses_and_rejects_bad_input(tmp_path):
-    reg, st = R.load_region("examples/region-paper.toml")
+    reg, st = RP.load_region("examples/region-paper.toml")
     assert reg.plant["M1"] == pytest.approx((0.8, 1.2)) and reg.D == 6.0
     assert reg.e[0] == pytest.approx((-math.pi, math.pi))
     bad = tmp_path / "bad.toml"
     bad.write_text("[region]\ne = [[-1, 1], [-1, 1]]\nde = [[-1, 1], [-1, 1]]\nplant = {Q = 1}\n")
     with pytest.raises(ParameterError, match="'Q' is not a parameter"):
-        R.load_region(bad)
+        RP.load_region(bad)
 
 
 def test_cli_region_json_and_replay(tmp_path, capsys):
@@ -363,15 +362,15 @@ def test_two_joint_nominal_known_answers():
     K_s ≥ max_i K_v,i D + η; the bisections land on it."""
     kv = max(P_EGWO[1], P_EGWO[3])
     reg = _paper_region(D=2.0, eta=0.1)
-    pr = R.build_problem(reg, PAPER)
-    st = R.Settings(samples=256, starts=2, budget=200, ks_rtol=0.01)
+    pr = RP.build_problem(reg, PAPER)
+    st = RP.Settings(samples=256, starts=2, budget=200, ks_rtol=0.01)
     exact = kv * 2.0 + 0.1
     res = R.min_ks(pr, P_EGWO, reg, st)
     lo, hi = res["bracket"]
     assert lo <= exact <= hi and hi <= exact * 1.02
     an = R.analytic_ks(pr, P_EGWO, reg, st)
     assert an["Ks"] == pytest.approx(exact, rel=1e-9)
-    md = R.max_disturbance(lambda r: R.build_problem(r, PAPER), P_EGWO, reg, st)
+    md = R.max_disturbance(lambda r: RP.build_problem(r, PAPER), P_EGWO, reg, st)
     d_exact = (P_EGWO[4] - 0.1) / kv
     lo, hi = md["bracket"]
     assert lo <= d_exact <= hi and md["D"] >= d_exact * 0.98
@@ -411,10 +410,10 @@ def test_coupling_does_not_amplify_the_switching_gain():
     large K_s certifies the whole paper region at once (naive intervals left it unknown
     after 20,000 boxes)."""
     g = np.array([9.674, 28.24, 5.287, 1.0, 1e5, 0.1462, 1.0])
-    reg, _ = R.load_region("examples/region-paper.toml")
+    reg, _ = RP.load_region("examples/region-paper.toml")
     for lift in (False, True):
-        pr = R.build_problem(reg, PAPER, lift=lift)
-        res = R.certify(pr, g, reg, R.Settings(budget=50))
+        pr = RP.build_problem(reg, PAPER, lift=lift)
+        res = R.certify(pr, g, reg, RP.Settings(budget=50))
         assert res.verdict == "certified", (lift, res.fractions)
 
 

@@ -15,7 +15,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..analysis.audit import FAIL, AuditReport, audit, check_name, fmt, verdict_line
-from ..analysis.region import load_region, replay, run
+from ..analysis.region import replay, run
+from ..analysis.region_problem import load_region
 from ..errors import ParameterError
 from ..io import output_folder
 from ..reports.audit import (
