@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from armsmc.cli.campaign import parse_seeds
 from armsmc.cli.main import main
 from armsmc.errors import ParameterError
 from armsmc.experiments.campaign import (
@@ -36,11 +37,11 @@ from armsmc.experiments.campaign import (
     _LocalRunner,
     _Store,
     check_campaign,
-    parse_seeds,
     read_jsonl,
     run_campaign,
 )
 from armsmc.params import GAIN_NAMES, PAPER, Gains
+from armsmc.reports.campaign import write_pages
 from armsmc.sim.executors import EXECUTORS, SerialExecutor
 from armsmc.sim.simulate import rollout
 from armsmc.tuning.tune import TuneSettings, tune
@@ -83,6 +84,7 @@ def local(tmp_path_factory):
     """The small campaign on the local process pool with two workers."""
     out = tmp_path_factory.mktemp("campaign-local")
     summary = run_campaign(_spec(), out, executor="local", workers=2)
+    write_pages(out / "small", summary)  # README.md and the figures
     return summary, out / "small"
 
 

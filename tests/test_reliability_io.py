@@ -23,9 +23,10 @@ from pathlib import Path
 import pytest
 
 from armsmc import io as aio
+from armsmc.cli.campaign import spec_from_args
 from armsmc.cli.main import build_parser, main
 from armsmc.errors import ArmsmcError, OutputError, shorten
-from armsmc.experiments.campaign import check_campaign, run_campaign, spec_from_args
+from armsmc.experiments.campaign import check_campaign, run_campaign
 from armsmc.io import atomic_write_bytes, atomic_write_text, output_problem
 from armsmc.tuning.tune import default_checkpoint, read_checkpoint
 

@@ -221,7 +221,7 @@ def test_campaign_readme_shows_best_gains_in_full(repo_root, capsys):
     import json
     import shlex
 
-    from armsmc.experiments.campaign import render_readme
+    from armsmc.reports.campaign import render_readme
 
     path = repo_root / "reports" / "campaign" / "paper-30" / "summary.json"
     summary = json.loads(path.read_text(encoding="utf-8"))
@@ -281,8 +281,8 @@ def test_a_modified_scenario_is_not_called_paper(tmp_path, capsys):
 
 
 def test_campaign_default_name_of_a_modified_scenario():
+    from armsmc.cli.campaign import spec_from_args
     from armsmc.cli.main import build_parser
-    from armsmc.experiments.campaign import spec_from_args
 
     args = build_parser().parse_args(["campaign", "--horizon", "0.2", "--runs", "2"])
     assert spec_from_args(args).name == "paper-modified-horizon-2"

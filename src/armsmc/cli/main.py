@@ -686,7 +686,7 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 _MODULE_COMMANDS = (
     "analysis.audit",
     "tuning.tune",
-    "experiments.campaign",
+    "cli.campaign",
     "experiments.reproduce",
     "experiments.bench",
 )

@@ -43,14 +43,19 @@ Files (``<out-dir>/<name>/``)
     The settings the campaign was started with (scenario, wolves, iterations, bounds,
     armsmc version); a restart with others is refused. Seeds, optimizers, variants and the
     robustness sweep may change: runs already done are reused, the new ones are added.
-``summary.json``, ``README.md``, ``convergence.png``, ``robustness.png``
-    The statistics, the Markdown report and the figures, rewritten at the end of every
-    session from the two results files. ``armsmc campaign --check`` verifies them.
+``summary.json``
+    The statistics, rewritten at the end of every session from the two results files.
+``README.md``, ``convergence.png``, ``robustness.png``
+    The Markdown report and the figures, rendered from ``summary.json`` (and
+    ``robustness.jsonl``) by :mod:`armsmc.reports.campaign` after every session of
+    ``armsmc campaign``. ``armsmc campaign --check`` verifies the statistics
+    (:func:`check_campaign`) and the README.
+
+The command line is :mod:`armsmc.cli.campaign`.
 """
 
 from __future__ import annotations
 
-import argparse
 import errno
 import hashlib
 import json
@@ -72,10 +77,9 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..errors import ArmsmcError, ParameterError, check_choice, shorten
-from ..io import atomic_write_json, atomic_write_text, output_folder, try_lock
+from ..errors import ArmsmcError, ParameterError, check_choice
+from ..io import atomic_write_json, try_lock
 from ..params import (
-    GAIN_NAMES,
     PAPER,
     ArmParams,
     Gains,
@@ -86,7 +90,6 @@ from ..params import (
 from ..sim.executors import (
     DASK_TIMEOUT,
     START_METHODS,
-    DaskError,
     DaskExecutor,
     _worker_init,
     cpu_count,
@@ -103,7 +106,7 @@ __all__ = [
     "Variant",
     "check_campaign",
     "read_jsonl",
-    "register_cli",
+    "read_summary",
     "robustness_task",
     "run_campaign",
     "run_task",
@@ -1302,30 +1305,43 @@ def duplicates(records: list[dict[str, Any]], key: Callable, name: str) -> tuple
     return repeated, conflicting
 
 
-def check_campaign(folder: str | Path) -> list[str]:
-    """What is stale in a campaign folder (empty: fresh).
-
-    The inputs recorded in ``summary.json`` are recomputed with this version of armsmc
-    (versions, settings hashes, fingerprints of the generated code), the statistics are
-    recomputed from ``runs.jsonl`` and ``robustness.jsonl``, and ``README.md`` is rendered
-    again from ``summary.json``; each difference is one entry.
-    """
-    folder = Path(folder)
-    check_results_files(folder)
-    path = folder / "summary.json"
+def read_summary(folder: str | Path) -> tuple[dict[str, Any], CampaignSpec]:
+    """``(summary.json, its spec)`` of a campaign folder; :class:`CampaignError` with one
+    line when the file is missing or unreadable."""
+    path = Path(folder) / "summary.json"
     if not path.is_file():
-        return [f"{path} is missing"]
+        raise CampaignError(f"{path} is missing")
     try:
         summary = json.loads(path.read_text(encoding="utf-8"))
         recorded = summary["inputs"]
         spec = CampaignSpec.from_dict(recorded["spec"])
     except UnicodeDecodeError as exc:
-        return [f"{path} is unreadable (not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at "
-                f"offset {exc.start})"]  # fmt: skip
+        raise CampaignError(
+            f"{path} is unreadable (not UTF-8 text: byte "
+            f"0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from None
     except RecursionError:
-        return [f"{path} is unreadable (too deeply nested)"]
+        raise CampaignError(f"{path} is unreadable (too deeply nested)") from None
     except (json.JSONDecodeError, KeyError, TypeError, ArmsmcError) as exc:
-        return [f"{path} is unreadable ({exc})"]
+        raise CampaignError(f"{path} is unreadable ({exc})") from None
+    return summary, spec
+
+
+def check_campaign(folder: str | Path) -> list[str]:
+    """What is stale in a campaign folder's data (empty: fresh).
+
+    The inputs recorded in ``summary.json`` are recomputed with this version of armsmc
+    (versions, settings hashes, fingerprints of the generated code) and the statistics are
+    recomputed from ``runs.jsonl`` and ``robustness.jsonl``; each difference is one entry.
+    (The README is checked by :func:`armsmc.reports.campaign.check_folder`, which adds it.)
+    """
+    folder = Path(folder)
+    check_results_files(folder)
+    try:
+        summary, spec = read_summary(folder)
+    except CampaignError as exc:
+        return [str(exc)]
+    recorded = summary["inputs"]
     stale = []
     now = campaign_inputs(spec)
     for k, v in now.items():
@@ -1348,13 +1364,6 @@ def check_campaign(folder: str | Path) -> list[str]:
     else:
         if results != summary.get("results"):
             stale.append("summary.json does not match runs.jsonl/robustness.jsonl")
-    readme = folder / "README.md"
-    try:
-        readme_text = readme.read_text(encoding="utf-8") if readme.is_file() else None
-    except UnicodeDecodeError:
-        readme_text = None  # not UTF-8: not what render_readme writes
-    if readme_text != render_readme(summary):
-        stale.append("README.md")
     return stale
 
 
@@ -1462,10 +1471,11 @@ def run_campaign(
     scheduler: str | None = None,
     backend: str = "auto",
     progress: bool = False,
-    plots: bool = True,
     dask_timeout: float = DASK_TIMEOUT,
 ) -> dict[str, Any]:
-    """Run (or continue) a campaign and write its folder ``out_dir/spec.name``.
+    """Run (or continue) a campaign and write its data in the folder ``out_dir/spec.name``:
+    ``runs.jsonl``, ``robustness.jsonl``, ``campaign.json`` and ``summary.json``
+    (:func:`armsmc.reports.campaign.write_pages` then writes its README and figures).
 
     Parameters
     ----------
@@ -1484,8 +1494,6 @@ def run_campaign(
     backend : {"auto", "c", "vm"}
     progress : bool
         Runs done / total and an ETA on stderr.
-    plots : bool
-        Write ``convergence.png`` and ``robustness.png``.
     dask_timeout : float, default 300
         ``executor="dask"``: seconds with no worker in the cluster and no task finished
         before the campaign gives up (:class:`~armsmc.sim.executors.DaskError`).
@@ -1610,7 +1618,6 @@ def run_campaign(
             bar.say(f"all {len(tasks)} runs are in runs.jsonl; writing the report")
             description = {"executor": "none (every run was already done)"}
         results = summarize(spec, runs, rob)
-        pooled = _pooled(spec, rob)
         session = _clean(
             {
                 "executor": description,
@@ -1638,12 +1645,8 @@ def run_campaign(
                 "sessions": sessions,
             }
         )
-        files = []
-        if plots:
-            files += write_figures(folder, summary, pooled)
         session["wall_time"] = time.perf_counter() - t0
-        files.append(atomic_write_json(folder / "summary.json", summary))
-        files.append(atomic_write_text(folder / "README.md", render_readme(summary)))
+        files = [atomic_write_json(folder / "summary.json", summary)]
         return {**summary, "session": session, "files": [str(f) for f in files]}
     finally:
         if runner is not None:
@@ -1652,11 +1655,18 @@ def run_campaign(
         rob_store.close()
 
 
-# --------------------------------------------------------------------------- figures
+# --------------------------------------------------------------------------- the sweep's J
+
+
+def pooled_J(folder: str | Path, spec: CampaignSpec) -> dict[tuple[str, str], np.ndarray]:
+    """(variant, optimizer) → every J of the sweep (runs × cases) of ``spec``, read from the
+    folder's ``robustness.jsonl`` (for the robustness figure)."""
+    records = read_jsonl(Path(folder) / "robustness.jsonl", ROBUSTNESS_FORMAT)[0]
+    return _pooled(spec, _index(records, _rob_key))
 
 
 def _pooled(spec: CampaignSpec, rob: Mapping[tuple, Mapping[str, Any]]) -> dict:
-    """(variant, optimizer) → every J of the sweep (runs × cases), for the figure."""
+    """(variant, optimizer) → every J of the sweep (runs × cases)."""
     if spec.mc.cases == 0:
         return {}
     mc_hash, out = spec.mc.digest(), {}
@@ -1668,135 +1678,12 @@ def _pooled(spec: CampaignSpec, rob: Mapping[tuple, Mapping[str, Any]]) -> dict:
     return out
 
 
-def _log_axis(ax: Any) -> bool:
-    """A log-scale y axis with plain numbers (minor ticks labelled 2 and 5 over wide ranges).
-
-    Only when the axis holds finite positive data: otherwise (every run diverged, nothing
-    plotted) the axis stays linear and ``False`` is returned.
-    """
-    from matplotlib.ticker import FuncFormatter
-
-    lo, hi = ax.dataLim.intervaly
-    if not (math.isfinite(lo) and math.isfinite(hi) and hi > 0):
-        return False
-    ax.set_yscale("log")
-    lo, hi = ax.get_ylim()
-    wide = hi > 10 * lo
-
-    def minor(y: float, _pos: int) -> str:
-        lead = f"{y:.0e}"[0]
-        return f"{y:g}" if not wide or lead in "25" else ""
-
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _pos: f"{y:g}"))
-    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
-    return True
-
-
-def _nothing_finite(ax: Any, what: str) -> None:
-    """Say on an empty axis that there is nothing to plot (every value diverged)."""
-    ax.text(0.5, 0.5, f"{what}:\nnothing finite to plot", ha="center", va="center",
-            transform=ax.transAxes, fontsize=9, color="0.3")  # fmt: skip
-
-
-def write_figures(
-    folder: Path, summary: Mapping[str, Any], pooled: Mapping[tuple[str, str], np.ndarray]
-) -> list[Path]:
-    """``convergence.png`` and (with a sweep) ``robustness.png``.
-
-    ``pooled`` maps (variant, optimizer) to the J of every Monte Carlo case of every run.
-    """
-    from matplotlib.figure import Figure
-
-    from ..reports.figures import save_figure
-
-    groups = summary["results"]["groups"]
-    variants = list(dict.fromkeys(g["variant"] for g in groups))
-    colors = {"gwo": "tab:blue", "egwo": "tab:red"}
-    rows = len(variants)
-    files = []
-
-    # Convergence: the whole run on a log scale, and the end of it zoomed in.
-    fig = Figure(figsize=(11, 3.8 * rows))
-    for i, v in enumerate(variants):
-        axes = (fig.add_subplot(rows, 2, 2 * i + 1), fig.add_subplot(rows, 2, 2 * i + 2))
-        tail_lo, tail_hi = math.inf, -math.inf
-        for g in (g for g in groups if g["variant"] == v):
-            c = g["convergence"]
-            med, q1, q3 = (np.array([_inf(x) for x in c[k]]) for k in ("median", "q1", "q3"))
-            it = np.arange(med.size)
-            ok = np.isfinite(med) & np.isfinite(q1) & np.isfinite(q3)
-            start = min(10, med.size - 1)
-            tail = ok & (it >= start)
-            if tail.any():
-                tail_lo, tail_hi = min(tail_lo, q1[tail].min()), max(tail_hi, q3[tail].max())
-            name, col = g["optimizer"].upper(), colors.get(g["optimizer"])
-            for ax, sel in zip(axes, (ok, tail), strict=True):
-                ax.plot(it[sel], med[sel], color=col, lw=1.6,
-                        label=f"{name} median ({g['J']['n']} runs)")  # fmt: skip
-                ax.fill_between(it[sel], q1[sel], q3[sel], color=col, alpha=0.2,
-                                label=f"{name} quartiles")  # fmt: skip
-        if not _log_axis(axes[0]):
-            for ax in axes:
-                _nothing_finite(ax, "every run diverged (J = ∞)")
-        axes[0].set_title(f"{summary['name']}, variant {v}: best J so far, median and "
-                          "quartiles over the runs", fontsize=9)  # fmt: skip
-        axes[1].set_title(f"the same from iteration {start} on", fontsize=9)
-        if math.isfinite(tail_lo) and tail_hi > tail_lo:
-            pad = 0.05 * (tail_hi - tail_lo)
-            axes[1].set_ylim(tail_lo - pad, tail_hi + pad)
-        for ax in axes:
-            ax.set_xlabel("iteration (0: initial population)")
-            ax.set_ylabel("best J so far")
-            ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=8)
-    fig.tight_layout()
-    files.append(save_figure(fig, folder / "convergence.png"))
-
-    if not pooled or not all(g["robustness"] for g in groups):
-        return files
-    # Robustness: the tuned J per run, and J over every Monte Carlo case of every run.
-    fig = Figure(figsize=(11, 3.8 * rows))
-    for i, v in enumerate(variants):
-        gs = [g for g in groups if g["variant"] == v]
-        ax1, ax2 = fig.add_subplot(rows, 2, 2 * i + 1), fig.add_subplot(rows, 2, 2 * i + 2)
-        nominal = [np.array([_inf(x) for x in g["J_per_run"]]) for g in gs]
-        fin = [a[np.isfinite(a)] for a in nominal]
-        ax1.boxplot(fin, showmeans=True)
-        for k, vals in enumerate(fin):
-            jitter = np.linspace(-0.15, 0.15, vals.size) if vals.size > 1 else np.zeros(vals.size)
-            ax1.plot(k + 1 + jitter, vals, ".", color="0.35", ms=4)
-        ax1.set_xticks(range(1, len(gs) + 1), [
-            f"{g['optimizer'].upper()}\n{int(np.sum(~np.isfinite(a)))}/{a.size} diverged"
-            for g, a in zip(gs, nominal, strict=True)])  # fmt: skip
-        if not any(f.size for f in fin):
-            _nothing_finite(ax1, "every run diverged (J = ∞)")
-        ax1.set_ylabel("J of the tuned gains (tuning scenario)")
-        ax1.set_title(f"variant {v}: tuned J, one point per run (triangle: mean)", fontsize=9)
-        mc = [np.asarray(pooled.get((v, g["optimizer"]), []), dtype=float) for g in gs]
-        fin = [m[np.isfinite(m)] for m in mc]
-        ax2.boxplot(fin, whis=(5, 95), showmeans=True, flierprops={"markersize": 2})
-        ax2.set_xticks(range(1, len(gs) + 1), [
-            f"{g['optimizer'].upper()}\n{int(np.sum(~np.isfinite(m)))}/{m.size} diverged"
-            for g, m in zip(gs, mc, strict=True)])  # fmt: skip
-        if not any(f.size for f in fin):
-            _nothing_finite(ax2, "every case diverged (J = ∞)")
-        elif all(f.size for f in fin) and max(f.max() for f in fin) > 5 * min(f.min() for f in fin):
-            _log_axis(ax2)
-        cases = gs[0]["robustness"]["cases"]
-        ax2.set_ylabel("J in the Monte Carlo cases")
-        ax2.set_title(f"variant {v}: {cases} cases × {gs[0]['J']['n']} runs (whiskers 5-95 %)",
-                      fontsize=9)  # fmt: skip
-        for ax in (ax1, ax2):
-            ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    files.append(save_figure(fig, folder / "robustness.png"))
-    return files
-
-
-# --------------------------------------------------------------------------- README
+# --------------------------------------------------------------------------- text
 
 
 def _f(x: Any, digits: int = 5) -> str:
+    """A number in a verdict or a progress line: ``armsmc.reports.format.num(x, digits)``,
+    written here because computation does not import the reports."""
     if x is None:
         return "—"
     x = float(x)
@@ -1805,719 +1692,3 @@ def _f(x: Any, digits: int = 5) -> str:
     if math.isinf(x):
         return "∞" if x > 0 else "−∞"
     return f"{x:.{digits}g}"
-
-
-def _fi(x: Any, digits: int = 5) -> str:
-    """A ``J`` statistic read back from ``summary.json``, where ``null`` is ``J = inf``."""
-    return _f(_inf(x), digits)
-
-
-def _p(x: Any) -> str:
-    return "—" if x is None else f"{float(x):.3g}"
-
-
-def _z(x: Any) -> str:
-    """A test statistic, or "not computed" (``None``/nan: nothing to rank)."""
-    return "not computed" if x is None or math.isnan(float(x)) else f"{float(x):.3f}"
-
-
-def _seeds_text(seeds: Sequence[int]) -> str:
-    s = list(seeds)
-    if s == list(range(s[0], s[0] + len(s))) and len(s) > 2:
-        return f"{s[0]}–{s[-1]}"
-    return ", ".join(map(str, s))
-
-
-def scenario_flags(scn: Mapping[str, Any]) -> list[str]:
-    """The command-line options that turn the paper scenario into ``scn`` (a
-    :meth:`Scenario.to_dict`); ``--config SCENARIO.toml`` when options cannot say it."""
-    paper = PAPER.to_dict()
-    parts: list[str] = []
-    opts = {
-        "horizon": "--horizon",
-        "dt": "--dt",
-        "reaching": "--reaching",
-        "switching": "--switching",
-        "phi": "--phi",
-        "noise_std": "--noise-std",
-        "seed": "--noise-seed",
-    }
-    for k, opt in opts.items():
-        if scn.get(k) != paper.get(k):
-            parts.append(f"{opt} {scn[k]:g}" if isinstance(scn[k], float) else f"{opt} {scn[k]}")
-    if scn.get("torque_limit"):
-        tl = scn["torque_limit"]
-        parts.append(f"--torque-limit {','.join(f'{x:g}' for x in dict.fromkeys(tl))}")
-    flags = ("torque_limit", "arm", "plant", "reference", "initial")
-    if scn.get("arm") != paper["arm"]:
-        arm = {k: v for k, v in scn["arm"].items() if v != paper["arm"][k]}
-        parts.append("--arm-param " + ",".join(f"{k}={v!r}" for k, v in arm.items()))
-    if scn.get("plant") is not None:
-        plant = {k: v for k, v in scn["plant"].items() if v != scn["arm"][k]}
-        parts.append("--plant-param " + ",".join(f"{k}={v!r}" for k, v in plant.items()))
-    if scn.get("reference") != paper["reference"]:
-        ref = scn["reference"]
-        parts.append(f"--reference '{ref['qd1']}; {ref['qd2']}'")
-    for key, opt in (("q", "--q0"), ("dq", "--dq0")):
-        if scn["initial"][key] != paper["initial"][key]:
-            parts.append(f"{opt} " + ",".join(repr(float(x)) for x in scn["initial"][key]))
-    # The name of a scenario changed by these options, "paper (modified: ...)", comes back
-    # with them; any other difference needs the scenario file.
-    rest = {k: v for k, v in scn.items() if k not in (*opts, *flags)}
-    if rest.get("name", "").startswith(f"{paper['name']} (modified: "):
-        rest["name"] = paper["name"]
-    if rest != {k: v for k, v in paper.items() if k not in (*opts, *flags)}:
-        parts.append("--config SCENARIO.toml  # the scenario recorded in summary.json")
-    return parts
-
-
-def command_line(spec_d: Mapping[str, Any]) -> str:
-    """The ``armsmc campaign`` command that reruns a recorded campaign (from its spec)."""
-    seeds = list(spec_d["seeds"])
-    parts = ["armsmc campaign"]
-    if seeds == list(range(len(seeds))):
-        parts.append(f"--runs {len(seeds)}")
-    else:
-        parts.append(f"--seeds {','.join(map(str, seeds))}")
-    parts.append(f"--optimizers {','.join(spec_d['optimizers'])}")
-    parts.append(f"--wolves {spec_d['wolves']} --iterations {spec_d['iterations']}")
-    if spec_d.get("bounds"):
-        parts.append(
-            "--bounds " + ",".join(f"{k}={v[0]:g}:{v[1]:g}" for k, v in spec_d["bounds"].items())
-        )
-    parts += scenario_flags(spec_d["scenario"])
-    for v in spec_d["variants"]:
-        if v["label"] != "base" or v["overrides"]:
-            ov = ",".join(f"{k}={x}" for k, x in v["overrides"].items())
-            parts.append(f"--variant {v['label']}" + (f":{ov}" if ov else ""))
-    mc = spec_d["mc"]
-    parts.append(
-        f"--mc {mc['cases']} --mc-sigma {mc['sigma']:g} --mc-perturb "
-        f"{mc['perturb']:g} --mc-seed {mc['seed']}"
-    )
-    parts.append(f"--name {spec_d['name']}")
-    return " ".join(parts)
-
-
-def render_readme(summary: Mapping[str, Any]) -> str:
-    """The Markdown report of a campaign from its ``summary.json`` (deterministic)."""
-    inp, res, env = summary["inputs"], summary["results"], summary["environment"]
-    spec = inp["spec"]
-    scn = spec["scenario"]
-    mc = spec["mc"]
-    groups = res["groups"]
-    n_runs = len(spec["seeds"])
-    L: list[str] = []
-    add = L.append
-    add(
-        f"# Campaign `{summary['name']}`: {' vs '.join(o.upper() for o in spec['optimizers'])}"
-        f", {n_runs} seeds each"
-    )
-    add("")
-    add(
-        f"Generated by `armsmc campaign` (armsmc {inp['armsmc_version']}, CasADi "
-        f"{inp['casadi_version']}, NumPy {env['numpy_version']}, SciPy "
-        f"{env['scipy_version']}) from `runs.jsonl` and `robustness.jsonl` beside this "
-        "file; do not edit. Rerun (finished runs are kept and skipped when `--out-dir` names "
-        "the folder that holds this one: `reports/campaign` for a committed campaign, "
-        "`runs/campaign` by default):"
-    )
-    add("")
-    add("```sh")
-    add(command_line(spec))
-    add("```")
-    add("")
-    add(
-        f"Check that it is fresh: `armsmc campaign --check --name {summary['name']}` "
-        "(exit 1 if the recorded inputs, the generated code or the statistics differ from "
-        "what this version computes)."
-    )
-    add("")
-    add("## Setup")
-    add("")
-    ref = scn["reference"]
-    add(
-        f"- Scenario `{scn['name']}`: q_d = ({ref['qd1']}, {ref['qd2']}), q(0) = "
-        f"({_f(scn['initial']['q'][0])}, {_f(scn['initial']['q'][1])}), T = {scn['horizon']:g} "
-        f"s, RK4 dt = {scn['dt']:g} s, reaching `{scn['reaching']}`, switching "
-        f"`{scn['switching']}`, disturbance σ = {scn['noise_std']:g} during tuning"
-        + (f", torque limit {scn['torque_limit'][0]:g} N m" if scn.get("torque_limit") else "")
-        + "."
-    )
-    arm = scn["arm"]
-    add(
-        f"- Arm (an assumption: the paper gives no values): M1 = {arm['M1']:g} kg, M2 = "
-        f"{arm['M2']:g} kg, L1 = {arm['L1']:g} m, L2 = {arm['L2']:g} m, g = {arm['g']:g} m/s²."
-    )
-    bounds = spec.get("bounds") or {}
-    box = {k: bounds.get(k, v) for k, v in scn["bounds"].items()}
-    add(
-        "- Tuned: the NSMC gains X = [kp1, kd1, kp2, kd2, Ks, γ, μ] minimising J = "
-        "sqrt(∫e1²) + sqrt(∫e2²) (eq. 27), in the box "
-        + ", ".join(f"{k} ∈ [{v[0]:g}, {v[1]:g}]" for k, v in box.items())
-        + "."
-    )
-    add(
-        f"- Each run: {spec['wolves']} wolves × {spec['iterations']} iterations "
-        f"({spec['wolves'] * (spec['iterations'] + 1)} rollouts), seeds "
-        f"{_seeds_text(spec['seeds'])}. GWO: emphasis (1, 1, 1); EGWO: (1.1, 1.0, 0.9). "
-        "GWO and EGWO with the same seed start from the same initial population."
-    )
-    variants = spec["variants"]
-    if len(variants) > 1 or variants[0]["overrides"]:
-        add(
-            "- Variants: "
-            + "; ".join(
-                f"`{v['label']}`"
-                + (
-                    " (" + ", ".join(f"{k} = {x}" for k, x in v["overrides"].items()) + ")"
-                    if v["overrides"]
-                    else " (the scenario as is)"
-                )
-                for v in variants
-            )
-            + "."
-        )
-    if mc["cases"]:
-        add(
-            f"- Robustness: each run's best gains over {mc['cases']} Monte Carlo cases (the "
-            f"same cases for every run, seed {mc['seed']}): a disturbance of σ = "
-            f"{mc['sigma']:g} (eq. 29) with its own seed, and a plant whose M1, M2, L1, L2 are "
-            f"each the nominal value × (1 + u), u ~ U(−{mc['perturb']:g} %, "
-            f"+{mc['perturb']:g} %), g nominal; the controller keeps the nominal model."
-        )
-    add("")
-    add("## Tuned J per optimizer")
-    add("")
-    add(
-        "J of each run's best gains on the tuning scenario (lower is better); std is the "
-        "sample standard deviation (n − 1). A diverged run would count as J = ∞. The last "
-        f"column counts the runs within {100 * NEAR_BEST:g} % of the best J that any run of "
-        "the variant found (a success rate)."
-    )
-    add("")
-    add("| variant | optimizer | runs | best | worst | mean | median | std | diverged "
-        f"| within {100 * NEAR_BEST:g} % of the best |")  # fmt: skip
-    add("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for g in groups:
-        j = g["J"]
-        std = "undefined" if "std" in (j.get("undefined") or {}) else _f(j["std"], 3)
-        add(
-            f"| {g['variant']} | {g['optimizer'].upper()} | {j['n']} | {_fi(j['best'])} | "
-            f"{_fi(j['worst'])} | {_fi(j['mean'])} | {_fi(j['median'])} | {std} | "
-            f"{j['n_diverged']} | {g['near_best']['n']} of {j['n']} |"
-        )
-    add("")
-    all_div = [g for g in groups if g["J"]["n"] and g["J"]["n_diverged"] == g["J"]["n"]]
-    if all_div and len(all_div) == len(groups):
-        add(
-            "**Every run of this campaign diverged** (J = ∞ for each of the "
-            f"{sum(g['J']['n'] for g in groups)} runs): no gains the optimizers tried in the "
-            "search box kept the closed loop bounded over the horizon. So best, worst, mean "
-            "and median are ∞, the standard deviation is undefined, no run counts as finding "
-            "the best, the rank-sum test is not computed, and the figures have nothing finite "
-            "to plot. The gains below are those of a diverged run; widen or move the box."
-        )
-        add("")
-    else:
-        for g in all_div:
-            pre = f"variant `{g['variant']}`, " if len(variants) > 1 else ""
-            add(
-                f"- {pre}{g['optimizer'].upper()}: every run diverged (J = ∞ for all "
-                f"{g['J']['n']}); its statistics are ∞ and its std undefined."
-            )
-        if all_div:
-            add("")
-    if res["tests"]:
-        add("## Is EGWO better than GWO? Wilcoxon rank-sum test")
-        add("")
-        add(
-            "`scipy.stats.ranksums(J_EGWO, J_GWO)`: the verdict uses the two-sided "
-            "alternative (H0: both optimizers' J come from the same distribution); the "
-            "one-sided p tests the paper's claim (H1: EGWO's J tends to be lower). "
-            f"α = {ALPHA:g}."
-        )
-        add("")
-        add(
-            "| variant | compared | z | p (two-sided) | p (H1: EGWO lower) | paired signed-rank p |"
-        )
-        add("|---|---|---:|---:|---:|---:|")
-        for t in res["tests"]:
-            for k in ("J", "robustness"):
-                if k in t:
-                    c = t[k]
-                    add(
-                        f"| {t['variant']} | {c['what']} | {_z(c['statistic'])} | "
-                        f"{_p(c['pvalue_two_sided'])} | {_p(c['pvalue_egwo_less'])} | "
-                        f"{_p(c['paired'].get('pvalue'))} |"
-                    )
-        add("")
-        for t in res["tests"]:
-            pre = f"`{t['variant']}`: " if len(variants) > 1 else ""
-            add(f"- **Verdict ({pre}tuned J):** {t['J']['verdict']}.")
-            if "robustness" in t:
-                add(
-                    f"- **Verdict ({pre}robustness, per-run median over the cases):** "
-                    f"{t['robustness']['verdict']}."
-                )
-        add("")
-        add(
-            "The paired column is the Wilcoxon signed-rank test on the pairs of runs with the "
-            "same seed (same initial population), two-sided; it is a second opinion, not "
-            "the reported test."
-        )
-        add("")
-    add("## Convergence")
-    add("")
-    add("![convergence: median and quartiles of the best J per iteration](convergence.png)")
-    add("")
-    add(
-        "Median and interquartile band over the runs of the best J found after each "
-        "iteration (iteration 0: the initial population)."
-    )
-    add("")
-    add("| variant | optimizer | median J at iteration 0 | 10 | 25 | 50 | last |")
-    add("|---|---|---:|---:|---:|---:|---:|")
-    for g in groups:
-        med = g["convergence"]["median"]
-        pick = [_f(_inf(med[i])) if i < len(med) else "" for i in (0, 10, 25, 50)]
-        last = _f(_inf(med[-1]))
-        add(f"| {g['variant']} | {g['optimizer'].upper()} | {' | '.join(pick)} | {last} |")
-    add("")
-    if mc["cases"]:
-        add("## Robustness")
-        add("")
-        add("![robustness: J per run and over the Monte Carlo cases](robustness.png)")
-        add("")
-        add(
-            f"Each run's best gains over the {mc['cases']} cases. Pooled: all runs × cases "
-            "together; per-run median: the median J of one run's gains over the cases, "
-            "summarised over the runs. A diverged case counts as J = ∞."
-        )
-        add("")
-        add(
-            "| variant | optimizer | cases | diverged | pooled median [q1, q3] | pooled worst "
-            "| per-run median: best | mean | median | worst |"
-        )
-        add("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-        for g in groups:
-            r = g["robustness"]
-            p, m = r["pooled"], r["per_run_median"]
-            frac = p["n_diverged"] / p["n"] if p["n"] else 0.0
-            add(
-                f"| {g['variant']} | {g['optimizer'].upper()} | {p['n']} | {p['n_diverged']} "
-                f"({100 * frac:.1f} %) | {_fi(p['median'])} [{_fi(p['q1'])}, {_fi(p['q3'])}] | "
-                f"{_fi(p['worst'])} | {_fi(m['best'])} | {_fi(m['mean'])} | {_fi(m['median'])} | "
-                f"{_fi(m['worst'])} |"
-            )
-        add("")
-    add("## Best gains found")
-    add("")
-    names = _ordered(groups[0]["best_run"]["gains"]) if groups else GAIN_NAMES
-    add("| variant | optimizer | seed | J | " + " | ".join(names) + " |")
-    add("|---|---|---:|---:|" + "---:|" * len(names))
-    for g in groups:
-        b = g["best_run"]
-        add(
-            f"| {g['variant']} | {g['optimizer'].upper()} | {b['seed']} | {_fi(b['J'])} | "
-            + " | ".join(_f(b["gains"][n], 6) for n in names)
-            + " |"
-        )
-    add("")
-    for g in groups:
-        ab = g["best_run"]["at_bounds"]
-        if ab:
-            pre = f"{g['variant']}, " if len(variants) > 1 else ""
-            add(f"- {pre}{g['optimizer'].upper()}: at a bound of the search box (within 0.1 % of "
-                "its width): " + ", ".join(f"{n} ({w})" for n, w in ab.items()) + ".")  # fmt: skip
-    if any(g["best_run"]["at_bounds"] for g in groups):
-        add("")
-        add("A gain at a bound means the box, not the optimizer, stopped the search there; "
-            "a larger box may give a lower J.")  # fmt: skip
-        add("")
-    add(
-        "Replay a best run with its gains in full (`--gains-file summary.json` replays the best "
-        "of all runs and `summary.json#GROUP` a group's best, e.g. `#egwo`, on the scenario "
-        "recorded here):"
-    )
-    add("")
-    add("```sh")
-    spec_obj = CampaignSpec.from_dict(spec)
-    for g in groups:
-        b = g["best_run"]
-        flags = scenario_flags(spec_obj.variant_scenario(g["variant"]).to_dict())
-        flags = [f.split("  #")[0] for f in flags]
-        gains = ",".join(f"{n}={float(b['gains'][n])!r}" for n in _ordered(b["gains"]))
-        pre = f"{g['variant']}, " if len(variants) > 1 else ""
-        add(" ".join(["armsmc simulate --controller nsmc --gains", gains, *flags])
-            + f"  # {pre}{g['optimizer'].upper()}, seed {b['seed']}, J = {_f(b['J'])}")  # fmt: skip
-    add("```")
-    add("")
-    add("## Execution")
-    add("")
-    sessions = summary["sessions"]
-    if not sessions:
-        add("- No session information: `summary.json` was rebuilt without one that ran tasks.")
-    for k, ses in enumerate(sessions, start=1):
-        ex = ses["executor"]
-        where = ex.get("executor", "?")
-        if where == "dask":
-            prof = ex.get("worker_profiler")
-            where += f" (scheduler {ex.get('scheduler')}" + (
-                f", Dask's worker profiler {prof})" if prof else ")"
-            )
-        load = ses.get("load_average_at_start")
-        add(
-            (f"- Session {k}: " if len(sessions) > 1 else "- ")
-            + f"{ses['runs_computed']} runs and {ses['robustness_computed']} robustness sweeps "
-            f"computed ({ses['runs_reused']} runs reused from `runs.jsonl`) by executor {where} "
-            f"with {ex.get('workers', '—')} workers, each run serially inside its worker, on a "
-            f"machine with {ses['cpu_count']} cores"
-            + (f" (1-minute load average {load:.2f} at the start)" if load is not None else "")
-            + f": wall time {_duration(ses['wall_time'])} ({ses['wall_time']:.1f} s)."
-        )
-    if len(sessions) > 1:
-        total = sum(s["wall_time"] for s in sessions)
-        add(f"- All sessions: {_duration(total)} ({total:.1f} s); a session that was killed "
-            "records nothing, its finished runs count as reused in the next one.")  # fmt: skip
-    per_run = [g["run_wall_time"]["mean"] for g in groups]
-    add(
-        "- One run took "
-        + ", ".join(
-            f"{_f(t, 3)} s ({g['optimizer'].upper()}"
-            + (f", {g['variant']})" if len(variants) > 1 else ")")
-            for t, g in zip(per_run, groups, strict=True)
-        )
-        + " on average (its own wall time, compiling included)."
-    )
-    add("")
-    add("## Files")
-    add("")
-    add("- `runs.jsonl`: one line per run (key, J, gains, convergence history).")
-    add("- `robustness.jsonl`: one line per run's sweep (J per case).")
-    add("- `summary.json`: the inputs, the statistics of this page, the Monte Carlo cases.")
-    add("- `campaign.json`: the settings the campaign was started with.")
-    add("")
-    return "\n".join(L)
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """``"0-4,10"`` → ``(0, 1, 2, 3, 4, 10)``.
-
-    Examples
-    --------
-    >>> parse_seeds("0-2, 7")
-    (0, 1, 2, 7)
-    """
-    out: list[int] = []
-    for item in str(text).split(","):
-        item = item.strip()
-        if not item:
-            continue
-        lo, dash, hi = item.partition("-")
-        try:
-            rng = range(int(lo), int(hi) + 1) if dash else range(int(lo), int(lo) + 1)
-        except ValueError:
-            raise ParameterError(
-                f"--seeds: expected integers and ranges such as 0-29,40; got {item!r}"
-            ) from None
-        if dash and int(hi) < int(lo):
-            raise ParameterError(f"--seeds: range {item} is empty")
-        out += list(rng)
-    if not out:
-        raise ParameterError(f"--seeds: expected integers and ranges such as 0-29; got {text!r}")
-    if any(s < 0 for s in out):
-        raise ParameterError(f"--seeds: seeds must be >= 0; got {text!r}")
-    if len(set(out)) != len(out):
-        raise ParameterError(f"--seeds: a seed appears twice in {text!r}")
-    return tuple(out)
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``armsmc campaign`` to the subcommands of the ``armsmc`` parser."""
-    from ..cli.main import add_scenario_args
-
-    p = sub.add_parser(
-        "campaign",
-        help="many tuning runs (optimizers × seeds), statistics, significance, robustness",
-        description="Tune the NSMC gains once per optimizer × seed (× scenario variant), each "
-        "run inside one worker (a local process pool or a Dask cluster), then sweep every "
-        "run's best gains over Monte Carlo cases (disturbance, plant ±x %). Writes "
-        "<out-dir>/<name>/: runs.jsonl and robustness.jsonl (one line per finished task; a "
-        "restart skips what is there), summary.json, README.md (best/worst/mean/median/std "
-        "of J, Wilcoxon rank-sum EGWO vs GWO), convergence.png and robustness.png.",
-    )
-    add_scenario_args(p, gains=False)
-    r = p.add_argument_group("runs")
-    seeds = r.add_mutually_exclusive_group()
-    seeds.add_argument("--runs", type=int, help="seeds 0..N-1 (default 30)")
-    seeds.add_argument("--seeds", help="optimizer seeds, e.g. 0-29 or 1,5,9")
-    r.add_argument(
-        "--optimizers", default="gwo,egwo", help="comma list of gwo, egwo (default both)"
-    )
-    r.add_argument(
-        "--tuners",
-        help="a tuner comparison instead (armsmc.experiments.tuners): comma list of gwo, egwo, "
-        "egwo-polish, de, de-polish, cma, random, each given the budget wolves x "
-        "(iterations + 1); success rates, Friedman and Holm-corrected Wilcoxon tests",
-    )
-    r.add_argument("--wolves", type=int, default=20, help="population size (default 20)")
-    r.add_argument("--iterations", type=int, default=100, help="iterations (default 100)")
-    r.add_argument(
-        "--bounds", help="search box as name=lo:hi pairs, e.g. kp1=1:500 (default: the scenario's)"
-    )
-    r.add_argument(
-        "--variant",
-        action="append",
-        metavar="LABEL[:field=value,...]",
-        help="a scenario variant (repeatable), e.g. noisy:noise_std=2 or tanh:switching=tanh; "
-        f"fields: {', '.join(VARIANT_FIELDS)} (default: the scenario as given)",
-    )
-    m = p.add_argument_group("robustness sweep")
-    m.add_argument(
-        "--mc", type=int, default=100, help="Monte Carlo cases per run (default 100; 0: none)"
-    )
-    m.add_argument(
-        "--mc-sigma", type=float, default=2.0, help="disturbance σ of the cases (default 2)"
-    )
-    m.add_argument(
-        "--mc-perturb",
-        type=float,
-        default=10.0,
-        help="plant M1, M2, L1, L2 perturbed uniformly by ±this %% (default 10)",
-    )
-    m.add_argument("--mc-seed", type=int, default=0, help="seed of the cases (default 0)")
-    e = p.add_argument_group("execution and output")
-    e.add_argument("--executor", default="local", help="local (default: a process pool) or dask")
-    e.add_argument(
-        "--scheduler",
-        help="Dask scheduler address tcp://HOST:PORT (--executor dask; default: a LocalCluster "
-        "on loopback)",
-    )
-    e.add_argument(
-        "--workers", type=int, help="processes of the pool or LocalCluster (default: all cores)"
-    )
-    e.add_argument(
-        "--dask-timeout",
-        type=float,
-        default=DASK_TIMEOUT,
-        metavar="SECONDS",
-        help="--executor dask: give up (exit 2, finished runs kept) after this long with no "
-        f"worker in the cluster and no task finished (default {DASK_TIMEOUT:g})",
-    )
-    e.add_argument("--name", help="campaign folder name (default <scenario>-<runs>, e.g. paper-30)")
-    e.add_argument(
-        "--out-dir",
-        type=output_folder,
-        help=f"parent folder (default {RUNS_OUT_DIR}; with --check {DEFAULT_OUT_DIR}, the "
-        f"committed campaigns, which --out-dir {DEFAULT_OUT_DIR} regenerates)",
-    )
-    e.add_argument(
-        "--check",
-        action="store_true",
-        help="run nothing; exit 1 if the campaign's recorded inputs, generated code or "
-        "statistics differ from what this version computes",
-    )
-    e.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    e.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    p.set_defaults(func=_cmd_campaign)
-
-
-def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
-    """The :class:`CampaignSpec` of the ``armsmc campaign`` options."""
-    from ..cli.main import UsageError, scenario_from_args
-    from ..tuning.tune import parse_bounds
-
-    scn, _ = scenario_from_args(args)
-    if args.runs is not None:
-        if args.runs < 1:
-            raise UsageError(f"--runs must be an integer >= 1; got {args.runs}")
-        seeds = tuple(range(args.runs))
-    elif args.seeds is not None:
-        seeds = parse_seeds(args.seeds)
-    else:
-        seeds = tuple(range(30))
-    optimizers = tuple(o.strip() for o in args.optimizers.split(",") if o.strip())
-    for o in optimizers:
-        check_choice("--optimizers", o, METHODS)
-    variants = tuple(Variant.parse(t) for t in args.variant) if args.variant else (Variant(),)
-    name = args.name
-    if name is None:
-        # A modified scenario's name, e.g. "paper (modified: horizon)", as a folder name.
-        name = re.sub(r"[^A-Za-z0-9._+-]+", "-", scn.name).strip("-") + f"-{len(seeds)}"
-        if not _NAME_RE.match(name):
-            raise UsageError(f"give --name: the default {name!r} is not a folder name")
-    elif not _NAME_RE.match(name):
-        raise UsageError(f"--name must be 1-80 letters, digits or ._+- (no '/'); got {name!r}")
-    try:
-        mc = MonteCarlo(
-            cases=args.mc, sigma=args.mc_sigma, perturb=args.mc_perturb, seed=args.mc_seed
-        )
-    except ParameterError as exc:
-        raise UsageError(f"--{exc}") from None
-    return CampaignSpec(
-        name=name,
-        scenario=scn,
-        optimizers=optimizers,
-        seeds=seeds,
-        wolves=args.wolves,
-        iterations=args.iterations,
-        bounds=parse_bounds(args.bounds) if args.bounds is not None else None,
-        variants=variants,
-        mc=mc,
-    )
-
-
-def _cmd_campaign(args: argparse.Namespace) -> int:
-    from ..cli.main import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
-
-    if args.out_dir is None:
-        args.out_dir = DEFAULT_OUT_DIR if args.check else RUNS_OUT_DIR
-    if args.check:
-        if args.name is None:
-            raise UsageError("--check needs --name (the campaign folder to check)")
-        if not _NAME_RE.match(args.name):
-            raise UsageError(
-                f"--name must be 1-80 letters, digits or ._+- (no '/'); got {shorten(args.name)}"
-            )
-        folder = Path(args.out_dir) / args.name
-        stale = _check_any(folder)
-        if args.json:
-            emit_json({"check": "stale" if stale else "fresh", "stale": stale, "folder": folder})
-        elif stale:
-            print(
-                f"stale: {folder}: {'; '.join(stale)}; rerun the command in {folder}/README.md "
-                f"with --out-dir {args.out_dir} (after deleting the folder if the inputs "
-                "changed) and commit the result",
-                file=sys.stderr,
-            )
-        else:
-            print(f"fresh: {folder} records this version's inputs and its statistics match")
-        return EXIT_CHECK_FAILED if stale else EXIT_OK
-    if args.tuners is not None:
-        return _cmd_tuners(args)
-    check_choice("--executor", args.executor, EXECUTOR_NAMES)
-    if args.scheduler is not None and args.executor != "dask":
-        raise UsageError("--scheduler needs --executor dask")
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be an integer >= 1; got {args.workers}")
-    if not 0 < args.dask_timeout < math.inf:
-        raise UsageError(f"--dask-timeout must be a number of seconds > 0; got {args.dask_timeout}")
-    if args.workers is not None and args.scheduler is not None:
-        raise UsageError(
-            "--workers does not apply with --scheduler (the cluster has its own workers)"
-        )
-    spec = spec_from_args(args)
-    progress = not args.quiet and not args.json
-    folder = Path(args.out_dir) / spec.name
-    if args.executor == "dask":
-        # Dask logs its own tracebacks when the scheduler goes away; the campaign reports
-        # that as one line (DaskError) and keeps what finished.
-        import logging
-
-        try:
-            import distributed  # noqa: F401 - its loggers exist once it is imported
-        except ImportError:
-            pass  # DaskExecutor says how to install it
-        for name in ["distributed", *logging.root.manager.loggerDict]:
-            if name == "distributed" or name.startswith("distributed."):
-                logging.getLogger(name).setLevel(logging.CRITICAL)
-    try:
-        summary = run_campaign(
-            spec,
-            args.out_dir,
-            executor=args.executor,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            backend=args.backend,
-            progress=progress,
-            dask_timeout=args.dask_timeout,
-        )
-    except DaskError as exc:
-        done, _ = read_jsonl(folder / "runs.jsonl")
-        raise CampaignError(
-            f"{exc}; {len(done)} finished runs are in {folder}/runs.jsonl; run the same "
-            "command again to continue"
-        ) from None
-    except KeyboardInterrupt:
-        done, _ = read_jsonl(folder / "runs.jsonl")
-        print(
-            f"armsmc: interrupted; {len(done)} finished runs are in {folder}/runs.jsonl; run "
-            "the same command again to continue",
-            file=sys.stderr,
-        )
-        return 130
-    if args.json:
-        emit_json(summary)
-        return EXIT_OK
-    if args.quiet:
-        return EXIT_OK
-    res, ses = summary["results"], summary["session"]
-    print(
-        f"campaign {spec.name}: {len(spec.seeds)} seeds × {', '.join(spec.optimizers)}, "
-        f"{spec.wolves} wolves × {spec.iterations} iterations; wall time "
-        f"{_duration(ses['wall_time'])} ({ses['runs_computed']} runs computed, "
-        f"{ses['runs_reused']} reused)"
-    )
-    print(
-        f"  {'variant':<10} {'opt':<5} {'best':>10} {'worst':>10} {'mean':>10} {'median':>10} "
-        f"{'std':>9}"
-    )
-    for g in res["groups"]:
-        j = g["J"]
-        print(
-            f"  {g['variant']:<10} {g['optimizer']:<5} {_fi(j['best']):>10} {_fi(j['worst']):>10} "
-            f"{_fi(j['mean']):>10} {_fi(j['median']):>10} "
-            f"{'undefined' if 'std' in (j.get('undefined') or {}) else _f(j['std'], 3):>9}"
-        )
-    if res["groups"] and all(g["J"]["n_diverged"] == g["J"]["n"] for g in res["groups"]):
-        print("  every run diverged (J = ∞): std undefined, no test computed; see the report")
-    for t in res["tests"]:
-        print(f"  rank-sum EGWO vs GWO ({t['variant']}): {t['J']['verdict']}")
-        if "robustness" in t:
-            print(f"  robustness ({t['variant']}): {t['robustness']['verdict']}")
-    print(f"  report: {folder / 'README.md'}")
-    return EXIT_OK
-
-
-def _check_any(folder: Path) -> list[str]:
-    """:func:`check_campaign`, or :func:`armsmc.experiments.tuners.check_tuners` for a
-    comparison."""
-    try:
-        fmt = json.loads((folder / "summary.json").read_text(encoding="utf-8")).get("format")
-    except (OSError, ValueError, AttributeError, RecursionError):
-        fmt = None
-    if fmt == "armsmc.tuners.summary/1":
-        from .tuners import check_tuners
-
-        return check_tuners(folder)
-    return check_campaign(folder)
-
-
-def _cmd_tuners(args: argparse.Namespace) -> int:
-    """``armsmc campaign --tuners ...``: a tuner comparison (:mod:`armsmc.experiments.tuners`)."""
-    from ..cli.main import EXIT_OK, UsageError, emit_json, scenario_from_args
-    from .tuners import TunerSpec, run_tuners
-
-    if args.executor != "local" or args.scheduler is not None:
-        raise UsageError("--tuners runs on the local process pool (no --executor dask yet)")
-    scn, _ = scenario_from_args(args)
-    seeds = parse_seeds(args.seeds) if args.seeds else tuple(range(args.runs or 30))
-    tuners = tuple(t.strip() for t in args.tuners.split(",") if t.strip())
-    name = args.name or f"tuners-{len(seeds)}"
-    if not _NAME_RE.match(name):
-        raise UsageError(f"--name must be 1-80 letters, digits or ._+- (no '/'); got {name!r}")
-    spec = TunerSpec(name=name, scenario=scn, tuners=tuners, seeds=seeds, wolves=args.wolves,
-                     iterations=args.iterations)  # fmt: skip
-    summary = run_tuners(spec, Path(args.out_dir), workers=args.workers,
-                         progress=not (args.quiet or args.json))  # fmt: skip
-    if args.json:
-        emit_json(summary)
-    elif not args.quiet:
-        for t, d in summary["results"]["stats"]["tuners"].items():
-            print(f"  {t:<12} success {d['successes']}/{d['n']}, median J {d['median']:.6g}")
-        print(f"  report: {Path(args.out_dir) / name / 'README.md'}")
-    return EXIT_OK

@@ -16,14 +16,14 @@ store and the process pool are the campaign's). ``summary.json`` holds the stati
 :func:`armsmc.analysis.stats.compare_tuners` — success rate within 0.1 % of the best J any run
 found, median and quartiles, rollouts to reach that target, a Friedman test and
 Holm-corrected pairwise Wilcoxon signed-rank tests paired by seed — and ``README.md`` and
-``convergence.png`` (median best J against rollouts, log axis) are rendered from it.
-``--check`` recomputes the statistics from ``runs.jsonl`` and the README from the summary.
+``convergence.png`` (median best J against rollouts, log axis) are rendered from it by
+:mod:`armsmc.reports.tuners`. ``--check`` recomputes the statistics from ``runs.jsonl``
+(:func:`check_tuners`) and the README from the summary.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,8 +33,17 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ParameterError, check_choice
-from ..io import atomic_write_json, atomic_write_text
+from ..io import atomic_write_json
 from ..params import PAPER, Scenario, scenario_from_dict
+from .campaign import (
+    CampaignError,
+    _inf,
+    _LocalRunner,
+    _num,
+    _Store,
+    check_results_files,
+    read_jsonl,
+)
 
 TUNER_FORMAT = "armsmc.tuners.run/1"
 SUMMARY_FORMAT = "armsmc.tuners.summary/1"
@@ -146,15 +155,6 @@ def run_tuner(task: TunerTask) -> dict[str, Any]:
     }
 
 
-def _num(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def _inf(v: float | None) -> float:
-    return math.inf if v is None else float(v)
-
-
 def summarize(spec: TunerSpec, records: list[dict[str, Any]]) -> dict[str, Any]:
     """Statistics of the runs (:func:`armsmc.analysis.stats.compare_tuners`), in a JSON-safe
     dict."""
@@ -188,8 +188,6 @@ def summarize(spec: TunerSpec, records: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _records(folder: Path) -> list[dict[str, Any]]:
-    from .campaign import read_jsonl
-
     return read_jsonl(folder / "runs.jsonl", TUNER_FORMAT)[0]
 
 
@@ -219,10 +217,9 @@ def inputs(spec: TunerSpec) -> dict[str, Any]:
 def run_tuners(
     spec: TunerSpec, out_dir: Path, *, workers: int | None = None, progress: bool = True
 ) -> dict[str, Any]:
-    """Run what is missing, then write ``summary.json``, ``README.md``, ``convergence.png``."""
+    """Run what is missing, then write ``summary.json`` (its README and figure:
+    :func:`armsmc.reports.tuners.write_pages`)."""
     import sys
-
-    from .campaign import CampaignError, _LocalRunner, _Store, check_results_files
 
     folder = Path(out_dir) / spec.name
     folder.mkdir(parents=True, exist_ok=True)
@@ -264,19 +261,29 @@ def run_tuners(
         "wall_time_s": time.perf_counter() - t0,
     }
     atomic_write_json(folder / "summary.json", summary)
-    write_figure(summary, folder / "convergence.png")
-    atomic_write_text(folder / "README.md", render_readme(summary))
     return summary
 
 
-def check_tuners(folder: Path) -> list[str]:
-    """What is stale in a tuner-comparison folder (empty: fresh)."""
+def read_summary(folder: str | Path) -> tuple[dict[str, Any], TunerSpec]:
+    """``(summary.json, its spec)`` of a tuner-comparison folder; :class:`CampaignError` with
+    one line when it is missing or unreadable."""
     folder = Path(folder)
     try:
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         spec = TunerSpec.from_dict(summary["inputs"]["spec"])
     except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        return [f"{folder}/summary.json is unreadable ({exc})"]
+        raise CampaignError(f"{folder}/summary.json is unreadable ({exc})") from None
+    return summary, spec
+
+
+def check_tuners(folder: Path) -> list[str]:
+    """What is stale in a tuner-comparison folder's data (empty: fresh); the README is
+    checked by :func:`armsmc.reports.tuners.check_folder`, which adds it."""
+    folder = Path(folder)
+    try:
+        summary, spec = read_summary(folder)
+    except CampaignError as exc:
+        return [str(exc)]
     stale = [f"inputs.{k}" for k, v in inputs(spec).items() if summary["inputs"].get(k) != v]
     try:
         res = summarize(spec, _records(folder))
@@ -285,111 +292,4 @@ def check_tuners(folder: Path) -> list[str]:
     else:
         if json.loads(json.dumps(res)) != summary.get("results"):
             stale.append("summary.json does not match runs.jsonl")
-    readme = folder / "README.md"
-    if not readme.is_file() or readme.read_text(encoding="utf-8") != render_readme(summary):
-        stale.append("README.md")
     return stale
-
-
-def write_figure(summary: dict[str, Any], path: Path) -> Path:
-    """Median best J against rollout equivalents, one line per tuner, log axis."""
-    import matplotlib
-
-    from ..reports.figures import save_figure
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    res = summary["results"]
-    x = res["curve_rollouts"]
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for t, ys in res["median_curves"].items():
-        y = [math.nan if v is None else v for v in ys]
-        ax.plot(x, y, label=t, lw=1.6, ls="--" if "polish" in t else "-")
-    ax.set_yscale("log")
-    ax.set_xlabel("rollout equivalents (a gradient counts its measured cost)")
-    ax.set_ylabel("median over seeds of the best J so far")
-    best = res["stats"].get("best")
-    if best is not None:
-        ax.axhline(best, color="k", lw=0.8, ls=":", label=f"best J of any run ({best:.5g})")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.set_title(f"{summary['inputs']['spec']['name']}: convergence at equal budget")
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-def _f(v: Any, digits: int = 5) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def render_readme(summary: dict[str, Any]) -> str:
-    """The comparison's README, from ``summary.json`` alone."""
-    spec = summary["inputs"]["spec"]
-    st = summary["results"]["stats"]
-    per = st["tuners"]
-    lines = [
-        f"# Tuner comparison `{spec['name']}`",
-        "",
-        f"Generated by `armsmc campaign --tuners` (armsmc {summary['inputs']['armsmc_version']}, "
-        f"CasADi {summary['inputs']['casadi_version']}) from `runs.jsonl` beside this file; do "
-        "not edit. Rerun (finished runs are kept and skipped):",
-        "",
-        "```sh",
-        f"armsmc campaign --tuners {','.join(spec['tuners'])} --runs {len(spec['seeds'])} "
-        f"--wolves {spec['wolves']} --iterations {spec['iterations']} --name {spec['name']} "
-        "--out-dir reports/campaign",
-        "```",
-        "",
-        f"Check that it is fresh: `armsmc campaign --check --name {spec['name']}`.",
-        "",
-        f"Every tuner tunes the NSMC gains of the paper scenario ({len(spec['seeds'])} seeds "
-        f"each) with the same budget of **{spec['budget']} rollout equivalents** (a rollout "
-        "counts 1, an exact gradient its measured cost) in batches of "
-        f"{spec['wolves']}. A run *succeeds* when its J is within {RTOL:.1%} of the best J any "
-        f"run found (**{_f(st.get('best'), 6)}**).",
-        "",
-        "| tuner | success | median J | q1 | q3 | worst | rollouts to reach (median) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for t in spec["tuners"]:
-        d = per[t]
-        reach = d.get("rollouts_to_target") or {}
-        lines.append(
-            f"| `{t}` | {d['successes']}/{d['n']} | {_f(d.get('median'))} | {_f(d.get('q1'))} | "
-            f"{_f(d.get('q3'))} | {_f(d.get('worst'))} | {_f(reach.get('median'))} |"
-        )
-    fr = st.get("friedman") or {}
-    lines += [
-        "",
-        "## Significance",
-        "",
-        f"Friedman test over the tuners, paired by seed: statistic {_f(fr.get('statistic'))}, "
-        f"p = {_f(fr.get('p'), 3)}" + (f" ({fr['note']})" if fr.get("note") else "") + ".",
-        "",
-        "Pairwise Wilcoxon signed-rank tests (paired by seed), Holm-corrected:",
-        "",
-        "| pair a vs b | a better / b better / ties | p | p (Holm) | significant at 0.05 | "
-        "better |",
-        "|---|---|---|---|---|---|",
-    ]
-    for pr in st.get("pairwise", []):
-        lines.append(
-            f"| `{pr['a']}` vs `{pr['b']}` | {pr['wins_a']} / {pr['wins_b']} / {pr['ties']} | "
-            f"{_f(pr.get('p'), 3)} | {_f(pr.get('p_holm'), 3)} | "
-            f"{'yes' if pr.get('significant') else 'no'} | {pr.get('better') or '—'} |"
-        )
-    lines += [
-        "",
-        "![convergence](convergence.png)",
-        "",
-        "Assumptions: the paper scenario (T = 10 s, dt = 1 ms, sign switching, decoupled "
-        "reaching, no disturbance, assumed arm parameters; see "
-        "[docs/assumptions.md](../../../docs/assumptions.md)); the search box of the scenario.",
-        "",
-    ]
-    return "\n".join(lines)
