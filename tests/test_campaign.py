@@ -29,17 +29,16 @@ from armsmc.cli.campaign import parse_seeds
 from armsmc.cli.main import main
 from armsmc.errors import ParameterError
 from armsmc.experiments.campaign import (
-    RETRIES,
     CampaignError,
     CampaignSpec,
     MonteCarlo,
     Variant,
-    _LocalRunner,
-    _Store,
     check_campaign,
     read_jsonl,
     run_campaign,
 )
+from armsmc.experiments.records import _Store
+from armsmc.experiments.runners import RETRIES, _LocalRunner
 from armsmc.params import GAIN_NAMES, PAPER, Gains
 from armsmc.reports.campaign import write_pages
 from armsmc.sim.executors import EXECUTORS, SerialExecutor

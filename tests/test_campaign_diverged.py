@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
+from armsmc.analysis.optimizer_stats import compare, describe_J
 from armsmc.cli.main import main
-from armsmc.experiments.campaign import compare, describe_J
 
 #: kd ≈ 1 with kp ≈ 500, γ ≈ 1000, μ ≈ 5: every rollout diverges within 1 s.
 DIVERGING_BOX = "kd1=1:1.001,kd2=1:1.001,kp1=499:500,kp2=499:500,gamma=999:1000,mu=4.9:5"

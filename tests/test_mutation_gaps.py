@@ -27,8 +27,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from armsmc.analysis import audit as au
+from armsmc.analysis.optimizer_stats import describe_J
 from armsmc.experiments import reproduce as R
-from armsmc.experiments.campaign import CampaignSpec, MonteCarlo, describe_J, summarize
+from armsmc.experiments.campaign import CampaignSpec, MonteCarlo, summarize
 from armsmc.params import GAIN_NAMES, PAPER, preset
 from armsmc.sim.simulate import rollout, rollout_batch, simulate
 

@@ -16,21 +16,16 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError, check_choice, shorten
-from ..experiments.campaign import (
+from ..experiments.campaign import DEFAULT_OUT_DIR, RUNS_OUT_DIR, _duration, run_campaign
+from ..experiments.campaign_spec import (
     _NAME_RE,
-    DEFAULT_OUT_DIR,
-    EXECUTOR_NAMES,
-    RUNS_OUT_DIR,
     VARIANT_FIELDS,
-    CampaignError,
     CampaignSpec,
     MonteCarlo,
     Variant,
-    _duration,
-    _inf,
-    read_jsonl,
-    run_campaign,
 )
+from ..experiments.records import CampaignError, _inf, read_jsonl
+from ..experiments.runners import EXECUTOR_NAMES
 from ..experiments.tuners import TunerSpec, run_tuners
 from ..io import output_folder
 from ..reports import campaign as campaign_pages

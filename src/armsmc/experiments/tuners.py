@@ -35,15 +35,8 @@ from .. import __version__
 from ..errors import ParameterError, check_choice
 from ..io import atomic_write_json
 from ..params import PAPER, Scenario, scenario_from_dict
-from .campaign import (
-    CampaignError,
-    _inf,
-    _LocalRunner,
-    _num,
-    _Store,
-    check_results_files,
-    read_jsonl,
-)
+from .records import CampaignError, _inf, _num, _Store, check_results_files, read_jsonl
+from .runners import _LocalRunner
 
 TUNER_FORMAT = "armsmc.tuners.run/1"
 SUMMARY_FORMAT = "armsmc.tuners.summary/1"

@@ -16,18 +16,17 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.optimizer_stats import ALPHA
 from ..experiments.campaign import (
-    ALPHA,
     NEAR_BEST,
-    CampaignError,
-    CampaignSpec,
     _duration,
-    _inf,
     _ordered,
     check_campaign,
     pooled_J,
     read_summary,
 )
+from ..experiments.campaign_spec import CampaignSpec
+from ..experiments.records import CampaignError, _inf
 from ..io import atomic_write_text
 from ..params import GAIN_NAMES, PAPER
 from .format import num

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..experiments.campaign import CampaignError
+from ..experiments.records import CampaignError
 from ..experiments.tuners import RTOL, check_tuners, read_summary
 from ..io import atomic_write_text
 from .format import num
