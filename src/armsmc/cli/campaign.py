@@ -219,26 +219,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if args.out_dir is None:
         args.out_dir = DEFAULT_OUT_DIR if args.check else RUNS_OUT_DIR
     if args.check:
-        if args.name is None:
-            raise UsageError("--check needs --name (the campaign folder to check)")
-        if not _NAME_RE.match(args.name):
-            raise UsageError(
-                f"--name must be 1-80 letters, digits or ._+- (no '/'); got {shorten(args.name)}"
-            )
-        folder = Path(args.out_dir) / args.name
-        stale = _check_any(folder)
-        if args.json:
-            emit_json({"check": "stale" if stale else "fresh", "stale": stale, "folder": folder})
-        elif stale:
-            print(
-                f"stale: {folder}: {'; '.join(stale)}; rerun the command in {folder}/README.md "
-                f"with --out-dir {args.out_dir} (after deleting the folder if the inputs "
-                "changed) and commit the result",
-                file=sys.stderr,
-            )
-        else:
-            print(f"fresh: {folder} records this version's inputs and its statistics match")
-        return EXIT_CHECK_FAILED if stale else EXIT_OK
+        return _cmd_check(args)
     if args.tuners is not None:
         return _cmd_tuners(args)
     check_choice("--executor", args.executor, EXECUTOR_NAMES)
@@ -296,9 +277,13 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         return 130
     if args.json:
         emit_json(summary)
-        return EXIT_OK
-    if args.quiet:
-        return EXIT_OK
+    elif not args.quiet:
+        _print_summary(spec, summary, folder)
+    return EXIT_OK
+
+
+def _print_summary(spec: CampaignSpec, summary: dict[str, Any], folder: Path) -> None:
+    """The statistics of a finished session on stdout, and where the report is."""
     res, ses = summary["results"], summary["session"]
     print(
         f"campaign {spec.name}: {len(spec.seeds)} seeds × {', '.join(spec.optimizers)}, "
@@ -324,7 +309,30 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         if "robustness" in t:
             print(f"  robustness ({t['variant']}): {t['robustness']['verdict']}")
     print(f"  report: {folder / 'README.md'}")
-    return EXIT_OK
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    """``armsmc campaign --check --name NAME``: exit 1 when the folder is stale."""
+    if args.name is None:
+        raise UsageError("--check needs --name (the campaign folder to check)")
+    if not _NAME_RE.match(args.name):
+        raise UsageError(
+            f"--name must be 1-80 letters, digits or ._+- (no '/'); got {shorten(args.name)}"
+        )
+    folder = Path(args.out_dir) / args.name
+    stale = _check_any(folder)
+    if args.json:
+        emit_json({"check": "stale" if stale else "fresh", "stale": stale, "folder": folder})
+    elif stale:
+        print(
+            f"stale: {folder}: {'; '.join(stale)}; rerun the command in {folder}/README.md "
+            f"with --out-dir {args.out_dir} (after deleting the folder if the inputs "
+            "changed) and commit the result",
+            file=sys.stderr,
+        )
+    else:
+        print(f"fresh: {folder} records this version's inputs and its statistics match")
+    return EXIT_CHECK_FAILED if stale else EXIT_OK
 
 
 def _check_any(folder: Path) -> list[str]:

@@ -564,8 +564,6 @@ def run_campaign(
     >>> s = run_campaign(spec, "campaigns", executor="inline")  # doctest: +SKIP
     >>> [(g["optimizer"], g["J"]["median"]) for g in s["results"]["groups"]]  # doctest: +SKIP
     """
-    import scipy
-
     from ..sim.codegen import BACKENDS
 
     t0 = time.perf_counter()
@@ -579,86 +577,26 @@ def run_campaign(
     check_results_files(folder)
     runs_store = _Store(folder / "runs.jsonl", RUN_FORMAT)
     rob_store = _Store(folder / "robustness.jsonl", ROBUSTNESS_FORMAT)
-    runner = None
     try:
-        old_runs = runs_store.open()
-        old_rob = rob_store.open()
-        _check_manifest(folder, spec)
-        repeated = []
-        for lines, key, store in ((old_runs, _run_key, runs_store),
-                                  (old_rob, _rob_key, rob_store)):  # fmt: skip
-            same, conflicting = duplicates(lines, key, store.path.name)
-            if conflicting:
-                raise CampaignError(
-                    f"{conflicting[0]} in {folder}"
-                    + (f" (and {len(conflicting) - 1} more)" if len(conflicting) > 1 else "")
-                    + "; delete the wrong lines (or the file) and run again"
-                )
-            repeated += same
-        runs = _index(old_runs, _run_key)
-        rob = _index(old_rob, _rob_key)
-        tasks = spec.run_tasks(backend)
-        by_key = {t.key: t for t in tasks}
-        todo = [t for t in tasks if t.key not in runs]
-        mc_on = spec.mc.cases > 0
-
-        def rob_task(key: tuple, line: Mapping[str, Any]) -> RobustnessTask:
-            gains = tuple(float(line["gains"][n]) for n in _ordered(line["gains"]))
-            return RobustnessTask(key, by_key[key].scenario, gains, spec.mc, backend)
-
-        rob_todo = []
-        if mc_on:
-            rob_todo = [
-                rob_task(t.key, runs[t.key])
-                for t in tasks
-                if t.key in runs and (*t.key, spec.mc.digest()) not in rob
-            ]
-        n_rob = len(tasks) if mc_on else 0
-        n_rob_todo = len(rob_todo) + sum(
-            mc_on and (*t.key, spec.mc.digest()) not in rob for t in todo
-        )
-        bar = _Progress(progress, spec.name, len(tasks), len(todo), n_rob, n_rob_todo)
+        runs, rob, repeated = _open_results(folder, spec, runs_store, rob_store)
+        plan = _Plan(spec, runs, rob, backend)
+        bar = _Progress(progress, spec.name, len(plan.tasks), len(plan.todo), plan.n_rob,
+                        plan.n_rob_todo)  # fmt: skip
         for msg in repeated:
             bar.say(f"note: {msg}; the first is used")
         for store in (runs_store, rob_store):
             if store.repaired:
                 bar.say(f"cut off a torn last line ({store.repaired} bytes) of {store.path.name}")
-        computed = {"runs": 0, "robustness": 0}
-        if todo or rob_todo:
+        if plan.todo or plan.rob_todo:
             runner = _make_runner(executor, workers, scheduler, backend, dask_timeout)
-            bar.say(
-                f"{len(todo)} of {len(tasks)} runs to do ({len(tasks) - len(todo)} already in "
-                f"runs.jsonl), {len(rob_todo) + len(todo) * mc_on} robustness sweeps of "
-                f"{spec.mc.cases} cases; executor {runner.describe()['executor']} with "
-                f"{runner.describe()['workers']} workers"
-            )
-            if getattr(runner, "profiler", None) in ("on", "mixed"):
-                bar.say(
-                    "note: the Dask workers run Dask's statistical profiler, which made tuning "
-                    "runs about 25 % longer on a 2-core machine; start them with "
-                    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"
-                )
-            for t in todo:
-                runner.submit(("run", t.key), run_task, t)
-            for rt in rob_todo:
-                runner.submit(("rob", rt.key), robustness_task, rt)
-            for (kind, key), line in runner.completed():
-                if kind == "run":
-                    runs_store.append(line)
-                    runs[key] = line
-                    computed["runs"] += 1
-                    bar.run(line)
-                    if mc_on and (*key, spec.mc.digest()) not in rob:
-                        rt = rob_task(key, line)
-                        runner.submit(("rob", rt.key), robustness_task, rt)
-                else:
-                    rob_store.append(line)
-                    rob[key] = line
-                    computed["robustness"] += 1
-                    bar.rob(line)
-            description = runner.describe()
+            try:
+                computed = _execute(plan, runner, runs_store, rob_store, bar)
+                description = runner.describe()
+            finally:
+                runner.close()
         else:
-            bar.say(f"all {len(tasks)} runs are in runs.jsonl; writing the report")
+            bar.say(f"all {len(plan.tasks)} runs are in runs.jsonl; writing the report")
+            computed = {"runs": 0, "robustness": 0}
             description = {"executor": "none (every run was already done)"}
         results = summarize(spec, runs, rob)
         session = _clean(
@@ -666,36 +604,137 @@ def run_campaign(
                 "executor": description,
                 "wall_time": time.perf_counter() - t0,
                 "runs_computed": computed["runs"],
-                "runs_reused": len(tasks) - computed["runs"],
+                "runs_reused": len(plan.tasks) - computed["runs"],
                 "robustness_computed": computed["robustness"],
                 "cpu_count": cpu_count(),
                 "load_average_at_start": load_at_start,
             }
         )
-        sessions = _previous_sessions(folder / "summary.json")
-        if computed["runs"] or computed["robustness"]:
-            sessions.append(session)  # a session that only rewrote the report is not one
-        summary = _clean(
-            {
-                "format": SUMMARY_FORMAT,
-                "name": spec.name,
-                "inputs": campaign_inputs(spec),
-                "environment": {
-                    "numpy_version": np.__version__,
-                    "scipy_version": scipy.__version__,
-                },  # fmt: skip
-                "results": results,
-                "sessions": sessions,
-            }
-        )
+        summary = _summary(folder, spec, results, session)
         session["wall_time"] = time.perf_counter() - t0
         files = [atomic_write_json(folder / "summary.json", summary)]
         return {**summary, "session": session, "files": [str(f) for f in files]}
     finally:
-        if runner is not None:
-            runner.close()
         runs_store.close()
         rob_store.close()
+
+
+def _open_results(
+    folder: Path, spec: CampaignSpec, runs_store: _Store, rob_store: _Store
+) -> tuple[dict[tuple, dict[str, Any]], dict[tuple, dict[str, Any]], list[str]]:
+    """Lock and read the two results files and check the settings: ``(runs, robustness,
+    notes on repeated records)``; :class:`CampaignError` on conflicting records."""
+    old_runs = runs_store.open()
+    old_rob = rob_store.open()
+    _check_manifest(folder, spec)
+    repeated = []
+    for lines, key, store in ((old_runs, _run_key, runs_store),
+                              (old_rob, _rob_key, rob_store)):  # fmt: skip
+        same, conflicting = duplicates(lines, key, store.path.name)
+        if conflicting:
+            raise CampaignError(
+                f"{conflicting[0]} in {folder}"
+                + (f" (and {len(conflicting) - 1} more)" if len(conflicting) > 1 else "")
+                + "; delete the wrong lines (or the file) and run again"
+            )
+        repeated += same
+    return _index(old_runs, _run_key), _index(old_rob, _rob_key), repeated
+
+
+class _Plan:
+    """What a session has to do: every run of the spec, those not yet in ``runs``, and the
+    robustness sweeps of finished runs not yet in ``rob``."""
+
+    def __init__(
+        self,
+        spec: CampaignSpec,
+        runs: Mapping[tuple, Mapping[str, Any]],
+        rob: Mapping[tuple, Mapping[str, Any]],
+        backend: str,
+    ) -> None:
+        self.spec, self.runs, self.rob, self.backend = spec, runs, rob, backend
+        self.tasks = spec.run_tasks(backend)
+        self.by_key = {t.key: t for t in self.tasks}
+        self.todo = [t for t in self.tasks if t.key not in runs]
+        self.mc_on = spec.mc.cases > 0
+        self.rob_todo = []
+        if self.mc_on:
+            self.rob_todo = [
+                self.rob_task(t.key, runs[t.key])
+                for t in self.tasks
+                if t.key in runs and (*t.key, spec.mc.digest()) not in rob
+            ]
+        self.n_rob = len(self.tasks) if self.mc_on else 0
+        self.n_rob_todo = len(self.rob_todo) + sum(
+            self.mc_on and (*t.key, spec.mc.digest()) not in rob for t in self.todo
+        )
+
+    def rob_task(self, key: tuple, line: Mapping[str, Any]) -> RobustnessTask:
+        gains = tuple(float(line["gains"][n]) for n in _ordered(line["gains"]))
+        return RobustnessTask(key, self.by_key[key].scenario, gains, self.spec.mc, self.backend)
+
+
+def _execute(plan: _Plan, runner: Any, runs_store: _Store, rob_store: _Store, bar: _Progress):
+    """Run the plan's tasks on ``runner``, each result appended to its file as it comes
+    (a finished run's sweep is submitted then); returns the counts computed."""
+    spec, runs, rob = plan.spec, plan.runs, plan.rob
+    computed = {"runs": 0, "robustness": 0}
+    bar.say(
+        f"{len(plan.todo)} of {len(plan.tasks)} runs to do ({len(plan.tasks) - len(plan.todo)} "
+        f"already in runs.jsonl), {len(plan.rob_todo) + len(plan.todo) * plan.mc_on} "
+        f"robustness sweeps of {spec.mc.cases} cases; executor "
+        f"{runner.describe()['executor']} with {runner.describe()['workers']} workers"
+    )
+    if getattr(runner, "profiler", None) in ("on", "mixed"):
+        bar.say(
+            "note: the Dask workers run Dask's statistical profiler, which made tuning "
+            "runs about 25 % longer on a 2-core machine; start them with "
+            "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"
+        )
+    for t in plan.todo:
+        runner.submit(("run", t.key), run_task, t)
+    for rt in plan.rob_todo:
+        runner.submit(("rob", rt.key), robustness_task, rt)
+    for (kind, key), line in runner.completed():
+        if kind == "run":
+            runs_store.append(line)
+            runs[key] = line
+            computed["runs"] += 1
+            bar.run(line)
+            if plan.mc_on and (*key, spec.mc.digest()) not in rob:
+                rt = plan.rob_task(key, line)
+                runner.submit(("rob", rt.key), robustness_task, rt)
+        else:
+            rob_store.append(line)
+            rob[key] = line
+            computed["robustness"] += 1
+            bar.rob(line)
+    return computed
+
+
+def _summary(
+    folder: Path, spec: CampaignSpec, results: dict[str, Any], session: dict[str, Any]
+) -> dict[str, Any]:
+    """The contents of ``summary.json``: inputs, environment, the statistics ``results`` and
+    the sessions (this one added when it computed something)."""
+    import scipy
+
+    sessions = _previous_sessions(folder / "summary.json")
+    if session["runs_computed"] or session["robustness_computed"]:
+        sessions.append(session)  # a session that only rewrote the report is not one
+    return _clean(
+        {
+            "format": SUMMARY_FORMAT,
+            "name": spec.name,
+            "inputs": campaign_inputs(spec),
+            "environment": {
+                "numpy_version": np.__version__,
+                "scipy_version": scipy.__version__,
+            },  # fmt: skip
+            "results": results,
+            "sessions": sessions,
+        }
+    )
 
 
 # --------------------------------------------------------------------------- the sweep's J
