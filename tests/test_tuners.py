@@ -32,6 +32,12 @@ def test_small_comparison_runs_checks_and_notices_tampering(tmp_path, capsys):
     assert main(args) == 0  # a rerun skips the finished runs and is still fresh
     assert len((folder / "runs.jsonl").read_text().splitlines()) == 6
     assert main(check) == 0
+    readme = (folder / "README.md").read_bytes()
+    (folder / "README.md").write_bytes(b"\xff\n")  # not UTF-8: stale, not a traceback
+    capsys.readouterr()
+    assert main(check) == 1
+    assert "README.md" in capsys.readouterr().err
+    (folder / "README.md").write_bytes(readme)
     lines = (folder / "runs.jsonl").read_text().splitlines()
     rec = json.loads(lines[0])
     rec["J"] = rec["J"] * 0.5  # a tampered result

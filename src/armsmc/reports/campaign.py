@@ -31,8 +31,8 @@ from ..io import atomic_write_text
 from ..params import GAIN_NAMES, PAPER
 from .format import num
 
-__all__ = ["check_folder", "command_line", "render_readme", "scenario_flags", "write_figures",
-           "write_pages"]  # fmt: skip
+__all__ = ["check_folder", "command_line", "page_differs", "render_readme", "scenario_flags",
+           "write_figures", "write_pages"]  # fmt: skip
 
 
 def write_pages(
@@ -60,14 +60,18 @@ def check_folder(folder: str | Path) -> list[str]:
         summary, _ = read_summary(folder)
     except CampaignError:
         return stale  # check_campaign said why
-    readme = folder / "README.md"
-    try:
-        readme_text = readme.read_text(encoding="utf-8") if readme.is_file() else None
-    except UnicodeDecodeError:
-        readme_text = None  # not UTF-8: not what render_readme writes
-    if readme_text != render_readme(summary):
+    if page_differs(folder / "README.md", render_readme(summary)):
         stale.append("README.md")
     return stale
+
+
+def page_differs(path: Path, text: str) -> bool:
+    """Whether the page at ``path`` is not ``text`` (missing, or not UTF-8: not what a
+    renderer writes)."""
+    try:
+        return (path.read_text(encoding="utf-8") if path.is_file() else None) != text
+    except UnicodeDecodeError:
+        return True
 
 
 # --------------------------------------------------------------------------- figures

@@ -14,6 +14,7 @@ from typing import Any
 from ..experiments.records import CampaignError
 from ..experiments.tuners import RTOL, check_tuners, read_summary
 from ..io import atomic_write_text
+from .campaign import page_differs
 from .format import num
 
 __all__ = ["check_folder", "render_readme", "write_figure", "write_pages"]
@@ -36,8 +37,7 @@ def check_folder(folder: str | Path) -> list[str]:
         summary, _ = read_summary(folder)
     except CampaignError:
         return stale  # check_tuners said why
-    readme = folder / "README.md"
-    if not readme.is_file() or readme.read_text(encoding="utf-8") != render_readme(summary):
+    if page_differs(folder / "README.md", render_readme(summary)):
         stale.append("README.md")
     return stale
 
