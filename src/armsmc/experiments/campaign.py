@@ -758,6 +758,3 @@ def _pooled(spec: CampaignSpec, rob: Mapping[tuple, Mapping[str, Any]]) -> dict:
             lines = [rob[(v.label, o, s, h, mc_hash)] for s in spec.seeds]
             out[(v.label, o)] = np.array([_inf(x) for r in lines for x in r["J"]])
     return out
-
-
-# --------------------------------------------------------------------------- text
