@@ -25,22 +25,22 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from armsmc.cli.campaign import parse_seeds
 from armsmc.cli.main import main
 from armsmc.errors import ParameterError
 from armsmc.experiments.campaign import (
-    RETRIES,
     CampaignError,
     CampaignSpec,
     MonteCarlo,
     Variant,
-    _LocalRunner,
-    _Store,
     check_campaign,
-    parse_seeds,
     read_jsonl,
     run_campaign,
 )
+from armsmc.experiments.records import _Store
+from armsmc.experiments.runners import RETRIES, _LocalRunner
 from armsmc.params import GAIN_NAMES, PAPER, Gains
+from armsmc.reports.campaign import write_pages
 from armsmc.sim.executors import EXECUTORS, SerialExecutor
 from armsmc.sim.simulate import rollout
 from armsmc.tuning.tune import TuneSettings, tune
@@ -83,6 +83,7 @@ def local(tmp_path_factory):
     """The small campaign on the local process pool with two workers."""
     out = tmp_path_factory.mktemp("campaign-local")
     summary = run_campaign(_spec(), out, executor="local", workers=2)
+    write_pages(out / "small", summary)  # README.md and the figures
     return summary, out / "small"
 
 

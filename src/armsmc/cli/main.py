@@ -732,7 +732,7 @@ _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 _MODULE_COMMANDS = (
     "cli.audit",
     "cli.tune",
-    "experiments.campaign",
+    "cli.campaign",
     "cli.reproduce",
     "cli.bench",
 )
