@@ -113,7 +113,8 @@ def test_check_still_checks_the_committed_reports(argv, committed, tmp_path, cap
 
 
 def _scenario(argv):
-    from armsmc.cli.main import build_parser, scenario_from_args
+    from armsmc.cli.main import build_parser
+    from armsmc.cli.scenario import scenario_from_args
 
     return scenario_from_args(build_parser().parse_args(argv))[0]
 

@@ -28,14 +28,8 @@ from ..reports.audit import (
     write_table1,
 )
 from ..reports.region import check_report, num5, write_region
-from .main import (
-    EXIT_CHECK_FAILED,
-    EXIT_OK,
-    UsageError,
-    add_scenario_args,
-    emit_json,
-    scenario_from_args,
-)
+from .common import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
+from .scenario import add_scenario_args, scenario_from_args
 
 #: Where ``armsmc audit`` writes by default (``runs/`` is not committed), and the committed
 #: reports that ``--check`` checks and ``--table1 --out-dir reports/audit`` regenerates.

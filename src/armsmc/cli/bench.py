@@ -48,7 +48,7 @@ def _progress(msg: str) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .main import EXIT_OK, emit_json
+    from .common import EXIT_OK, emit_json
 
     cfg = bench.BenchConfig.make(quick=args.quick, repeats=args.repeats)
     out_dir = (

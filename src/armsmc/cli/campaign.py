@@ -34,14 +34,8 @@ from ..reports.campaign import write_pages
 from ..reports.format import num
 from ..sim.executors import DASK_TIMEOUT, DaskError
 from ..tuning.optimize import METHODS
-from .main import (
-    EXIT_CHECK_FAILED,
-    EXIT_OK,
-    UsageError,
-    add_scenario_args,
-    emit_json,
-    scenario_from_args,
-)
+from .common import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
+from .scenario import add_scenario_args, scenario_from_args
 
 __all__ = ["parse_seeds", "register_cli", "spec_from_args"]
 

@@ -19,7 +19,7 @@ COMMITTED_OUT = Path("reports/paper")
 
 
 def register_cli(sub) -> None:
-    from .main import EXIT_CHECK_FAILED, EXIT_OK, emit_json
+    from .common import EXIT_CHECK_FAILED, EXIT_OK, emit_json
 
     p = sub.add_parser(
         "reproduce",

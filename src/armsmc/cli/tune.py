@@ -49,7 +49,7 @@ def _parse_emphasis(text: str | None) -> tuple[float, float, float] | None:
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``armsmc tune`` to the subcommands of the ``armsmc`` parser."""
-    from .main import add_scenario_args
+    from .scenario import add_scenario_args
 
     p = sub.add_parser(
         "tune",
@@ -170,7 +170,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _tune_command(args: argparse.Namespace) -> int:
-    from .main import EXIT_OK, UsageError, emit_json, scenario_from_args
+    from .common import EXIT_OK, UsageError, emit_json
+    from .scenario import scenario_from_args
 
     scn, _ = scenario_from_args(args)
     settings = _settings_from_args(args)
@@ -230,7 +231,7 @@ def _settings_from_args(args: argparse.Namespace) -> TuneSettings:
 def _checkpoint_for(args: argparse.Namespace, out: Path) -> Path:
     """The checkpoint of this run, refusing one that would clash with the outputs or hold an
     unfinished run without ``--resume`` (a finished run's is deleted: the new run replaces it)."""
-    from .main import UsageError
+    from .common import UsageError
 
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
     if ckpt.resolve() == out.resolve():

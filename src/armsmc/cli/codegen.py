@@ -1,0 +1,68 @@
+"""``armsmc codegen``: the generated C into ``generated/``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import ArmsmcError
+from ..io import output_folder
+from .common import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "codegen",
+        help="generate C for the paper scenario into generated/",
+        description="Generate C (CasADi) for the model, the laws, one RK4 step and the "
+        "N-step rollout of the paper scenario, and write it to generated/ (--arm planar-N: "
+        "that arm's default scenario, into runs/generated/planar-N/).",
+    )
+    p.add_argument(
+        "--out", type=output_folder, help="output folder (default generated/ for the paper)"
+    )
+    p.add_argument("--arm", default="paper", help="paper (default) or planar-1 … planar-6")
+    p.add_argument("--check", action="store_true", help="exit 1 if --out is stale")
+    p.add_argument("--compile", action="store_true", help="also compile into the cache")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_codegen)
+
+
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    from ..params import default_scenario
+    from ..sim import codegen
+
+    try:
+        scn = default_scenario(args.arm)
+    except ArmsmcError as exc:
+        raise UsageError(f"--arm: {exc}") from None
+    if args.out is None:
+        args.out = Path("generated") if args.arm == "paper" else Path("runs/generated") / args.arm
+    if args.check:
+        stale = codegen.check_generated(args.out, scn)
+        if args.json:
+            emit_json({"check": "stale" if stale else "fresh", "stale": stale})
+        elif stale:
+            print(
+                f"stale: {', '.join(stale)} in {args.out} differ from fresh code generation; "
+                "run 'armsmc codegen' and commit the result",
+                file=sys.stderr,
+            )
+        else:
+            print(f"fresh: {args.out} matches fresh code generation")
+        return EXIT_CHECK_FAILED if stale else EXIT_OK
+    written = codegen.write_generated(args.out, scn)
+    libs = []
+    if args.compile:
+        for key in codegen.paper_keys(scn):
+            lib = codegen.load(key, "c")
+            libs.append(str(lib.path))
+    if args.json:
+        emit_json({"written": written, "compiled": libs})
+    else:
+        for path in written:
+            print(f"wrote {path}")
+        for lib in libs:
+            print(f"compiled {lib}")
+    return EXIT_OK

@@ -1,0 +1,34 @@
+"""What every command shares: exit codes, the usage error, the parser class, JSON output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..errors import ECHO_LIMIT, ArmsmcError, shorten
+from ..io import jsonable as _jsonable
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(ArmsmcError, ValueError):
+    """Bad command-line usage."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad usage as one line and exit code 2, and takes options only
+    by their full names (``--hor`` is not ``--horizon``: an abbreviation would silently change
+    meaning when a new option shares its prefix)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        message = shorten(message, 2 * ECHO_LIMIT, quote=False)  # it may echo a value
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def emit_json(obj: object) -> None:
+    """Print one JSON object on stdout (non-finite floats as null-safe strings)."""
+    print(json.dumps(_jsonable(obj), indent=2, allow_nan=False))

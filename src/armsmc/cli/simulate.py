@@ -1,0 +1,142 @@
+"""``armsmc simulate``: one closed-loop run, its numbers, CSV, plots and comparisons."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import ArmsmcError
+from ..io import is_stream, output_file, output_stream_file
+from .common import EXIT_OK, UsageError, emit_json
+from .scenario import add_scenario_args, scenario_from_args
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate one controller on a scenario",
+        description="Simulate a controller (a preset, --controller with --gains, or a "
+        "--gains-file) through the compiled rollout and report the objective of eq. 27, "
+        "peak torque, control effort, chattering, settling time and overshoot. "
+        "--save-run keeps a run; --compare overlays saved runs with this one.",
+    )
+    add_scenario_args(p)
+    p.add_argument(
+        "--out", type=output_stream_file, help="write the trajectory as CSV (- for stdout)"
+    )
+    p.add_argument(
+        "--plot",
+        type=output_file,
+        help="write tracking/error/torque (sliding controllers: also s(t) and the phase "
+        "portrait) as PNG; with --compare, the overlaid tracking errors",
+    )
+    p.add_argument(
+        "--save-run",
+        type=output_file,
+        metavar="RUN.json",
+        help="write this run (summary, scenario and trajectory) as JSON, for --compare",
+    )
+    p.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        metavar="RUN.json",
+        help="runs written by --save-run: --plot draws their tracking error over this run's",
+    )
+    p.add_argument(
+        "--integrator",
+        choices=("rk4", "cvodes"),
+        default="rk4",
+        help="rk4 (default): the compiled fixed-step rollout; cvodes: a CVODES reference run "
+        "of the same closed loop (adaptive, for checking a stiff case; output on the dt grid)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_simulate)
+
+
+def _fmt_pair(v, unit: str, *, inf: str = "inf", nan: str = "n/a") -> str:
+    """Per-joint numbers with their unit (``inf``/``nan`` spelled out)."""
+
+    def one(x: float) -> str:
+        if x != x:
+            return nan
+        if x == float("inf"):
+            return inf
+        return f"{x:.4g} {unit}"
+
+    return ", ".join(one(float(x)) for x in v)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from ..reports.figures import plot_comparison, read_run, write_run
+    from ..sim.simulate import simulate
+
+    to_stdout = args.out is not None and is_stream(args.out)
+    if to_stdout and args.json:
+        raise UsageError(f"--out {args.out} and --json both write to standard output; drop one")
+    if args.compare and not args.plot:
+        raise UsageError("--compare needs --plot FILE.png (the overlay is a figure)")
+    compared = []
+    for f in args.compare or ():
+        try:
+            compared.append((f, read_run(f)))
+        except ArmsmcError as exc:
+            raise UsageError(f"--compare: {exc}") from None
+    scn, gains = scenario_from_args(args)
+    if args.integrator == "cvodes":
+        from ..sim.cvodes import simulate_cvodes
+
+        res = simulate_cvodes(scn, gains)
+    else:
+        res = simulate(scn, gains, backend=args.backend)
+    if args.out:
+        res.to_csv(args.out)
+    if args.save_run:
+        write_run(res, args.save_run)
+    if compared:
+        runs = [(f"this run: {gains.controller}, J = {res.J:.4g}", res.t, res.e)]
+        for f, run in compared:
+            tr = run["trajectory"]
+            runs.append((f"{f.name}: {run.get('controller', '?')}, J = {run['J']:.4g}",
+                         tr["t"], tr["e"].T))  # fmt: skip
+        plot_comparison(runs, args.plot)
+    elif args.plot:
+        res.plot(args.plot)
+    if to_stdout:  # standard output carries the CSV alone
+        return EXIT_OK
+    summary = res.summary()
+    if compared:
+        summary["compared"] = [
+            {"file": str(f), "controller": r.get("controller"), "J": r["J"]} for f, r in compared
+        ]
+    summary["integrator"] = args.integrator
+    if args.json:
+        emit_json(summary)
+        return EXIT_OK
+    arm = "" if scn.arm.model == "paper" else f", arm {scn.arm.model}"
+    print(f"{gains.controller} on scenario '{scn.name}' (T = {scn.horizon:g} s, "
+          f"dt = {scn.dt:g} s, backend {res.backend}{arm})")  # fmt: skip
+    print("  gains: " + ", ".join(f"{k}={v:g}" for k, v in gains.as_dict().items()))
+    if res.diverged:
+        print(f"  J = inf — {res.diagnosis}")
+    else:
+        print(f"  J = {res.J:.10g}   ISE = " + ", ".join(f"{v:.6g}" for v in res.ise))
+    m = summary
+    print(f"  peak |tau|: {_fmt_pair(m['peak_torque'], 'N m')}")
+    print(f"  effort int tau^2 dt: {_fmt_pair(m['effort'], 'N^2 m^2 s')} "
+          f"(total {m['effort_total']:.4g})")  # fmt: skip
+    print(f"  chattering (total variation of tau per second): "
+          f"{_fmt_pair(m['chattering'], 'N m/s')}")  # fmt: skip
+    band = f"|e| <= {m['settle_band']:g} rad"
+    print(f"  settling time ({band} from then on): "
+          f"{_fmt_pair(m['settling_time'], 's', inf='never')}")  # fmt: skip
+    print(f"  overshoot (largest |e| once inside {band}): "
+          f"{_fmt_pair(m['overshoot'], 'rad', nan='never inside')}")  # fmt: skip
+    if m["arm_independent"]:
+        print(f"  note: {m['arm_note']}")
+    for f, run in compared:
+        print(f"  compared with {f}: {run.get('controller', '?')}, J = {run['J']:.10g}")
+    for f in (args.out, args.plot, args.save_run):
+        if f:
+            print(f"  wrote {f}")
+    return EXIT_OK
