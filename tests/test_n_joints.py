@@ -261,3 +261,20 @@ def test_tune_controller_box_names_are_its_own(capsys):
     assert "not a tuning parameter of pd" in capsys.readouterr().err
     assert main(["tune", "--controller", "pd", "--polish", "--horizon", "0.1"]) == 2
     assert "NSMC" in capsys.readouterr().err
+
+
+def test_bench_arm_measures_one_arm(tmp_path, capsys):
+    assert (
+        main(["bench", "--arm", "planar-2", "--quick", "--out-dir", str(tmp_path), "--json"]) == 0
+    )
+    d = json.loads(capsys.readouterr().out)
+    (row,) = d["arms"]
+    assert row["arm"] == "planar-2" and row["joints"] == 2
+    assert row["codegen"]["source_bytes"] > 0 and row["codegen"]["compile_s"] > 0
+    for k in ("c_nominal", "c_general", "vm_nominal"):
+        assert row["rollout"][k]["ms"] > 0 and math.isfinite(row["rollout"][k]["J"])
+    assert row["tuning"]["J"] <= row["tuning"]["initial_J"]
+    assert (tmp_path / "arms.json").is_file() and "planar-2" in (tmp_path / "README.md").read_text()
+    for bad in ("paper", "planar-9"):
+        assert main(["bench", "--arm", bad, "--quick"]) == 2
+        assert "--arm" in capsys.readouterr().err

@@ -40,6 +40,12 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "regenerates the committed report",
     )
     p.add_argument("--repeats", type=int, help="repeats of the fast measurements")
+    p.add_argument(
+        "--arm",
+        help="instead, how fast one arm runs on its default scenario (planar-1 … planar-6; "
+        "'planar' for all six): code size, compile, rollouts in C and the VM, a tuning; "
+        "writes arms.json and README.md (default runs/bench/arms)",
+    )
     p.set_defaults(func=_cmd_bench)
 
 
@@ -50,6 +56,8 @@ def _progress(msg: str) -> None:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .common import EXIT_OK, emit_json
 
+    if args.arm is not None:
+        return _cmd_arms(args)
     cfg = bench.BenchConfig.make(quick=args.quick, repeats=args.repeats)
     out_dir = (
         args.out_dir if args.out_dir is not None else (None if args.quick else Path("runs/bench"))
@@ -74,6 +82,33 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             print(f"  not measured (quick): {t['what']} (target {bound})")
             continue
         print(f"  {'met' if t['met'] else 'NOT met'}: {t['what']} = {t['value']:.4g} ({bound})")
+    for path in written:
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _cmd_arms(args: argparse.Namespace) -> int:
+    """``armsmc bench --arm NAME``: :mod:`armsmc.experiments.arm_bench`."""
+    from ..errors import ArmsmcError
+    from ..experiments import arm_bench
+    from ..params import arm_joints
+    from .common import EXIT_OK, UsageError, emit_json
+
+    arms = arm_bench.ARMS if args.arm == "planar" else (args.arm,)
+    try:
+        for a in arms:
+            if a == "paper" or arm_joints(a) < 1:
+                raise UsageError("--arm paper: the paper's arm is 'armsmc bench' without --arm")
+    except ArmsmcError as exc:
+        raise UsageError(f"--arm: {exc}") from None
+    out_dir = args.out_dir if args.out_dir is not None else (
+        None if args.quick else Path("runs/bench/arms"))  # fmt: skip
+    result = arm_bench.run(arms, quick=args.quick, repeats=args.repeats, progress=_progress)
+    written = report.write_arms(result, out_dir) if out_dir is not None else []
+    if args.json:
+        emit_json({**result, "written": [str(p) for p in written]})
+        return EXIT_OK
+    print(report.render_arms(result))
     for path in written:
         print(f"wrote {path}")
     return EXIT_OK

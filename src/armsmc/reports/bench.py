@@ -411,3 +411,52 @@ def write(result: dict, out_dir: Path) -> list[Path]:
         atomic_write_text(out_dir / "README.md", render_markdown(result)),
         plot_scaling(result, out_dir / "scaling.png"),
     ]
+
+
+# --------------------------------------------------------------------------- arms
+
+
+def render_arms(result: dict) -> str:
+    """``README.md`` of ``armsmc bench --arm``: one row per arm."""
+    m = result["machine"]
+    lines = [
+        "# Arms at speed",
+        "",
+        f"armsmc {result['armsmc_version']}; {m.get('cpu_model', '?')}, "
+        f"{m.get('logical_cpus', '?')} logical CPUs; "
+        f"load {m['loadavg_start'][0]:.2f} at the start, {m['loadavg_end'][0]:.2f} at the end"
+        + (" (quick: a 0.2 s horizon, a 5 × 3 tuning)" if result["quick"] else "")
+        + ".",
+        "",
+        "Each arm on its default scenario (NSMC, RK4, dt = 1 ms): the C of the specialised "
+        "closed loop (size, time to generate, a cold compile), one rollout in generated C "
+        "(plant = nominal model, and a plant 10 % heavier at the tip, the general loop) and "
+        "in the CasADi VM, and an EGWO tuning on all cores.",
+        "",
+        "| arm | C source [kB] | generate [s] | compile [s] | rollout C [ms] | "
+        "general C [ms] | VM [ms] | VM / C | tuning [s] | J initial → tuned |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in result["arms"]:
+        c, ro, tu = r["codegen"], r["rollout"], r["tuning"]
+        cn, cg, vm = ro["c_nominal"]["ms"], ro["c_general"]["ms"], ro["vm_nominal"]["ms"]
+        lines.append(
+            f"| {r['arm']} | {num(c['source_bytes'] / 1e3, 3)} | {num(c['generate_s'], 3)} | "
+            f"{num(c['compile_s'], 3)} | {num(cn, 3)} | {num(cg, 3)} | {num(vm, 3)} | "
+            f"{num(vm / cn, 3)} | {num(tu['wall_s'], 3)} | {num(tu['initial_J'], 4)} → "
+            f"{num(tu['J'], 4)} |"
+        )
+    lines += ["", "Wall times of one run on a shared machine; ratios within a row are the "
+              "comparable numbers.", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def write_arms(result: dict, out_dir: Path) -> list[Path]:
+    """``arms.json`` and ``README.md`` of :func:`render_arms` under ``out_dir``."""
+    import json
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / "arms.json", out_dir / "README.md"]
+    atomic_write_text(paths[0], json.dumps(jsonable(result), indent=2, allow_nan=False) + "\n")
+    atomic_write_text(paths[1], render_arms(result))
+    return paths
