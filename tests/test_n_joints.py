@@ -278,3 +278,21 @@ def test_bench_arm_measures_one_arm(tmp_path, capsys):
     for bad in ("paper", "planar-9"):
         assert main(["bench", "--arm", bad, "--quick"]) == 2
         assert "--arm" in capsys.readouterr().err
+
+
+def test_campaign_on_a_planar_arm_replays_and_checks(tmp_path, capsys):
+    args = ["campaign", "--arm", "planar-3", "--horizon", "0.5", "--runs", "1", "--optimizers",
+            "egwo", "--wolves", "4", "--iterations", "2", "--mc", "2", "--mc-perturb", "10",
+            "--name", "p2", "--out-dir", str(tmp_path), "--json"]  # fmt: skip
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(["campaign", "--check", "--name", "p2", "--out-dir", str(tmp_path)]) == 0
+    readme = (tmp_path / "p2" / "README.md").read_text(encoding="utf-8")
+    assert "--arm planar-3 --horizon 0.5" in readme
+    summary = json.loads((tmp_path / "p2" / "summary.json").read_text(encoding="utf-8"))
+    (case,) = summary["results"]["mc_cases"][:1]
+    assert set(case["factors"]) == {"M1", "M2", "M3", "L1", "L2", "L3"}
+    capsys.readouterr()
+    assert main(["simulate", "--gains-file", str(tmp_path / "p2" / "summary.json"), "--json"]) == 0
+    best = json.loads(capsys.readouterr().out)["J"]
+    assert best == pytest.approx(min(g["best_run"]["J"] for g in summary["results"]["groups"]))

@@ -28,7 +28,7 @@ from ..experiments.campaign import (
 from ..experiments.campaign_spec import CampaignSpec
 from ..experiments.records import CampaignError, _inf
 from ..io import atomic_write_text
-from ..params import GAIN_NAMES, PAPER
+from ..params import GAIN_NAMES, default_scenario
 from .format import num
 
 __all__ = ["check_folder", "command_line", "page_differs", "render_readme", "scenario_flags",
@@ -240,10 +240,12 @@ def _seeds_text(seeds: Sequence[int]) -> str:
 
 
 def scenario_flags(scn: Mapping[str, Any]) -> list[str]:
-    """The command-line options that turn the paper scenario into ``scn`` (a
-    :meth:`Scenario.to_dict`); ``--config SCENARIO.toml`` when options cannot say it."""
-    paper = PAPER.to_dict()
-    parts: list[str] = []
+    """The command-line options that turn the default scenario of ``scn``'s arm (the paper
+    scenario for the paper's arm, ``--arm planar-N`` and its defaults otherwise) into ``scn``
+    (a :meth:`Scenario.to_dict`); ``--config SCENARIO.toml`` when options cannot say it."""
+    model = scn.get("arm", {}).get("model", "paper")
+    paper = default_scenario(model).to_dict()
+    parts: list[str] = [] if model == "paper" else [f"--arm {model}"]
     opts = {
         "horizon": "--horizon",
         "dt": "--dt",
@@ -261,14 +263,16 @@ def scenario_flags(scn: Mapping[str, Any]) -> list[str]:
         parts.append(f"--torque-limit {','.join(f'{x:g}' for x in dict.fromkeys(tl))}")
     flags = ("torque_limit", "arm", "plant", "reference", "initial")
     if scn.get("arm") != paper["arm"]:
-        arm = {k: v for k, v in scn["arm"].items() if v != paper["arm"][k]}
+        arm = {k: v for k, v in scn["arm"].items() if k != "model" and v != paper["arm"][k]}
         parts.append("--arm-param " + ",".join(f"{k}={v!r}" for k, v in arm.items()))
     if scn.get("plant") is not None:
-        plant = {k: v for k, v in scn["plant"].items() if v != scn["arm"][k]}
+        plant = {
+            k: v for k, v in scn["plant"].items() if k != "model" and v != scn["arm"][k]
+        }
         parts.append("--plant-param " + ",".join(f"{k}={v!r}" for k, v in plant.items()))
     if scn.get("reference") != paper["reference"]:
         ref = scn["reference"]
-        parts.append(f"--reference '{ref['qd1']}; {ref['qd2']}'")
+        parts.append(f"--reference '{'; '.join(ref[f'qd{i + 1}'] for i in range(len(ref)))}'")
     for key, opt in (("q", "--q0"), ("dq", "--dq0")):
         if scn["initial"][key] != paper["initial"][key]:
             parts.append(f"{opt} " + ",".join(repr(float(x)) for x in scn["initial"][key]))
