@@ -296,3 +296,12 @@ def test_campaign_on_a_planar_arm_replays_and_checks(tmp_path, capsys):
     assert main(["simulate", "--gains-file", str(tmp_path / "p2" / "summary.json"), "--json"]) == 0
     best = json.loads(capsys.readouterr().out)["J"]
     assert best == pytest.approx(min(g["best_run"]["J"] for g in summary["results"]["groups"]))
+
+
+def test_compare_overlays_runs_of_three_joints(tmp_path, capsys):
+    run = tmp_path / "a.json"
+    base = ["simulate", "--arm", "planar-3", "--horizon", "0.3"]
+    assert main([*base, "--save-run", str(run)]) == 0
+    png = tmp_path / "cmp.png"
+    assert main([*base, "--preset", "pd", "--compare", str(run), "--plot", str(png)]) == 0
+    assert png.stat().st_size > 0

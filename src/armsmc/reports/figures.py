@@ -253,7 +253,7 @@ def read_run(path) -> dict:
         tr = data["trajectory"]
         out = {k: np.asarray(num(tr[k]), float) for k in ("t", "e")}
         n = out["t"].shape
-        if out["t"].ndim != 1 or out["e"].shape != (2, *n):
+        if out["t"].ndim != 1 or out["e"].ndim != 2 or out["e"].shape[1:] != n:
             raise ValueError("t and e have inconsistent shapes")
         data["J"] = float(num(data["J"]))
     except (KeyError, TypeError, ValueError) as exc:
