@@ -266,9 +266,7 @@ def scenario_flags(scn: Mapping[str, Any]) -> list[str]:
         arm = {k: v for k, v in scn["arm"].items() if k != "model" and v != paper["arm"][k]}
         parts.append("--arm-param " + ",".join(f"{k}={v!r}" for k, v in arm.items()))
     if scn.get("plant") is not None:
-        plant = {
-            k: v for k, v in scn["plant"].items() if k != "model" and v != scn["arm"][k]
-        }
+        plant = {k: v for k, v in scn["plant"].items() if k != "model" and v != scn["arm"][k]}
         parts.append("--plant-param " + ",".join(f"{k}={v!r}" for k, v in plant.items()))
     if scn.get("reference") != paper["reference"]:
         ref = scn["reference"]
