@@ -1,1 +1,1 @@
-"""Figures shared by the reports."""
+"""Every Markdown page and figure, rendered from the result objects of the stages below."""
