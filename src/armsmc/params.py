@@ -84,11 +84,47 @@ def arm_param_names(model: str) -> tuple[str, ...]:
 ARM_DEFAULTS = {"M": 1.0, "L": 1.0, "g": 9.81}
 
 
+class _Named:
+    """An immutable set of named numbers read as attributes (``arm.M2``, ``gains.kp1``),
+    with one label (:attr:`_KIND`: the arm's model, the gains' controller); equal when the
+    label and every value are."""
+
+    __slots__ = ()
+    _KIND = ""
+
+    def _missing(self, name: str) -> str:  # pragma: no cover - every subclass says it
+        return f"no {name!r}"
+
+    def __getattr__(self, name: str) -> float:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(self._missing(name)) from None
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable; use replace()")
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        label = self._KIND
+        return getattr(self, label) == getattr(other, label) and self._values == other._values
+
+    def __hash__(self) -> int:
+        return hash((getattr(self, self._KIND), tuple(self._values.items())))
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
+        return f"{type(self).__name__}({getattr(self, self._KIND)!r}, {body})"
+
+
 def _arm_from(model: str, values: dict) -> ArmParams:
     return ArmParams(model, **values)
 
 
-class ArmParams:
+class ArmParams(_Named):
     """Physical parameters of a point-mass arm (masses at the link tips).
 
     ``model`` names the arm (:data:`ARM_MODELS`: ``paper`` is the seed paper's 2-DOF arm,
@@ -124,28 +160,10 @@ class ArmParams:
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "_values", vals)
 
-    def __getattr__(self, name: str) -> float:
-        if name.startswith("_"):
-            raise AttributeError(name)
-        try:
-            return self._values[name]
-        except KeyError:
-            raise AttributeError(f"the {self.model} arm has no parameter {name!r}") from None
+    _KIND = "model"
 
-    def __setattr__(self, name: str, value: object) -> None:
-        raise AttributeError("ArmParams is immutable; use replace()")
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, ArmParams):
-            return NotImplemented
-        return self.model == other.model and self._values == other._values
-
-    def __hash__(self) -> int:
-        return hash((self.model, tuple(self._values.items())))
-
-    def __repr__(self) -> str:
-        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
-        return f"ArmParams({self.model!r}, {body})"
+    def _missing(self, name: str) -> str:
+        return f"the {self.model} arm has no parameter {name!r}"
 
     def __reduce__(self):
         return (_arm_from, (self.model, dict(self._values)))
@@ -234,7 +252,7 @@ def _gains_from(controller: str, values: dict) -> Gains:
     return Gains(controller, n=_joints_of_vector(len(values)), **values)
 
 
-class Gains:
+class Gains(_Named):
     """Gains of one controller, as the vector the compiled laws take.
 
     The vector is ``kp1, kd1, …, kpn, kdn, Ks, gamma, mu`` (:func:`gain_names`): per-joint
@@ -306,28 +324,10 @@ class Gains:
         object.__setattr__(self, "controller", controller)
         object.__setattr__(self, "_values", out)
 
-    def __getattr__(self, name: str) -> float:
-        if name.startswith("_"):
-            raise AttributeError(name)
-        try:
-            return self._values[name]
-        except KeyError:
-            raise AttributeError(f"gains of {self.n} joints have no {name!r}") from None
+    _KIND = "controller"
 
-    def __setattr__(self, name: str, value: object) -> None:
-        raise AttributeError("Gains is immutable; use replace()")
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, Gains):
-            return NotImplemented
-        return self.controller == other.controller and self._values == other._values
-
-    def __hash__(self) -> int:
-        return hash((self.controller, tuple(self._values.items())))
-
-    def __repr__(self) -> str:
-        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
-        return f"Gains({self.controller!r}, {body})"
+    def _missing(self, name: str) -> str:
+        return f"gains of {self.n} joints have no {name!r}"
 
     def __reduce__(self):
         return (_gains_from, (self.controller, dict(self._values)))
