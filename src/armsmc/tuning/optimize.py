@@ -262,6 +262,43 @@ def _rng_from_state(state: Mapping[str, Any]) -> np.random.Generator:
 # --------------------------------------------------------------------------- the solver
 
 
+def evaluate_population(fun, X: np.ndarray, batch: bool) -> np.ndarray:
+    """``fun`` at the rows of ``X`` (one call with ``batch``, else one per row), checked
+    to be one real number per row; non-finite values replaced by ``+inf``. The one
+    population evaluation of GWO/EGWO and of the peers (:mod:`armsmc.tuning.peers`)."""
+    n = X.shape[0]
+    if batch:
+        raw = fun(X.copy())
+        try:
+            f = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"fun (batch=True) must return {n} real numbers; got {raw!r:.80}"
+            ) from None
+        if f.shape != (n,):
+            raise ParameterError(
+                f"fun (batch=True) must return an array of shape ({n},), one value per "
+                f"row of its ({n}, {X.shape[1]}) argument; got shape {f.shape}"
+            )
+    else:
+        f = np.empty(n)
+        for i in range(n):
+            raw = fun(X[i].copy())
+            try:
+                v = np.asarray(raw, dtype=float)
+            except (TypeError, ValueError):
+                v = None
+            if v is None or v.size != 1:
+                shape = "" if v is None else f" of shape {v.shape}"
+                raise ParameterError(
+                    "fun (batch=False) must return one real number for a point of shape "
+                    f"({X.shape[1]},); got {raw!r:.80}{shape} (use batch=True if fun "
+                    "evaluates a whole population)"
+                )
+            f[i] = v.reshape(())
+    return np.where(np.isfinite(f), f, np.inf)
+
+
 class GreyWolfSolver:
     """Grey wolf optimizer (GWO / EGWO) that advances one iteration per :meth:`step`.
 
@@ -413,37 +450,7 @@ class GreyWolfSolver:
 
     def _evaluate(self, X: np.ndarray) -> np.ndarray:
         """Objective values of the rows of ``X``, non-finite ones replaced by ``+inf``."""
-        n = X.shape[0]
-        if self.batch:
-            raw = self.fun(X.copy())
-            try:
-                f = np.asarray(raw, dtype=float)
-            except (TypeError, ValueError):
-                raise ParameterError(
-                    f"fun (batch=True) must return {n} real numbers; got {raw!r:.80}"
-                ) from None
-            if f.shape != (n,):
-                raise ParameterError(
-                    f"fun (batch=True) must return an array of shape ({n},), one value per "
-                    f"row of its ({n}, {X.shape[1]}) argument; got shape {f.shape}"
-                )
-        else:
-            f = np.empty(n)
-            for i in range(n):
-                raw = self.fun(X[i].copy())
-                try:
-                    v = np.asarray(raw, dtype=float)
-                except (TypeError, ValueError):
-                    v = None
-                if v is None or v.size != 1:
-                    shape = "" if v is None else f" of shape {v.shape}"
-                    raise ParameterError(
-                        "fun (batch=False) must return one real number for a point of shape "
-                        f"({X.shape[1]},); got {raw!r:.80}{shape} (use batch=True if fun "
-                        "evaluates a whole population)"
-                    )
-                f[i] = v.reshape(())
-        return np.where(np.isfinite(f), f, np.inf)
+        return evaluate_population(self.fun, X, self.batch)
 
     def _update_leaders(self, X: np.ndarray, f: np.ndarray) -> None:
         # Current leaders first, then the new points in index order; a stable sort keeps the

@@ -56,7 +56,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult
 
 from ..errors import ParameterError, check_choice
-from .optimize import BoundsLike, SeedLike, _check_bounds, _make_rng
+from .optimize import BoundsLike, SeedLike, _check_bounds, _make_rng, evaluate_population
 
 __all__ = ["PEER_METHODS", "minimize_peer"]
 
@@ -113,34 +113,7 @@ class _Counter:
         return self.budget - self.nfev
 
     def _raw(self, X: np.ndarray) -> np.ndarray:
-        n = X.shape[0]
-        if self.batch:
-            raw = self.fun(X.copy())
-            try:
-                f = np.asarray(raw, dtype=float)
-            except (TypeError, ValueError):
-                raise ParameterError(
-                    f"fun (batch=True) must return {n} real numbers; got {raw!r:.80}"
-                ) from None
-            if f.shape != (n,):
-                raise ParameterError(
-                    f"fun (batch=True) must return an array of shape ({n},), one value per "
-                    f"row of its ({n}, {X.shape[1]}) argument; got shape {f.shape}"
-                )
-        else:
-            f = np.empty(n)
-            for i in range(n):
-                raw = self.fun(X[i].copy())
-                try:
-                    v = np.asarray(raw, dtype=float)
-                except (TypeError, ValueError):
-                    v = None
-                if v is None or v.size != 1:
-                    raise ParameterError(
-                        f"fun (batch=False) must return one real number per point; got {raw!r:.80}"
-                    )
-                f[i] = v.reshape(())
-        return np.where(np.isfinite(f), f, np.inf)
+        return evaluate_population(self.fun, X, self.batch)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Values of the rows of ``X`` (clipped to the box); raises once the budget is gone.
