@@ -1,0 +1,463 @@
+"""Serial chains of rigid bodies and their dynamics in CasADi SX, for any number of joints.
+
+A :class:`Chain` is ``n`` joints and ``n`` links, link ``i`` carried by joint ``i``, each
+joint's origin given from the previous link's frame (the base for joint 1) as in URDF:
+a translation ``origin_xyz`` and a rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)`` from
+``origin_rpy = (roll, pitch, yaw)``; then the joint's motion, a rotation by ``q`` about
+``axis`` (revolute) or a translation by ``q`` along it (prismatic), both in the joint
+frame, which after the motion is the link's frame. A link has a mass, a centre of mass
+``com`` and an inertia tensor about the centre of mass, both in the link frame.
+
+Every number may be a float or a CasADi ``SX`` (a parameter kept symbolic); floats are
+validated (:class:`armsmc.errors.ParameterError` naming the element), symbols are not.
+
+Dynamics ``B(q) q̈ + C(q, q̇) q̇ + G(q) = τ``:
+
+* :func:`rnea`: recursive Newton–Euler in 3-vector form (link frames; gravity as an
+  upward acceleration of the base), ``τ`` from ``(q, q̇, q̈)``;
+* :func:`mass_matrix`: composite rigid bodies (CRBA) in spatial (6-vector) form, a
+  separate computation from :func:`rnea` (the tests check that they agree);
+* :func:`bias` ``= rnea(q, q̇, 0) = C q̇ + G`` and :func:`gravity` ``= rnea(q, 0, 0)``;
+* :func:`kinetic_energy`, :func:`potential_energy` (from link velocities and positions);
+* :func:`casadi_functions`: ``(B, Cq, G)`` as ``ca.Function`` of ``x = (q, q̇)``.
+
+:func:`planar_chain` writes the ``planar-N`` arm (:mod:`armsmc.models.planar`) as a chain.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ParameterError
+
+KINDS = ("revolute", "prismatic")
+_TOL = 1e-9
+
+
+def _is_sym(x: object) -> bool:
+    return isinstance(x, (ca.SX, ca.MX))
+
+
+def _number(where: str, x: object) -> object:
+    """A finite float, or a CasADi symbol/expression as is."""
+    if _is_sym(x):
+        if x.numel() != 1:
+            raise ParameterError(f"{where}: expected a scalar, got a {x.size1()}x{x.size2()} SX")
+        return x
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{where}: expected a number, got {x!r}")
+    v = float(x)
+    if not math.isfinite(v):
+        raise ParameterError(f"{where}: expected a finite number, got {v}")
+    return v
+
+
+def _vec3(where: str, v: object) -> tuple:
+    if _is_sym(v):
+        if v.numel() != 3:
+            raise ParameterError(f"{where}: expected 3 numbers, got {v.numel()}")
+        return tuple(v[k] for k in range(3))
+    try:
+        items = list(v)  # type: ignore[call-overload]
+    except TypeError:
+        raise ParameterError(f"{where}: expected 3 numbers, got {v!r}") from None
+    if len(items) != 3:
+        raise ParameterError(f"{where}: expected 3 numbers, got {len(items)}")
+    return tuple(_number(f"{where}[{k}]", x) for k, x in enumerate(items))
+
+
+def _all_float(xs: Sequence) -> bool:
+    return all(isinstance(x, float) for x in xs)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A joint: ``kind`` (``"revolute"`` or ``"prismatic"``), unit ``axis`` in the joint
+    frame (normalised here; a zero axis is an error), and the joint frame's origin in the
+    parent link's frame, ``origin_xyz`` and ``origin_rpy`` (URDF convention)."""
+
+    kind: str = "revolute"
+    axis: tuple = (0.0, 0.0, 1.0)
+    origin_xyz: tuple = (0.0, 0.0, 0.0)
+    origin_rpy: tuple = (0.0, 0.0, 0.0)
+    name: str = "joint"
+
+    def __post_init__(self) -> None:
+        w = self.name
+        if self.kind not in KINDS:
+            raise ParameterError(f"{w}: kind must be 'revolute' or 'prismatic', got {self.kind!r}")
+        axis = _vec3(f"{w}: axis", self.axis)
+        if _all_float(axis):
+            norm = math.sqrt(sum(a * a for a in axis))
+            if norm < 1e-12:
+                raise ParameterError(f"{w}: axis must be non-zero, got {axis}")
+            axis = tuple(a / norm for a in axis)
+        object.__setattr__(self, "axis", axis)
+        object.__setattr__(self, "origin_xyz", _vec3(f"{w}: origin_xyz", self.origin_xyz))
+        object.__setattr__(self, "origin_rpy", _vec3(f"{w}: origin_rpy", self.origin_rpy))
+
+
+def _inertia3(where: str, inertia: object) -> tuple:
+    if _is_sym(inertia):
+        if inertia.shape != (3, 3):
+            raise ParameterError(f"{where}: expected a 3x3 matrix, got shape {inertia.shape}")
+        return tuple(tuple(inertia[i, j] for j in range(3)) for i in range(3))
+    try:
+        rows = [list(r) for r in inertia]  # type: ignore[union-attr]
+    except TypeError:
+        raise ParameterError(f"{where}: expected a 3x3 matrix, got {inertia!r}") from None
+    if len(rows) != 3 or any(len(r) != 3 for r in rows):
+        raise ParameterError(f"{where}: expected a 3x3 matrix (3 rows of 3)")
+    return tuple(
+        tuple(_number(f"{where}[{i}][{j}]", x) for j, x in enumerate(r)) for i, r in enumerate(rows)
+    )
+
+
+@dataclass(frozen=True)
+class Link:
+    """A rigid body: ``mass``, centre of mass ``com`` and inertia tensor ``inertia``
+    (3×3, about the centre of mass), both in the link frame.
+
+    Numeric inertias must be symmetric and positive semi-definite with principal moments
+    that satisfy the triangle inequality (``I1 + I2 ≥ I3``, as every real body's do); the
+    mass must be positive, or zero with a zero inertia (a massless link)."""
+
+    mass: object = 0.0
+    com: tuple = (0.0, 0.0, 0.0)
+    inertia: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    name: str = "link"
+
+    def __post_init__(self) -> None:
+        w = self.name
+        mass = _number(f"{w}: mass", self.mass)
+        com = _vec3(f"{w}: com", self.com)
+        inertia = _inertia3(f"{w}: inertia", self.inertia)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "com", com)
+        object.__setattr__(self, "inertia", inertia)
+        flat = [x for r in inertia for x in r]
+        if isinstance(mass, float) and mass < 0:
+            raise ParameterError(f"{w}: mass must be >= 0, got {mass}")
+        if not _all_float(flat):
+            return
+        a = np.array(inertia, dtype=float)
+        scale = max(1.0, float(np.abs(a).max()))
+        if not np.allclose(a, a.T, rtol=0, atol=_TOL * scale):
+            raise ParameterError(f"{w}: inertia must be symmetric, got {a.tolist()}")
+        ev = np.linalg.eigvalsh(0.5 * (a + a.T))
+        if ev[0] < -_TOL * scale:
+            raise ParameterError(
+                f"{w}: inertia must be positive semi-definite, eigenvalues {ev.tolist()}"
+            )
+        if ev[0] + ev[1] < ev[2] - _TOL * scale:
+            raise ParameterError(
+                f"{w}: inertia principal moments {ev.tolist()} violate the triangle "
+                "inequality I1 + I2 >= I3"
+            )
+        if isinstance(mass, float) and mass == 0 and np.abs(a).max() > 0:
+            raise ParameterError(f"{w}: mass 0 needs a zero inertia, got {a.tolist()}")
+
+
+@dataclass(frozen=True)
+class Chain:
+    """``n = len(joints)`` joints and as many links (link ``i`` after joint ``i``), and the
+    gravity vector in the base frame."""
+
+    joints: tuple
+    links: tuple
+    gravity: tuple = (0.0, 0.0, -9.81)
+
+    def __post_init__(self) -> None:
+        joints, links = tuple(self.joints), tuple(self.links)
+        if not joints:
+            raise ParameterError("chain: needs at least one joint")
+        if len(links) != len(joints):
+            raise ParameterError(
+                f"chain: {len(joints)} joints need {len(joints)} links, got {len(links)}"
+            )
+        for k, j in enumerate(joints):
+            if not isinstance(j, Joint):
+                raise ParameterError(f"chain: joints[{k}] is not a Joint: {j!r}")
+        for k, link in enumerate(links):
+            if not isinstance(link, Link):
+                raise ParameterError(f"chain: links[{k}] is not a Link: {link!r}")
+        object.__setattr__(self, "joints", joints)
+        object.__setattr__(self, "links", links)
+        object.__setattr__(self, "gravity", _vec3("chain: gravity", self.gravity))
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def _col(v: Sequence) -> ca.SX:
+    return ca.vertcat(*[ca.SX(x) if not _is_sym(x) else x for x in v])
+
+
+def _mat3(rows: Sequence[Sequence]) -> ca.SX:
+    return ca.vertcat(*[ca.horzcat(*[ca.SX(x) if not _is_sym(x) else x for x in r]) for r in rows])
+
+
+def _skew(v: ca.SX) -> ca.SX:
+    return _mat3(((0, -v[2], v[1]), (v[2], 0, -v[0]), (-v[1], v[0], 0)))
+
+
+def _rpy(rpy: Sequence) -> ca.SX:
+    """``Rz(yaw) Ry(pitch) Rx(roll)`` (exact zeros and ones where the angle is 0.0)."""
+    if _all_float(rpy):
+        r, p, y = rpy
+        cx, sx, cy, sy, cz, sz = (
+            math.cos(r),
+            math.sin(r),
+            math.cos(p),
+            math.sin(p),
+            math.cos(y),
+            math.sin(y),
+        )
+    else:
+        r, p, y = (ca.SX(a) for a in rpy)
+        cx, sx, cy, sy, cz, sz = (ca.cos(r), ca.sin(r), ca.cos(p), ca.sin(p), ca.cos(y), ca.sin(y))
+    Rx = _mat3(((1, 0, 0), (0, cx, -sx), (0, sx, cx)))
+    Ry = _mat3(((cy, 0, sy), (0, 1, 0), (-sy, 0, cy)))
+    Rz = _mat3(((cz, -sz, 0), (sz, cz, 0), (0, 0, 1)))
+    return ca.mtimes(Rz, ca.mtimes(Ry, Rx))
+
+
+def _axis_rotation(axis: Sequence, q: ca.SX) -> ca.SX:
+    """Rodrigues: ``I + sin q K + (1 − cos q) K²`` with ``K = [axis]×``."""
+    if _all_float(axis):
+        K = np.array(((0, -axis[2], axis[1]), (axis[2], 0, -axis[0]), (-axis[1], axis[0], 0)))
+        K2 = K @ K
+        return ca.SX.eye(3) + ca.sin(q) * ca.SX(ca.DM(K)) + (1 - ca.cos(q)) * ca.SX(ca.DM(K2))
+    K = _skew(_col(axis))
+    return ca.SX.eye(3) + ca.sin(q) * K + (1 - ca.cos(q)) * ca.mtimes(K, K)
+
+
+def _joint_transform(joint: Joint, q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(R, p, z)``: the link frame's rotation and origin in the parent frame, and the
+    joint axis in the link frame."""
+    R0 = _rpy(joint.origin_rpy)
+    p0 = _col(joint.origin_xyz)
+    z = _col(joint.axis)
+    if joint.kind == "revolute":
+        return ca.mtimes(R0, _axis_rotation(joint.axis, q)), p0, z
+    return R0, p0 + ca.mtimes(R0, z) * q, z
+
+
+def _as_col(v: object, n: int, what: str) -> ca.SX:
+    v = ca.SX(v) if not isinstance(v, ca.SX) else v
+    if v.numel() != n:
+        raise ParameterError(f"{what}: expected {n} entries, got {v.numel()}")
+    return ca.reshape(v, n, 1)
+
+
+def _cross(a: ca.SX, b: ca.SX) -> ca.SX:
+    return ca.cross(a, b)
+
+
+def _transforms(chain: Chain, q: ca.SX) -> list[tuple[ca.SX, ca.SX, ca.SX]]:
+    return [_joint_transform(j, q[i]) for i, j in enumerate(chain.joints)]
+
+
+def _link_inertia(link: Link) -> tuple[ca.SX, ca.SX, ca.SX]:
+    return (
+        ca.SX(link.mass) if not _is_sym(link.mass) else link.mass,
+        _col(link.com),
+        _mat3(link.inertia),
+    )
+
+
+# --------------------------------------------------------------------------- dynamics
+
+
+def rnea(chain: Chain, q: object, dq: object, ddq: object) -> ca.SX:
+    """Joint forces ``τ = B(q) q̈ + C(q, q̇) q̇ + G(q)`` by recursive Newton–Euler.
+
+    3-vector form in link frames: velocities and accelerations outward from the base
+    (which accelerates at ``−gravity``, so gravity needs no separate term), forces and
+    moments inward; ``τ_i`` is the moment (revolute) or force (prismatic) along the axis.
+    """
+    n = chain.n
+    q, dq, ddq = (_as_col(v, n, w) for v, w in ((q, "q"), (dq, "dq"), (ddq, "ddq")))
+    tf = _transforms(chain, q)
+    w = ca.SX.zeros(3)
+    dw = ca.SX.zeros(3)
+    a = -_col(chain.gravity)
+    forces = []
+    for i, (joint, link) in enumerate(zip(chain.joints, chain.links, strict=True)):
+        R, p, z = tf[i]
+        Rt = R.T
+        a = ca.mtimes(Rt, a + _cross(dw, p) + _cross(w, _cross(w, p)))
+        w_in = ca.mtimes(Rt, w)
+        dw = ca.mtimes(Rt, dw)
+        if joint.kind == "revolute":
+            w = w_in + z * dq[i]
+            dw = dw + z * ddq[i] + _cross(w_in, z * dq[i])
+        else:
+            w = w_in
+            a = a + z * ddq[i] + 2 * _cross(w, z * dq[i])
+        m, c, Ic = _link_inertia(link)
+        ac = a + _cross(dw, c) + _cross(w, _cross(w, c))
+        F = m * ac
+        N = ca.mtimes(Ic, dw) + _cross(w, ca.mtimes(Ic, w))
+        forces.append((F, N, c))
+    tau = [None] * n
+    f_next = ca.SX.zeros(3)
+    n_next = ca.SX.zeros(3)
+    for i in reversed(range(n)):
+        F, N, c = forces[i]
+        if i + 1 < n:
+            R1, p1, _ = tf[i + 1]
+            f_child = ca.mtimes(R1, f_next)
+            n_child = ca.mtimes(R1, n_next) + _cross(p1, f_child)
+        else:
+            f_child = ca.SX.zeros(3)
+            n_child = ca.SX.zeros(3)
+        f_next = F + f_child
+        n_next = N + _cross(c, F) + n_child
+        z = tf[i][2]
+        tau[i] = ca.dot(z, n_next if chain.joints[i].kind == "revolute" else f_next)
+    return ca.vertcat(*tau)
+
+
+def _spatial_inertia(link: Link) -> ca.SX:
+    """The 6×6 spatial inertia at the link frame origin, ``[ω; v]`` order."""
+    m, c, Ic = _link_inertia(link)
+    cx = _skew(c)
+    return ca.vertcat(
+        ca.horzcat(Ic + m * ca.mtimes(cx, cx.T), m * cx), ca.horzcat(m * cx.T, m * ca.SX.eye(3))
+    )
+
+
+def _motion_transform(R: ca.SX, p: ca.SX) -> ca.SX:
+    """``ⁱX_λ``: spatial motion vectors from the parent frame to the link frame."""
+    E = R.T
+    return ca.vertcat(ca.horzcat(E, ca.SX.zeros(3, 3)), ca.horzcat(-ca.mtimes(E, _skew(p)), E))
+
+
+def mass_matrix(chain: Chain, q: object) -> ca.SX:
+    """The n×n inertia matrix ``B(q)`` by the composite-rigid-body algorithm (spatial form)."""
+    n = chain.n
+    q = _as_col(q, n, "q")
+    X = [_motion_transform(R, p) for R, p, _ in _transforms(chain, q)]
+    S = []
+    for joint in chain.joints:
+        z = _col(joint.axis)
+        S.append(ca.vertcat(z, ca.SX.zeros(3)) if joint.kind == "revolute" else
+                 ca.vertcat(ca.SX.zeros(3), z))  # fmt: skip
+    Ic = [_spatial_inertia(link) for link in chain.links]
+    H = [[None] * n for _ in range(n)]
+    for i in reversed(range(n)):
+        if i > 0:
+            Ic[i - 1] = Ic[i - 1] + ca.mtimes(X[i].T, ca.mtimes(Ic[i], X[i]))
+        F = ca.mtimes(Ic[i], S[i])
+        H[i][i] = ca.dot(S[i], F)
+        j = i
+        while j > 0:
+            F = ca.mtimes(X[j].T, F)
+            j -= 1
+            H[i][j] = H[j][i] = ca.dot(F, S[j])
+    return ca.vertcat(*[ca.horzcat(*row) for row in H])
+
+
+def bias(chain: Chain, q: object, dq: object) -> ca.SX:
+    """``C(q, q̇) q̇ + G(q) = rnea(q, q̇, 0)``."""
+    return rnea(chain, q, dq, ca.SX.zeros(chain.n))
+
+
+def gravity(chain: Chain, q: object) -> ca.SX:
+    """``G(q) = rnea(q, 0, 0)``."""
+    return rnea(chain, q, ca.SX.zeros(chain.n), ca.SX.zeros(chain.n))
+
+
+def link_poses(chain: Chain, q: object) -> list[tuple[ca.SX, ca.SX]]:
+    """Each link frame's rotation and origin in the base frame."""
+    q = _as_col(q, chain.n, "q")
+    R, p = ca.SX.eye(3), ca.SX.zeros(3)
+    out = []
+    for Ri, pi, _ in _transforms(chain, q):
+        p = p + ca.mtimes(R, pi)
+        R = ca.mtimes(R, Ri)
+        out.append((R, p))
+    return out
+
+
+def potential_energy(chain: Chain, q: object) -> ca.SX:
+    """``V = −Σ m_i gᵀ p_com,i`` (base frame)."""
+    g = _col(chain.gravity)
+    V = ca.SX(0)
+    for (R, p), link in zip(link_poses(chain, q), chain.links, strict=True):
+        m, c, _ = _link_inertia(link)
+        V = V - m * ca.dot(g, p + ca.mtimes(R, c))
+    return V
+
+
+def kinetic_energy(chain: Chain, q: object, dq: object) -> ca.SX:
+    """``T = Σ ½ m_i |v_com,i|² + ½ ω_iᵀ I_i ω_i`` from the link velocities (link frames)."""
+    n = chain.n
+    q, dq = _as_col(q, n, "q"), _as_col(dq, n, "dq")
+    w, v = ca.SX.zeros(3), ca.SX.zeros(3)
+    T = ca.SX(0)
+    for i, (R, p, z) in enumerate(_transforms(chain, q)):
+        joint, link = chain.joints[i], chain.links[i]
+        v = ca.mtimes(R.T, v + _cross(w, p))
+        w = ca.mtimes(R.T, w)
+        if joint.kind == "revolute":
+            w = w + z * dq[i]
+        else:
+            v = v + z * dq[i]
+        m, c, Ic = _link_inertia(link)
+        vc = v + _cross(w, c)
+        T = T + 0.5 * m * ca.dot(vc, vc) + 0.5 * ca.dot(w, ca.mtimes(Ic, w))
+    return T
+
+
+def casadi_functions(
+    chain: Chain, params: ca.SX | None = None
+) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """``(B, Cq, G)`` as ``ca.Function``s of ``x = (q, q̇)`` (length 2n); ``Cq`` is
+    ``C(q, q̇) q̇`` (bias minus gravity). If the chain holds symbols, pass them as
+    ``params`` (an SX column): every function then takes ``(x, params)``."""
+    n = chain.n
+    x = ca.SX.sym("x", 2 * n)
+    q, dq = x[:n], x[n:]
+    args = [x] if params is None else [x, params]
+    G = gravity(chain, q)
+    return (
+        ca.Function("B", args, [mass_matrix(chain, q)]),
+        ca.Function("Cq", args, [bias(chain, q, dq) - G]),
+        ca.Function("G", args, [G]),
+    )
+
+
+def planar_chain(n: int, M: Sequence, L: Sequence, g: object = 9.81) -> Chain:
+    """The ``planar-N`` arm (:mod:`armsmc.models.planar`) as a chain.
+
+    The arm's plane is the base ``x``–``z`` plane (``z`` up, gravity ``(0, 0, −g)``), every
+    joint axis is ``+y``: a rotation by ``q`` about ``y`` carries ``(0, 0, L)`` to
+    ``(L sin q, 0, L cos q)``, so ``q1`` is measured from the upward vertical towards
+    ``+x`` and every further angle relative to the previous link, with the sign of
+    ``planar``. Link ``i`` is a point mass ``M_i`` at its tip ``(0, 0, L_i)`` (zero
+    inertia); joint ``i + 1`` sits there.
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError(f"planar chain: n must be a positive integer, got {n!r}")
+    M, L = list(M), list(L)
+    if len(M) != n or len(L) != n:
+        raise ParameterError(f"planar chain: need {n} masses and {n} lengths")
+    zero = ((0.0, 0.0, 0.0),) * 3
+    joints, links = [], []
+    for i in range(n):
+        origin = (0.0, 0.0, 0.0) if i == 0 else (0.0, 0.0, L[i - 1])
+        joints.append(Joint("revolute", (0.0, 1.0, 0.0), origin, name=f"joint {i + 1}"))
+        links.append(Link(M[i], (0.0, 0.0, L[i]), zero, name=f"link {i + 1}"))
+    neg_g = -g if _is_sym(g) else -_number("planar chain: g", g)
+    return Chain(tuple(joints), tuple(links), (0.0, 0.0, neg_g))
