@@ -206,11 +206,14 @@ def seven():
     b = ch.bias(chain, q, dq)
     G = ch.gravity(chain, q)
     Bdot = ca.jtimes(B, q, dq)  # Ḃ = Σ ∂B/∂q_k q̇_k by AD
+    # Lagrange with T = ½ q̇ᵀ B q̇: C q̇ = Ḃ q̇ − ½ ∂(q̇ᵀ B q̇)/∂q (B from CRBA, C q̇ from RNEA)
+    lagrange = ca.mtimes(Bdot, dq) - 0.5 * ca.gradient(ca.mtimes([dq.T, B, dq]), q)
     f = {
         "B": ca.Function("B", [x], [B]),
         "passivity": ca.Function(
             "p", [x], [ca.mtimes([dq.T, Bdot, dq]), 2 * ca.dot(dq, b - G), ca.mtimes([dq.T, B, dq])]
         ),
+        "lagrange": ca.Function("l", [x], [b - G, lagrange]),
         "rnea": ca.Function("r", [x, ddq], [ch.rnea(chain, q, dq, ddq), ca.mtimes(B, ddq) + b]),
     }
     return chain, f, rng
@@ -232,6 +235,16 @@ def test_seven_joint_passivity(seven):
         lhs, rhs, scale = (float(v) for v in f["passivity"](x))
         assert abs(lhs) > 1e-3 * scale  # not trivially zero
         assert lhs == pytest.approx(rhs, rel=1e-10, abs=1e-12 * scale)
+
+
+def test_seven_joint_coriolis_is_the_lagrangian_of_the_mass_matrix(seven):
+    """``C q̇`` (RNEA) equals ``Ḃ q̇ − ½ ∂(q̇ᵀ B q̇)/∂q`` with ``B`` from CRBA and AD: this
+    sees also the power-neutral terms (gyroscopic ``ω × Iω``) the passivity check cannot."""
+    chain, f, rng = seven
+    for _ in range(10):
+        x = np.r_[rng.uniform(-np.pi, np.pi, 7), rng.uniform(-3, 3, 7)]
+        cq, ref = (np.array(v).ravel() for v in f["lagrange"](x))
+        np.testing.assert_allclose(cq, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
 
 
 def test_seven_joint_rnea_equals_crba_plus_bias(seven):
