@@ -46,7 +46,8 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
         elif stale:
             print(
                 f"stale: {', '.join(stale)} in {args.out} differ from fresh code generation; "
-                "run 'armsmc codegen' and commit the result",
+                f"run 'armsmc codegen{'' if args.arm == 'paper' else ' --arm ' + args.arm}' "
+                "and commit the result",
                 file=sys.stderr,
             )
         else:
