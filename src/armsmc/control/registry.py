@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import ParameterError, check_choice, closest, shorten
 from ..params import (
     CONTROLLERS,
+    DEFAULT_BOUNDS,
     PRESETS,
     Gains,
     default_bounds,
@@ -41,10 +42,10 @@ from ..params import (
 
 #: Per-joint boxes of the names without their index (our assumption; README "Tuning").
 _BOX = {
-    "kp": (1.0, 500.0),
-    "kd": (1.0, 50.0),
+    "kp": DEFAULT_BOUNDS["kp1"],
+    "kd": DEFAULT_BOUNDS["kd1"],
     "lam": (0.1, 50.0),
-    "Ks": (0.1, 50.0),
+    "Ks": DEFAULT_BOUNDS["Ks"],
     "qe": (1.0, 1.0e6),
     "qv": (0.0, 1.0e3),
 }
