@@ -150,6 +150,25 @@ def atomic_write_json(path: str | os.PathLike, obj: object) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
 
 
+def write_files(outdir: str | os.PathLike, files: dict[str, str]) -> list[Path]:
+    """Write each ``name → text`` of ``files`` under ``outdir`` (created), atomically; the
+    paths written. The one writer of the generated file sets (``symbolic/``, ``generated/``)."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    return [atomic_write_text(outdir / name, text) for name, text in files.items()]
+
+
+def stale_files(outdir: str | os.PathLike, files: dict[str, str]) -> list[str]:
+    """The names of ``files`` missing under ``outdir`` or differing from their text: the one
+    freshness check of the generated file sets."""
+    out = []
+    for name, text in files.items():
+        path = Path(outdir) / name
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+            out.append(name)
+    return out
+
+
 def write_output_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to standard output when ``path`` is one of :data:`STREAMS`, else to
     ``path`` atomically (:func:`atomic_write_text`)."""

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..errors import ArmsmcError
 from ..io import output_folder
-from .common import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
+from .common import EXIT_OK, UsageError, emit_json, report_check
 
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
@@ -40,19 +39,13 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     if args.out is None:
         args.out = Path("generated") if args.arm == "paper" else Path("runs/generated") / args.arm
     if args.check:
-        stale = codegen.check_generated(args.out, scn)
-        if args.json:
-            emit_json({"check": "stale" if stale else "fresh", "stale": stale})
-        elif stale:
-            print(
-                f"stale: {', '.join(stale)} in {args.out} differ from fresh code generation; "
-                f"run 'armsmc codegen{'' if args.arm == 'paper' else ' --arm ' + args.arm}' "
-                "and commit the result",
-                file=sys.stderr,
-            )
-        else:
-            print(f"fresh: {args.out} matches fresh code generation")
-        return EXIT_CHECK_FAILED if stale else EXIT_OK
+        again = "" if args.arm == "paper" else f" --arm {args.arm}"
+        return report_check(
+            args,
+            codegen.check_generated(args.out, scn),
+            fresh=f"fresh: {args.out} matches fresh code generation",
+            hint=f"fresh code generation; run 'armsmc codegen{again}' and commit the result",
+        )
     written = codegen.write_generated(args.out, scn)
     libs = []
     if args.compile:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from ..errors import ECHO_LIMIT, ArmsmcError, shorten
 from ..io import jsonable as _jsonable
@@ -32,3 +33,17 @@ class _Parser(argparse.ArgumentParser):
 def emit_json(obj: object) -> None:
     """Print one JSON object on stdout (non-finite floats as null-safe strings)."""
     print(json.dumps(_jsonable(obj), indent=2, allow_nan=False))
+
+
+def report_check(args: argparse.Namespace, stale: list[str], *, fresh: str, hint: str,
+                 extra: dict | None = None) -> int:  # fmt: skip
+    """Say what a ``--check`` found (``--json``: one object) and return its exit code:
+    ``fresh`` is printed when nothing is stale; else ``stale: NAMES in OUT differ from
+    HINT`` on stderr."""
+    if args.json:
+        emit_json({"check": "stale" if stale else "fresh", "stale": stale, **(extra or {})})
+    elif stale:
+        print(f"stale: {', '.join(stale)} in {args.out} differ from {hint}", file=sys.stderr)
+    else:
+        print(fresh)
+    return EXIT_CHECK_FAILED if stale else EXIT_OK

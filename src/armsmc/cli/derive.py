@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..errors import ArmsmcError
 from ..io import output_folder
-from .common import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
+from .common import EXIT_OK, UsageError, emit_json, report_check
 
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
@@ -43,19 +42,13 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     rows = model.compare_appendix_a()
     mismatches = [r for r in rows if not r["matches"]]
     if args.check:
-        stale = model.check_symbolic(args.out)
-        result = {"check": "stale" if stale else "fresh", "stale": stale, "out": args.out}
-        if args.json:
-            emit_json(result)
-        elif stale:
-            print(
-                f"stale: {', '.join(stale)} in {args.out} differ from a fresh derivation; "
-                "run 'armsmc derive' and commit the result",
-                file=sys.stderr,
-            )
-        else:
-            print(f"fresh: {args.out} matches a fresh derivation")
-        return EXIT_CHECK_FAILED if stale else EXIT_OK
+        return report_check(
+            args,
+            model.check_symbolic(args.out),
+            fresh=f"fresh: {args.out} matches a fresh derivation",
+            hint="a fresh derivation; run 'armsmc derive' and commit the result",
+            extra={"out": args.out},
+        )
 
     written = model.write_symbolic(args.out)
     if args.json:
@@ -80,18 +73,13 @@ def _derive_planar(args: argparse.Namespace, n: int) -> int:
     from ..models import export
 
     if args.check:
-        stale = export.check(n, args.out)
-        if args.json:
-            emit_json({"check": "stale" if stale else "fresh", "stale": stale, "out": args.out})
-        elif stale:
-            print(
-                f"stale: {', '.join(stale)} in {args.out} differ from a fresh derivation; run "
-                f"'armsmc derive --arm {args.arm}' and commit the result",
-                file=sys.stderr,
-            )
-        else:
-            print(f"fresh: {args.out}/planar-{n}.* match a fresh derivation")
-        return EXIT_CHECK_FAILED if stale else EXIT_OK
+        return report_check(
+            args,
+            export.check(n, args.out),
+            fresh=f"fresh: {args.out}/planar-{n}.* match a fresh derivation",
+            hint=f"a fresh derivation; run 'armsmc derive --arm {args.arm}' and commit the result",
+            extra={"out": args.out},
+        )
     written = export.write(n, args.out)
     if args.json:
         emit_json({"written": written})

@@ -14,7 +14,7 @@ from pathlib import Path
 import sympy as sp
 
 from .. import __version__
-from ..io import atomic_write_text
+from ..io import stale_files, write_files
 from .planar import PlanarModel, derive_planar
 
 CONVENTION = (
@@ -112,19 +112,9 @@ def render(n: int) -> dict[str, str]:
 
 def write(n: int, outdir: Path) -> list[Path]:
     """Write :func:`render` of ``n`` under ``outdir`` atomically; return the paths."""
-    outdir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, text in render(n).items():
-        atomic_write_text(outdir / name, text)
-        paths.append(outdir / name)
-    return paths
+    return write_files(outdir, render(n))
 
 
 def check(n: int, outdir: Path) -> list[str]:
     """Names of the files of :func:`render` under ``outdir`` that are missing or differ."""
-    out = []
-    for name, text in render(n).items():
-        path = outdir / name
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
-            out.append(name)
-    return out
+    return stale_files(outdir, render(n))

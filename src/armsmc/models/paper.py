@@ -23,7 +23,7 @@ from pathlib import Path
 import sympy as sp
 
 from .. import __version__
-from ..io import atomic_write_text
+from ..io import stale_files, write_files
 
 #: Symbol names of the exported model, in the order the compiled code takes them.
 STATE_NAMES = ("q1", "q2", "dq1", "dq2")
@@ -551,23 +551,12 @@ def render_symbolic() -> dict[str, str]:
 
 def write_symbolic(outdir: Path) -> list[Path]:
     """Write the ``symbolic/`` files atomically; return their paths."""
-    outdir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, text in render_symbolic().items():
-        path = outdir / name
-        atomic_write_text(path, text)
-        paths.append(path)
-    return paths
+    return write_files(outdir, render_symbolic())
 
 
 def check_symbolic(outdir: Path) -> list[str]:
     """Names of the files under ``outdir`` that differ from a fresh derivation."""
-    stale = []
-    for name, text in render_symbolic().items():
-        path = outdir / name
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
-            stale.append(name)
-    return stale
+    return stale_files(outdir, render_symbolic())
 
 
 def load_json(path: Path) -> dict[str, sp.Expr | sp.Matrix]:

@@ -55,7 +55,13 @@ import numpy as np
 
 from ..control.laws import LawSpec, closed_loop
 from ..errors import BuildError, ParameterError, check_choice
-from ..io import atomic_write_text, private_cache_dir, read_private_bytes, write_private_bytes
+from ..io import (
+    private_cache_dir,
+    read_private_bytes,
+    stale_files,
+    write_files,
+    write_private_bytes,
+)
 from .driver import driver_source
 
 BACKENDS = ("auto", "c", "vm")
@@ -737,22 +743,13 @@ def render_generated(scn=None) -> dict[str, str]:
 
 def write_generated(outdir: Path, scn=None) -> list[Path]:
     """Write :func:`render_generated` of ``scn`` under ``outdir`` (atomically)."""
-    outdir.mkdir(parents=True, exist_ok=True)
-    out = []
-    for name, text in render_generated(scn).items():
-        atomic_write_text(outdir / name, text)
-        out.append(outdir / name)
-    return out
+    return write_files(outdir, render_generated(scn))
 
 
 def check_generated(outdir: Path, scn=None) -> list[str]:
     """Names of files under ``outdir`` that differ from fresh code generation."""
-    stale = []
     fresh = render_generated(scn)
-    for name, text in fresh.items():
-        path = outdir / name
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
-            stale.append(name)
+    stale = stale_files(outdir, fresh)
     if outdir.is_dir():
         stale += sorted(p.name for p in outdir.glob("*.c") if p.name not in fresh)
     return stale
