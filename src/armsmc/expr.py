@@ -8,7 +8,10 @@ subscripts — is rejected with :class:`armsmc.errors.ExpressionError`. Length, 
 and constant exponents are bounded so that hostile input is rejected quickly.
 
 The parsed tree is turned into a CasADi SX expression (through a table of constructors);
-derivatives are taken symbolically with CasADi.
+derivatives are taken symbolically with CasADi. What armsmc stores, hashes and prints is
+never the user's string but :func:`canonical`, the text of the whitelisted tree (no
+spaces, no comments, the fewest parentheses that give the same tree): anything Python's
+parser drops, such as a ``# comment``, is gone from it.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from collections.abc import Callable
 
 import casadi as ca
 
-from .errors import ExpressionError, closest
+from .errors import ExpressionError, closest, shorten
 
 MAX_LENGTH = 500
 MAX_DEPTH = 40
@@ -55,6 +58,36 @@ def allowed_names() -> list[str]:
     return ["t", *_CONSTS, *_FUNCS]
 
 
+def _tree(text: str, what: str) -> ast.AST:
+    """The checked syntax tree of ``text`` (the body of an ``eval``-mode parse)."""
+    if not isinstance(text, str):
+        raise ExpressionError(f"{what} must be a string expression in t; got {text!r}")
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(
+            f"{what} is too long ({len(text)} characters; at most {MAX_LENGTH} allowed)"
+        )
+    if not text.strip():
+        raise ExpressionError(f"{what} is empty; give an expression in t such as 'sin(t)'")
+    # Bound nesting before handing the text to the Python parser.
+    depth = 0
+    for ch in text:
+        depth += ch == "("
+        depth -= ch == ")"
+        if depth > MAX_DEPTH:
+            raise ExpressionError(f"{what} is nested too deeply (more than {MAX_DEPTH} levels)")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
+        msg = getattr(exc, "msg", str(exc))
+        raise ExpressionError(
+            f"{what} is not a valid expression ({msg}): {shorten(text)}"
+        ) from None
+    count = sum(1 for _ in ast.walk(tree))
+    if count > MAX_NODES:
+        raise ExpressionError(f"{what} has too many terms ({count} nodes; at most {MAX_NODES})")
+    return tree.body
+
+
 def parse(text: str, t: ca.SX, *, what: str = "expression") -> ca.SX:
     """Parse ``text`` into a CasADi expression in the symbol ``t``.
 
@@ -78,32 +111,9 @@ def parse(text: str, t: ca.SX, *, what: str = "expression") -> ca.SX:
     >>> t = ca.SX.sym("t")
     >>> f = ca.Function("f", [t], [parse("1.2*sin(5.11*t)", t)])
     >>> round(float(f(0.1)), 6)
-    0.588102
+    0.58686
     """
-    if not isinstance(text, str):
-        raise ExpressionError(f"{what} must be a string expression in t; got {text!r}")
-    if len(text) > MAX_LENGTH:
-        raise ExpressionError(
-            f"{what} is too long ({len(text)} characters; at most {MAX_LENGTH} allowed)"
-        )
-    if not text.strip():
-        raise ExpressionError(f"{what} is empty; give an expression in t such as 'sin(t)'")
-    # Bound nesting before handing the text to the Python parser.
-    depth = 0
-    for ch in text:
-        depth += ch == "("
-        depth -= ch == ")"
-        if depth > MAX_DEPTH:
-            raise ExpressionError(f"{what} is nested too deeply (more than {MAX_DEPTH} levels)")
-    try:
-        tree = ast.parse(text.strip(), mode="eval")
-    except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
-        msg = getattr(exc, "msg", str(exc))
-        raise ExpressionError(f"{what} is not a valid expression ({msg}): {text!r}") from None
-    count = sum(1 for _ in ast.walk(tree))
-    if count > MAX_NODES:
-        raise ExpressionError(f"{what} has too many terms ({count} nodes; at most {MAX_NODES})")
-    return _build(tree.body, t, what, 0)
+    return _build(_tree(text, what), t, what, 0)
 
 
 def _const_value(node: ast.AST) -> float | None:
@@ -174,8 +184,75 @@ def _build(node: ast.AST, t: ca.SX, what: str, depth: int) -> ca.SX:
     )
 
 
-def reference_functions(texts: tuple[str, str]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """``(t, q_d, q̇_d, q̈_d)`` as CasADi SX for the two joints' reference expressions."""
+#: Binding strength of each node kind in :func:`canonical` (Python's own precedence).
+_PREC = {ast.Add: 1, ast.Sub: 1, ast.Mult: 2, ast.Div: 2, "unary": 3, ast.Pow: 4}
+_ATOM = 5
+
+
+def _prec(node: ast.AST) -> int:
+    if isinstance(node, ast.BinOp):
+        return _PREC[type(node.op)]
+    if isinstance(node, ast.UnaryOp):
+        return _PREC["unary"]
+    return _ATOM
+
+
+def _number(v: float | int) -> str:
+    """A number as the shortest text Python reads back as the same value."""
+    return str(v) if isinstance(v, int) else repr(float(v))
+
+
+def _print(node: ast.AST) -> str:
+    """The text of a whitelisted node (checked by :func:`_build` before)."""
+    if isinstance(node, ast.Constant):
+        return _number(node.value)
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Call):
+        return f"{node.func.id}({_print(node.args[0])})"
+    if isinstance(node, ast.UnaryOp):
+        inner = _print(node.operand)
+        if _prec(node.operand) < _PREC["unary"]:
+            inner = f"({inner})"
+        return ("-" if isinstance(node.op, ast.USub) else "+") + inner
+    p = _PREC[type(node.op)]
+    left, right = _print(node.left), _print(node.right)
+    if isinstance(node.op, ast.Pow):  # right-associative, and binds tighter than unary minus
+        lpar, rpar = _prec(node.left) <= p, _prec(node.right) < _PREC["unary"]
+    else:  # left-associative
+        lpar, rpar = _prec(node.left) < p, _prec(node.right) <= p
+    left = f"({left})" if lpar else left
+    right = f"({right})" if rpar else right
+    return f"{left}{_OPNAMES[type(node.op)]}{right}"
+
+
+def canonical(text: str, *, what: str = "expression") -> str:
+    """The canonical text of a reference expression: the whitelisted tree printed again,
+    with no spaces and the fewest parentheses that give the same tree.
+
+    This is what armsmc stores, hashes (scenario digests) and prints; the user's own
+    string never goes further than the parser, so nothing Python's parser ignores (a
+    ``# comment``, line breaks) reaches a file, a report or generated code. Checked like
+    :func:`parse` (:class:`~armsmc.errors.ExpressionError` naming ``what``).
+
+    Examples
+    --------
+    >>> canonical("1.2 * sin(5.11*t)  # the paper's joint 2")
+    '1.2*sin(5.11*t)'
+    >>> canonical("(t + 1) * -(2**-t**2)")
+    Traceback (most recent call last):
+      ...
+    armsmc.errors.ExpressionError: expression: exponents must be numbers (t**2, not 2**t)
+    >>> canonical("-(t - (1 - t))**2")
+    '-(t-(1-t))**2'
+    """
+    tree = _tree(text, what)
+    _build(tree, ca.SX.sym("t"), what, 0)  # the whitelist and its bounds
+    return _print(tree)
+
+
+def reference_functions(texts: tuple[str, ...]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``(t, q_d, q̇_d, q̈_d)`` as CasADi SX for the joints' reference expressions."""
     t = ca.SX.sym("t")
     qd = ca.vertcat(*(parse(x, t, what=f"reference.qd{i + 1}") for i, x in enumerate(texts)))
     dqd = ca.jacobian(qd, t)

@@ -650,7 +650,7 @@ class Scenario:
 
     def __post_init__(self) -> None:
         from .errors import check_choice
-        from .expr import parse
+        from .expr import canonical
 
         if not isinstance(self.name, str) or not self.name.strip():
             raise ParameterError(f"scenario.name must be a non-empty string; got {self.name!r}")
@@ -669,12 +669,9 @@ class Scenario:
                 f"scenario.reference needs {n} expressions (one per joint of the "
                 f"{self.arm.model} arm); got {shorten(self.reference)}"
             )
-        import casadi as ca
-
-        tsym = ca.SX.sym("t")
-        for i, text in enumerate(self.reference):
-            parse(text, tsym, what=f"reference.qd{i + 1}")
-        object.__setattr__(self, "reference", tuple(self.reference))
+        # The canonical text of each expression, never the user's string (expr.canonical).
+        ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
+        object.__setattr__(self, "reference", ref)
         for fld in ("q0", "dq0"):
             vals = getattr(self, fld)
             v = tuple(finite("scenario", f"{fld}[{i}]", x) for i, x in enumerate(vals))

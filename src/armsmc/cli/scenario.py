@@ -301,6 +301,16 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
             f"{__version__} (re-run 'armsmc tune' with this version)"
         )
     digest = data.get("scenario_digest")
+    if isinstance(data.get("scenario"), dict):
+        # Recomputed from the recorded scenario: digests are taken over the canonical text
+        # of the references (armsmc.expr.canonical), and a 0.1 file recorded the text as
+        # the user wrote it, so its own digest may differ for the same scenario.
+        from ..scenario_file import scenario_from_dict
+
+        try:
+            digest = scenario_from_dict(data["scenario"]).digest()
+        except ArmsmcError:
+            pass  # keep the recorded digest: the scenario no longer builds (another arm file)
     if digest is not None and digest != scn.digest() and not any_scenario:
         raise UsageError(
             f"--gains-file {path} was tuned on another scenario (digest {digest}, this run "

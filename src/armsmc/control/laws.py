@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 
 from ..errors import ParameterError, check_choice
+from ..expr import canonical
 from ..params import (
     CONTROLLERS,
     REACHING,
@@ -100,11 +101,15 @@ class LawSpec:
         check_choice("reaching", self.reaching, REACHING)
         check_choice("switching", self.switching, SWITCHING)
         n = arm_joints(self.arm)
-        if len(self.reference) != n:
+        if isinstance(self.reference, str) or len(self.reference) != n:
             raise ParameterError(
                 f"LawSpec.reference needs {n} expressions for the {self.arm} arm; "
                 f"got {len(self.reference)}"
             )
+        # Only the canonical text of each expression is kept (it names the library and is
+        # what the generated code is built from; the user's string goes no further).
+        ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
+        object.__setattr__(self, "reference", ref)
         if not isinstance(self.nominal_plant, bool):
             raise ParameterError(f"nominal_plant must be True or False; got {self.nominal_plant!r}")
         if self.nominal_plant and self.law not in NOMINAL_LAWS:

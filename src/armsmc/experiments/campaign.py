@@ -56,7 +56,6 @@ The command line is :mod:`armsmc.cli.campaign`.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -307,22 +306,23 @@ def _clean(obj: Any) -> Any:
 
 
 def code_fingerprints(spec: CampaignSpec) -> dict[str, dict[str, str]]:
-    """SHA-256 (16 hex digits) of the generated C of each variant's closed loop: the one the
-    tuning runs use and the general one of the robustness sweep (the source does not depend
-    on the machine, the horizon or the thread count). It changes with the laws, the model,
-    code generation or the CasADi version."""
+    """SHA-256 (16 hex digits) of the generated C of each variant's closed loop, without its
+    comments (:func:`armsmc.sim.codegen.code_fingerprint`): the one the tuning runs use and
+    the general one of the robustness sweep (the source does not depend on the machine, the
+    horizon or the thread count). It changes with the laws, the model, code generation or
+    the CasADi version, not with the words of the header."""
     from ..control.laws import LawSpec
-    from ..sim.codegen import BuildKey, generate_source
+    from ..sim.codegen import BuildKey, code_fingerprint, generate_source
 
     out = {}
     for v in spec.variants:
         scn = spec.variant_scenario(v.label)
         tune_key = BuildKey(LawSpec.for_rollout(scn, "nsmc"))
-        d = {"tuning": hashlib.sha256(generate_source(tune_key).encode()).hexdigest()[:16]}
+        d = {"tuning": code_fingerprint(generate_source(tune_key))}
         if spec.mc.cases > 0:
             mscn = spec.mc.scenario(scn, spec.mc.draw(scn.arm)[0])
             rob_key = BuildKey(LawSpec.for_rollout(mscn, "nsmc"))
-            d["robustness"] = hashlib.sha256(generate_source(rob_key).encode()).hexdigest()[:16]
+            d["robustness"] = code_fingerprint(generate_source(rob_key))
         out[v.label] = d
     return out
 

@@ -186,18 +186,14 @@ def _records(folder: Path) -> list[dict[str, Any]]:
 
 
 def inputs(spec: TunerSpec) -> dict[str, Any]:
-    import hashlib
-
     import casadi
 
     from ..control.laws import LawSpec
-    from ..sim.codegen import BuildKey, generate_source
+    from ..sim.codegen import BuildKey, code_fingerprint, generate_source
 
     law = LawSpec.for_rollout(spec.scenario, "nsmc")
-    code = {
-        name: hashlib.sha256(
-            generate_source(BuildKey(law, sensitivities=sens)).encode()
-        ).hexdigest()[:16]
+    code = {  # without the comments: the header's words do not make the comparison stale
+        name: code_fingerprint(generate_source(BuildKey(law, sensitivities=sens)))
         for name, sens in (("rollout", False), ("sensitivities", True))
     }
     return {
