@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from armsmc import __version__
-from armsmc.params import GAIN_NAMES, PAPER, preset
+from armsmc.control.scenario import GAIN_NAMES, PAPER, preset
 from armsmc.sim.executors import cpu_count, make_executor
 from armsmc.sim.simulate import rollout
 from armsmc.tuning.tune import TuneSettings, tune

@@ -78,7 +78,7 @@ print("wrote", ", ".join(p.name for p in written))
 # signals and `J` of eq. 27.
 
 # %%
-from armsmc.params import PAPER, preset
+from armsmc.control.scenario import PAPER, preset
 from armsmc.sim.simulate import simulate
 
 scn = PAPER.replace(horizon=2.0)

@@ -45,7 +45,6 @@ extern "C" {
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
-#define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -106,14 +105,13 @@ CASADI_SYMBOL_EXPORT int armsmc_ct_casadi_int_size(void) { return (int) sizeof(c
 CASADI_SYMBOL_EXPORT int armsmc_ct_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {8, 1, 1};
-static const casadi_int casadi_s1[3] = {7, 1, 1};
+static const casadi_int casadi_s1[3] = {4, 1, 1};
 static const casadi_int casadi_s2[3] = {5, 1, 1};
 static const casadi_int casadi_s3[3] = {3, 1, 1};
 static const casadi_int casadi_s4[3] = {2, 1, 1};
-static const casadi_int casadi_s5[3] = {4, 1, 1};
-static const casadi_int casadi_s6[3] = {1, 1, 1};
+static const casadi_int casadi_s5[3] = {1, 1, 1};
 
-/* armsmc_step:(X[8],p[7],arm[5],plant[5],cfg[3],sc[2],u[3])->(Xnext[8]) */
+/* armsmc_step:(X[8],p[4],arm[5],plant[5],cfg[3],sc[2],u[3])->(Xnext[8]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -834,7 +832,7 @@ CASADI_SYMBOL_EXPORT int armsmc_step_work_bytes(casadi_int *sz_arg, casadi_int* 
   return 0;
 }
 
-/* armsmc_signals1:(x[4],t,p[7],arm[5],cfg[3])->(tau[2],s[2],qd[2],dqd[2]) */
+/* armsmc_signals1:(x[4],t,p[4],arm[5],cfg[3])->(tau[2],s[2],qd[2],dqd[2]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1007,8 +1005,8 @@ CASADI_SYMBOL_EXPORT const char* armsmc_signals1_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* armsmc_signals1_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
+    case 0: return casadi_s1;
+    case 1: return casadi_s5;
     case 2: return casadi_s1;
     case 3: return casadi_s2;
     case 4: return casadi_s3;
@@ -1056,7 +1054,7 @@ CASADI_SYMBOL_EXPORT int armsmc_signals1_work_bytes(casadi_int *sz_arg, casadi_i
 #define AS_NQ (2 * AS_NJ)
 #define AS_FLAG (AS_NQ + AS_NJ)
 #define AS_TDIV (AS_FLAG + 1)
-#define AS_NP 7
+#define AS_NP 4
 #define AS_NARM 5
 #define AS_NCFG 3
 #define AS_NU 3

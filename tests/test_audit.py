@@ -8,6 +8,7 @@ the other test modules of the session.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -18,8 +19,8 @@ from numpy.testing import assert_allclose
 from armsmc.analysis import audit as au
 from armsmc.cli.main import main
 from armsmc.control import laws, sliding
+from armsmc.control.scenario import PAPER, Gains, preset
 from armsmc.errors import ParameterError
-from armsmc.params import PAPER, Gains, preset
 from armsmc.reports import audit as ra
 from armsmc.sim.simulate import simulate
 
@@ -27,7 +28,7 @@ SHORT = PAPER.replace(horizon=1.0)
 
 
 def smc(Ks: float) -> Gains:
-    return Gains.from_user("smc", {"lam1": 0.1, "lam2": 0.1, "Ks": Ks})
+    return Gains("smc", lam1=0.1, lam2=0.1, Ks=Ks)
 
 
 # --------------------------------------------------------------------------- trajectories
@@ -156,9 +157,9 @@ def test_symbolic_audit_catches_a_wrong_equivalent_control(monkeypatch):
 
 
 def test_symbolic_audit_injected_wrong_reaching_term_is_caught():
-    def wrong(spec, x, ref, p, arm, cfg, parts=False):
-        tau, s, tau_eq, tau_s = laws.control(spec, x, ref, p, arm, cfg, parts=True)
-        return tau_eq + 1.5 * tau_s, s, tau_eq, 1.5 * tau_s
+    def wrong(spec, x, ref, p, arm, cfg, xc=None, parts=False):
+        out = laws.control(spec, x, ref, p, arm, cfg, xc, parts=True)
+        return dataclasses.replace(out, tau=out.tau_eq + 1.5 * out.tau_s, tau_s=1.5 * out.tau_s)
 
     r = au.symbolic_audit(laws.LawSpec("sliding", "decoupled", "sign"), n_points=50,
                           control=wrong)  # fmt: skip

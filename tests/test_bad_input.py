@@ -178,8 +178,8 @@ def test_allowed_expressions_evaluate(text, value):
 
 
 def test_example_scenario_file_is_the_paper_scenario(repo_root):
-    from armsmc.params import PAPER
-    from armsmc.scenario_file import load_scenario
+    from armsmc.control.scenario import PAPER
+    from armsmc.control.scenario_file import load_scenario
 
     scn = load_scenario(repo_root / "examples" / "paper.toml")
     assert scn.digest() == PAPER.digest()

@@ -21,9 +21,9 @@ import sympy as sp
 
 from armsmc.cli.main import main
 from armsmc.control.laws import LawSpec
+from armsmc.control.scenario import PAPER
 from armsmc.errors import BuildError, CacheError
 from armsmc.models import paper as model
-from armsmc.params import PAPER
 from armsmc.sim import codegen
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -473,7 +473,7 @@ def test_cached_library_without_our_functions_is_rebuilt(small_key, tmp_path, mo
     assert codegen._valid(lib)
     loaded = codegen.load(small_key, "c")
     assert loaded.backend == "c" and lib.read_bytes() == good
-    out = loaded["armsmc_step"](*[[0.0] * n for n in (8, 7, 5, 5, 3, 2, 3)])
+    out = loaded["armsmc_step"](*[[0.0] * n for n in (8, 4, 5, 5, 3, 2, 3)])  # PD: kp, kd
     assert np.array(out).shape == (8, 1)
 
 

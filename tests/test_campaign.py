@@ -27,6 +27,7 @@ from scipy import stats
 
 from armsmc.cli.campaign import parse_seeds
 from armsmc.cli.main import main
+from armsmc.control.scenario import GAIN_NAMES, PAPER, Gains
 from armsmc.errors import ParameterError
 from armsmc.experiments.campaign import (
     CampaignError,
@@ -39,7 +40,6 @@ from armsmc.experiments.campaign import (
 )
 from armsmc.experiments.records import _Store
 from armsmc.experiments.runners import RETRIES, _LocalRunner
-from armsmc.params import GAIN_NAMES, PAPER, Gains
 from armsmc.reports.campaign import write_pages
 from armsmc.sim.executors import EXECUTORS, SerialExecutor
 from armsmc.sim.simulate import rollout

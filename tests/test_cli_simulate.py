@@ -41,7 +41,7 @@ def test_gains_and_controller_options(capsys):
     assert main(["simulate", "--controller", "smc", "--gains", "lam1=2,lam2=2,Ks=20",
                  "--horizon", "0.5", "--json"]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
-    assert out["gains"]["kp1"] == 2 and out["gains"]["kd1"] == 1 and out["gains"]["Ks"] == 20
+    assert out["gains"] == {"lam1": 2, "lam2": 2, "Ks": 20}  # SMC's own names (s = ė + λ e)
 
 
 def test_gains_file_replays(tmp_path, capsys):

@@ -21,10 +21,11 @@ import pytest
 
 from armsmc.cli import main
 from armsmc.control.laws import LawSpec, nominal_applies
+from armsmc.control.scenario import default_scenario
+from armsmc.control.scenario_file import load_scenario
 from armsmc.errors import ParameterError
 from armsmc.models.arm import arm_key, describe, load_arm
-from armsmc.params import ArmParams, default_scenario
-from armsmc.scenario_file import load_scenario
+from armsmc.params import ArmParams
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,9 +15,9 @@ from numpy.testing import assert_allclose
 
 from armsmc.analysis import audit as au
 from armsmc.cli.main import main
+from armsmc.control.scenario import PAPER, preset
 from armsmc.experiments import bench
 from armsmc.experiments import reproduce as R
-from armsmc.params import PAPER, preset
 from armsmc.reports import bench as bench_report
 from armsmc.reports import paper as P
 from armsmc.sim.cvodes import simulate_cvodes

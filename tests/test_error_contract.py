@@ -217,7 +217,7 @@ def test_dask_executor_without_workers_times_out(capsys):
 
     import numpy as np
 
-    from armsmc.params import PAPER, preset
+    from armsmc.control.scenario import PAPER, preset
     from armsmc.sim.executors import DaskError, DaskExecutor
 
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
@@ -225,7 +225,7 @@ def test_dask_executor_without_workers_times_out(capsys):
                                   silence_logs=logging.ERROR) as cluster:  # fmt: skip
         cluster.scale(0)
         ex = DaskExecutor(scheduler=cluster.scheduler_address, progress_timeout=1)
-        X = np.array([preset("nsmc-egwo").as_vector()] * 2)
+        X = np.array([preset("nsmc-egwo").law_vector()] * 2)
         t0 = time.monotonic()
         with pytest.raises(DaskError, match="no Dask worker for 1 s"):
             ex.map_population(PAPER.replace(horizon=0.05), "nsmc", X)

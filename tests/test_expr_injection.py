@@ -19,10 +19,10 @@ import pytest
 
 from armsmc.cli import main
 from armsmc.control.laws import LawSpec
+from armsmc.control.scenario import PAPER, Scenario
+from armsmc.control.scenario_file import load_scenario
 from armsmc.errors import ExpressionError
 from armsmc.expr import _tree, canonical
-from armsmc.params import PAPER, Scenario
-from armsmc.scenario_file import load_scenario
 from armsmc.sim.codegen import BuildKey, code_fingerprint, generate_source
 
 #: The probe's payload and variants of it: each passes the whitelist as ``sin(t)`` because

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from armsmc.params import PAPER, ArmParams, preset
+from armsmc.control.scenario import PAPER, preset
+from armsmc.params import ArmParams
 from armsmc.sim.simulate import rollout, rollout_batch, simulate
 from armsmc.tuning.optimize import minimize
 
@@ -42,8 +43,8 @@ def test_near_singular_inertia_from_edge_parameters_never_gives_nan():
 
 def test_blowing_up_candidates_rank_last_and_the_tuning_goes_on():
     X = np.array([
-        preset("nsmc-egwo").as_vector(),
-        preset("nsmc").as_vector(),           # stiff: diverges at dt = 1 ms
+        preset("nsmc-egwo").law_vector(),
+        preset("nsmc").law_vector(),           # stiff: diverges at dt = 1 ms
         [200, 30, 200, 30, 10, 800, 0.5],     # mu < 1: rejected, not simulated
         [np.nan, 30, 200, 30, 10, 800, 2.0],  # not a number
         [-5, 30, 200, 30, 10, 0, 1.0],        # negative gain

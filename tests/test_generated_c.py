@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from armsmc.control.laws import LawSpec
-from armsmc.params import PAPER, preset
+from armsmc.control.scenario import PAPER, preset
 from armsmc.sim import codegen
 from armsmc.sim.codegen import BuildKey, compile_library, generate_source, library_path
 from armsmc.sim.simulate import rollout

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from armsmc.params import PAPER, ArmParams, Gains, preset
+from armsmc.control.scenario import PAPER, Gains, preset
+from armsmc.params import ArmParams
 from armsmc.sim.simulate import load_sensitivities, rollout, rollout_grad
 
 #: Gains near our tuned optimum (the surface is reached within a second), a smooth law.
@@ -16,7 +17,7 @@ TUNED = Gains("nsmc", 4.7, 1.5, 5.2, 1.4, 40.0, 0.5, 1.3)
 
 def _richardson(scn, g: Gains, rel_h: float = 1e-3) -> np.ndarray:
     """Central differences extrapolated (error O(h⁴)) of the compiled rollout's J."""
-    x = np.array(g.as_vector())
+    x = np.array(g.law_vector())
     out = []
     for i in range(len(x)):
         h = rel_h * max(1.0, abs(x[i]))

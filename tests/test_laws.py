@@ -12,8 +12,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from armsmc.control import laws, sliding
+from armsmc.control.scenario import PAPER, Gains, preset
 from armsmc.errors import ExpressionError, ParameterError
-from armsmc.params import PAPER, ArmParams, Gains, preset
+from armsmc.params import ArmParams
 from armsmc.sim.simulate import rollout, simulate
 
 from .conftest import ROOT
@@ -87,7 +88,7 @@ def test_paper_reaching_drives_s_away_from_the_paper_start():
     arm = np.array(ArmParams().as_vector())
     x0 = np.array([*PAPER.q0, *PAPER.dq0])
     for name in ("smc", "pdsmc", "nsmc-gwo", "nsmc-egwo"):
-        p = np.array(preset(name).as_vector())
+        p = np.array(preset(name).law_vector())
         s, sd = (
             np.array(v, float).ravel() for v in f(x0, 0.0, p, arm, arm, [0.05, 1e9, 1e9], [0, 0])
         )
@@ -112,7 +113,7 @@ def test_deliberately_wrong_equivalent_control_is_caught(monkeypatch):
 
 def _ref_gains(g: Gains):
     if g.controller == "smc":
-        return {"lam1": g.kp1, "lam2": g.kp2, "Ks": g.Ks}
+        return {"lam1": g.lam1, "lam2": g.lam2, "Ks": g.Ks}
     if g.controller == "pd":
         return {k: getattr(g, k) for k in ("kp1", "kd1", "kp2", "kd2")}
     return g.as_dict()
@@ -168,7 +169,7 @@ def test_rk4_tanh_agrees_with_cvodes():
         {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000},
     )  # fmt: skip
     arm = ArmParams().as_vector()
-    pv = np.concatenate([g.as_vector(), arm, arm, [0.2, math.inf, math.inf], [0, 0]])
+    pv = np.concatenate([g.law_vector(), arm, arm, [0.2, math.inf, math.inf], [0, 0]])
     xs = np.array(integ(x0=res.x[0], p=pv)["xf"]).T
     idx = (grid[1:] / scn.dt).round().astype(int)
     assert_allclose(res.x[idx], xs, rtol=1e-6, atol=1e-6)

@@ -28,9 +28,9 @@ from numpy.testing import assert_allclose
 
 from armsmc.analysis import audit as au
 from armsmc.analysis.optimizer_stats import describe_J
+from armsmc.control.scenario import GAIN_NAMES, PAPER, preset
 from armsmc.experiments import reproduce as R
 from armsmc.experiments.campaign import CampaignSpec, MonteCarlo, summarize
-from armsmc.params import GAIN_NAMES, PAPER, preset
 from armsmc.sim.simulate import rollout, rollout_batch, simulate
 
 from .conftest import ROOT
@@ -43,7 +43,7 @@ from benchmarks import numpy_reference as nr  # noqa: E402
 def _ref_gains(g) -> dict:
     """The NumPy reference's gains dict of an armsmc Gains."""
     if g.controller == "smc":
-        return {"lam1": g.kp1, "lam2": g.kp2, "Ks": g.Ks}
+        return {"lam1": g.lam1, "lam2": g.lam2, "Ks": g.Ks}
     if g.controller == "pd":
         return {k: getattr(g, k) for k in ("kp1", "kd1", "kp2", "kd2")}
     return g.as_dict()
@@ -314,7 +314,7 @@ def test_compiled_rollout_uses_each_steps_own_disturbance():
     # the default draw is the scenario's own, step by step, in rollout and batch too
     ro = rollout(scn, g)
     assert ro.J == rollout(scn, g, disturbance=d).J == full.J
-    assert rollout_batch(scn, "nsmc", np.array([g.as_vector()]))[0] == full.J
+    assert rollout_batch(scn, "nsmc", np.array([g.law_vector()]))[0] == full.J
     assert rollout(scn, g, disturbance=cut).J == part.J != full.J
     # and the trajectory is the NumPy reference's under the same per-step array
     ref = nr.simulate("nsmc", g.as_dict(), T=0.5, disturbance=d)
@@ -357,7 +357,7 @@ def test_velocity_only_excursion_latches_divergence():
     assert np.all(np.isfinite(res.x[:k])) and np.all(np.isnan(res.x[k:]))
     assert_allclose(res.x[:k], ref["x"][:k], rtol=1e-9, atol=1e-9)
     assert "diverged at t = 0.214 s" in res.diagnosis
-    assert rollout_batch(scn, "pd", np.array([g.as_vector()]))[0] == math.inf
+    assert rollout_batch(scn, "pd", np.array([g.law_vector()]))[0] == math.inf
 
 
 @pytest.mark.parametrize("specialise", [True, False])

@@ -16,16 +16,10 @@ if str(ROOT) not in sys.path:
 
 from armsmc.cli import main  # noqa: E402
 from armsmc.control.registry import controller as registry  # noqa: E402
+from armsmc.control.scenario import PAPER, Gains, default_scenario, gain_names, preset  # noqa: E402
+from armsmc.control.scenario_file import load_scenario  # noqa: E402
 from armsmc.errors import ParameterError  # noqa: E402
-from armsmc.params import (  # noqa: E402
-    PAPER,
-    ArmParams,
-    Gains,
-    default_scenario,
-    gain_names,
-    preset,
-)
-from armsmc.scenario_file import load_scenario  # noqa: E402
+from armsmc.params import ArmParams  # noqa: E402
 from armsmc.sim.simulate import csv_columns, rollout, rollout_batch, simulate  # noqa: E402
 from benchmarks import numpy_reference as nr  # noqa: E402
 from benchmarks import planar_reference as pr  # noqa: E402
@@ -119,11 +113,11 @@ def test_layout_moves_the_right_gains():
     e, de = r.e, r.de
     s = np.array(kp) * e + np.array(kd) * de + 2.0 * np.sign(e) * np.abs(e) ** 1.5
     np.testing.assert_allclose(r.s, s, rtol=1e-9, atol=1e-12)
-    pd = Gains("pd", n=3, **named, Ks=0.0, gamma=0.0, mu=1.0)
+    pd = Gains("pd", n=3, **named)
     r = simulate(scn, pd)
     np.testing.assert_allclose(r.tau, -np.array(kp) * r.e - np.array(kd) * r.de, rtol=1e-12)
     # and swapping two joints' names swaps what each joint gets
-    swapped = Gains("pd", n=3, **(named | {"kp1": kp[1], "kp2": kp[0]}), Ks=0.0, gamma=0.0, mu=1.0)
+    swapped = Gains("pd", n=3, **(named | {"kp1": kp[1], "kp2": kp[0]}))
     r2 = simulate(scn, swapped)
     np.testing.assert_allclose(r2.tau[:, 2], -kp[2] * r2.e[:, 2] - kd[2] * r2.de[:, 2], rtol=1e-12)
     assert not np.allclose(r2.tau[:, 0], r.tau[:, 0])
@@ -225,23 +219,25 @@ def test_rollout_batch_takes_a_controllers_own_vector(name):
     J = rollout_batch(scn, name, X)
     assert J[0] == math.inf
     for row, j in zip(X[1:], J[1:], strict=True):
-        assert j == rollout(scn, reg.gains(row, 2)).J
+        assert j == rollout(scn, reg.from_tuning(row, 2)).J
 
 
 def test_own_vectors_map_to_the_compiled_gains():
-    g = registry("smc").gains([0.5, 0.7, 0.9, 12.0], 3)
-    assert (g.kp1, g.kp2, g.kp3, g.kd2, g.Ks, g.gamma, g.mu) == (0.5, 0.7, 0.9, 1.0, 12.0, 0, 1)
-    assert registry("smc").vector(g) == [0.5, 0.7, 0.9, 12.0]
+    g = registry("smc").from_tuning([0.5, 0.7, 0.9, 12.0], 3)
+    assert g.as_dict() == {"lam1": 0.5, "lam2": 0.7, "lam3": 0.9, "Ks": 12.0}
+    # SMC's s = ė + λ e is the sliding law's vector with kp = λ, kd = 1, γ = 0, μ = 1
+    assert g.law_vector() == [0.5, 1.0, 0.7, 1.0, 0.9, 1.0, 12.0, 0.0, 1.0]
+    assert registry("smc").tuning_vector(g) == [0.5, 0.7, 0.9, 12.0]
     assert registry("pd").tuning_names(3) == ("kp1", "kd1", "kp2", "kd2", "kp3", "kd3")
-    assert registry("ctlqr").gains([1e4, 1.0], 2) == preset("ctlqr")
+    assert registry("ctlqr").from_tuning([1e4, 1.0], 2) == preset("ctlqr")
     with pytest.raises(ParameterError, match="3 entries"):
-        registry("pdsmc").gains([1.0, 2.0], 1)
+        registry("pdsmc").from_tuning([1.0, 2.0], 1)
     assert set(registry("nsmc").presets(2)) == {"nsmc", "nsmc-gwo", "nsmc-egwo"}
     assert registry("nsmc").presets(2)["nsmc-egwo"] == preset("nsmc-egwo")
     assert set(registry("pd").presets(3)) == {"pd"} and registry("pd").presets(3)["pd"].n == 3
     from armsmc.control import sliding
 
-    assert registry("pdsmc").law_module() is sliding
+    assert registry("pdsmc").law is sliding.LAW
 
 
 @pytest.mark.parametrize("name", ["pd", "smc", "ctlqr"])

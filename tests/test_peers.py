@@ -178,7 +178,7 @@ def test_bad_arguments(kwargs, match):
 
 
 def test_arm_objective_budget_and_seed():
-    from armsmc.params import GAIN_NAMES, PAPER
+    from armsmc.control.scenario import GAIN_NAMES, PAPER
     from armsmc.sim.simulate import rollout_batch
 
     scn = PAPER.replace(horizon=0.5)

@@ -15,8 +15,9 @@ from numpy.testing import assert_allclose
 
 from armsmc.control import laws
 from armsmc.control.laws import LawSpec
+from armsmc.control.scenario import PAPER, Gains, preset
 from armsmc.errors import ParameterError
-from armsmc.params import PAPER, ArmParams, Gains, preset
+from armsmc.params import ArmParams
 from armsmc.sim import codegen
 from armsmc.sim.codegen import BuildKey, build_functions, generate_source, load
 from armsmc.sim.simulate import library, rollout, rollout_batch, simulate
@@ -33,7 +34,7 @@ MISMATCH = ArmParams(M1=1.3, M2=0.8, L1=1.1, L2=0.9)
 
 def _ref_gains(g: Gains) -> dict:
     if g.controller == "smc":
-        return {"lam1": g.kp1, "lam2": g.kp2, "Ks": g.Ks}
+        return {"lam1": g.lam1, "lam2": g.lam2, "Ks": g.Ks}
     if g.controller == "pd":
         return {k: getattr(g, k) for k in ("kp1", "kd1", "kp2", "kd2")}
     return g.as_dict()
@@ -90,6 +91,7 @@ def test_specialised_closed_loop_equals_general_one_only_for_the_nominal_plant(s
         p = np.array([RNG.uniform(1, 500), RNG.uniform(1, 50), RNG.uniform(1, 500),
                       RNG.uniform(1, 50), RNG.uniform(0.1, 50), RNG.uniform(0, 1000),
                       RNG.uniform(1, 5)])  # fmt: skip
+        p = p[: spec.law_object.n_params(2)]  # computed torque takes kp, kd only
         d = RNG.normal(size=2)
         a = np.array(f_nom(x, t, p, arm, arm, cfg, d), float).ravel()
         b = np.array(f_gen(x, t, p, arm, arm, cfg, d), float).ravel()
@@ -153,7 +155,7 @@ def test_general_path_is_used_and_matches_numpy_when_the_plant_differs(change):
     g = preset("nsmc-egwo")
     assert not library(scn, "nsmc").key.spec.nominal_plant
     assert rollout(scn, g).J == pytest.approx(_numpy_J(scn, g), rel=1e-9)
-    X = np.array([g.as_vector(), preset("nsmc-gwo").as_vector()])
+    X = np.array([g.law_vector(), preset("nsmc-gwo").law_vector()])
     Jb = rollout_batch(scn, "nsmc", X)
     assert Jb[0] == pytest.approx(_numpy_J(scn, g), rel=1e-9)
     # The specialised loop would be wrong here: the answer really depends on the plant.
@@ -229,7 +231,7 @@ def test_compiled_loops_equal_casadi_loops_and_check_shapes():
         plain_roll = lib.vm_functions(n, "rollout").call(list(ins))
         for a, b in zip(roll, plain_roll, strict=True):
             assert np.array_equal(a, np.array(b, float))
-        P = np.array([preset(k).as_vector() for k in ("nsmc-gwo", "nsmc-egwo", "pdsmc")]).T
+        P = np.array([preset(k).law_vector() for k in ("nsmc-gwo", "nsmc-egwo", "pdsmc")]).T
         bat = lib.call("armsmc_batch", ins[0], P, *ins[2:], threads=2)
         plain_bat = lib.vm_functions(n, "batch", 3).call([ins[0], P, *ins[2:]])
         for a, b in zip(bat, plain_bat, strict=True):
@@ -256,7 +258,7 @@ def test_buffer_calls_from_several_threads_give_the_serial_results():
     from concurrent.futures import ThreadPoolExecutor
 
     scn = PAPER.replace(horizon=0.2)
-    X = np.array([preset(n).as_vector() for n in ("nsmc-egwo", "nsmc-gwo", "pdsmc")])
+    X = np.array([preset(n).law_vector() for n in ("nsmc-egwo", "nsmc-gwo", "pdsmc")])
     rows = [X[i : i + 1] * [1 + 0.01 * k, 1, 1, 1, 1, 1, 1] for k in range(4) for i in range(3)]
     serial = [rollout_batch(scn, "nsmc", r, threads=1) for r in rows]
     with ThreadPoolExecutor(4) as pool:

@@ -14,10 +14,10 @@ from armsmc.analysis import region as R
 from armsmc.analysis import region_problem as RP
 from armsmc.analysis.interval import IntervalFunction
 from armsmc.control import laws
+from armsmc.control.scenario import PAPER, preset
 from armsmc.errors import ParameterError
-from armsmc.params import PAPER, preset
 
-P_EGWO = np.array(preset("nsmc-egwo").as_vector(), float)
+P_EGWO = np.array(preset("nsmc-egwo").law_vector(), float)
 
 
 # --------------------------------------------------------------------------- interval

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from armsmc.cli.main import main
-from armsmc.params import PAPER, preset
+from armsmc.control.scenario import PAPER, preset
 from armsmc.sim.simulate import rollout, simulate
 
 from .conftest import ROOT
@@ -64,7 +64,7 @@ def test_peak_memory_of_a_long_rollout_is_small(tmp_path):
     code = textwrap.dedent(
         """
         import resource, sys
-        from armsmc.params import PAPER, preset
+        from armsmc.control.scenario import PAPER, preset
         from armsmc.sim.simulate import rollout
         from armsmc.sim.simulate import library
         scn = PAPER.replace(horizon=float(sys.argv[1]))

@@ -13,7 +13,8 @@ import pytest
 
 from armsmc.analysis import metrics
 from armsmc.cli.main import main
-from armsmc.params import PAPER, ArmParams, preset
+from armsmc.control.scenario import PAPER, preset
+from armsmc.params import ArmParams
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -154,7 +155,7 @@ def test_compare_overlays_saved_runs(tmp_path, capsys):
                  "--plot", str(png)]) == 0  # fmt: skip
     assert f"compared with {b}: ctlqr, J = " in capsys.readouterr().out
     # The recorded scenario reads back (for every controller).
-    from armsmc.scenario_file import scenario_from_dict
+    from armsmc.control.scenario_file import scenario_from_dict
 
     assert scenario_from_dict(saved["scenario"]).digest() == saved["scenario_digest"]
 

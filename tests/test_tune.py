@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from armsmc.cli.main import main
+from armsmc.control.scenario import GAIN_NAMES, PAPER, Gains, preset
 from armsmc.errors import ParameterError
-from armsmc.params import GAIN_NAMES, PAPER, Gains, preset
 from armsmc.sim.executors import (
     EXECUTORS,
     ProcessExecutor,
@@ -70,10 +70,10 @@ FINITE = (0, 2, 5)
 def _pop_with_edge_cases() -> np.ndarray:
     # Six rows, like the wolves of the other tests: every test here shares a few libraries.
     X = _population(6, seed=2)
-    X[1] = preset("nsmc").as_vector()  # Table 1's NSMC row: diverges at dt = 1 ms
+    X[1] = preset("nsmc").law_vector()  # Table 1's NSMC row: diverges at dt = 1 ms
     X[3, 6] = 0.5  # mu < 1: rejected by the law, not simulated
     # X[4] (random) diverges too (kd1 = 6.1, gamma = 849, mu = 3.6: stiff at dt = 1 ms).
-    X[5] = preset("nsmc-egwo").as_vector()
+    X[5] = preset("nsmc-egwo").law_vector()
     return X
 
 
@@ -197,7 +197,7 @@ def test_result_is_consistent_and_replays_exactly():
     s = r.settings
     assert (r.nit, r.nfev, r.history.shape) == (4, 6 * 5, (4,))
     assert r.J == r.history[-1] <= r.initial_J and np.all(np.diff(r.history) <= 0)
-    x = np.array(r.gains.as_vector())
+    x = np.array(r.gains.law_vector())
     lo, hi = np.array(s.bounds_array).T
     assert np.all((lo <= x) & (x <= hi)) and s.bounds["kp1"] == (10.0, 400.0)
     assert s.emphasis == (1.1, 1.0, 0.9) and r.success and r.controller == "nsmc"

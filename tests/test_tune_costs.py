@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from armsmc.cli.main import main
+from armsmc.control.scenario import PAPER, preset
 from armsmc.errors import ParameterError
-from armsmc.params import PAPER, preset
 from armsmc.sim.simulate import simulate
 from armsmc.tuning.tune import TuneSettings, cost_terms, tune
 
 SCN = PAPER.replace(horizon=0.5)
-X = np.array(preset("nsmc-egwo").as_vector())
+X = np.array(preset("nsmc-egwo").law_vector())
 
 
 def test_objective_is_j_plus_weighted_effort_and_chattering():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from armsmc.cli.main import main
-from armsmc.params import PAPER
+from armsmc.control.scenario import PAPER
 from armsmc.tuning.polish import GRAD_COST, polish
 from armsmc.tuning.tune import TuneSettings, tune
 

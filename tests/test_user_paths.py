@@ -120,7 +120,7 @@ def _scenario(argv):
 
 
 def test_arm_plant_reference_and_initial_state_flags():
-    from armsmc.params import PAPER
+    from armsmc.control.scenario import PAPER
 
     scn = _scenario(["simulate", "--arm-param", "M2=2.5,L1=1.5"])
     assert (scn.arm.M2, scn.arm.L1, scn.arm.M1) == (2.5, 1.5, 1.0)
@@ -139,7 +139,7 @@ def test_arm_plant_reference_and_initial_state_flags():
 
 
 def test_scenario_flags_equal_the_same_toml(tmp_path):
-    from armsmc.scenario_file import load_scenario
+    from armsmc.control.scenario_file import load_scenario
 
     toml = tmp_path / "s.toml"
     toml.write_text(
@@ -261,7 +261,7 @@ def test_case_insensitive_did_you_mean(tmp_path, capsys):
 
 
 def test_a_modified_scenario_is_not_called_paper(tmp_path, capsys):
-    from armsmc.params import PAPER
+    from armsmc.control.scenario import PAPER
 
     assert PAPER.digest() == "fadb71dd113bc1d5"  # what the committed results record
     assert _simulate_json(["--horizon", "0.2"], capsys)["scenario"] == "paper (modified: horizon)"

@@ -7,6 +7,7 @@ exit code 2. They derive from the builtin classes a Python user would expect to 
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Iterable
 
 
@@ -105,3 +106,37 @@ def check_choice(arg: str, value: object, allowed: Iterable[str]) -> str:
             f"{arg} must be one of {', '.join(allowed)}; got {shorten(value)}{hint}"
         )
     return value
+
+
+# --------------------------------------------------------------------------- values
+
+
+def _real(owner: str, name: str, value: object) -> float:
+    """Return ``value`` as a float, or raise naming ``owner.name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{owner}.{name} must be a real number; got {shorten(value)}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{owner}.{name} must be finite; got {shorten(value)}")
+    return value
+
+
+def positive(owner: str, name: str, value: object) -> float:
+    """Validate a finite, strictly positive real number."""
+    v = _real(owner, name, value)
+    if v <= 0.0:
+        raise ParameterError(f"{owner}.{name} must be > 0; got {shorten(value)}")
+    return v
+
+
+def nonnegative(owner: str, name: str, value: object) -> float:
+    """Validate a finite real number >= 0."""
+    v = _real(owner, name, value)
+    if v < 0.0:
+        raise ParameterError(f"{owner}.{name} must be >= 0; got {shorten(value)}")
+    return v
+
+
+def finite(owner: str, name: str, value: object) -> float:
+    """Validate a finite real number."""
+    return _real(owner, name, value)

@@ -1,7 +1,11 @@
-"""Settings as frozen, validated dataclasses.
+"""Settings as frozen, validated dataclasses: the arm's parameters and the concerns of an
+experiment that do not depend on the controller — the plant, the task and the numerics.
 
 Each dataclass checks its fields in ``__post_init__`` and raises
 :class:`armsmc.errors.ParameterError` naming the field, what is allowed and what was given.
+The controller (family and gains) and the whole experiment, :class:`Scenario`, are
+:mod:`armsmc.control.scenario`'s: they name controller families, which sit above the
+settings.
 """
 
 from __future__ import annotations
@@ -9,41 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from .errors import ParameterError, shorten
-
-
-def _real(owner: str, name: str, value: object) -> float:
-    """Return ``value`` as a float, or raise naming ``owner.name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{owner}.{name} must be a real number; got {shorten(value)}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{owner}.{name} must be finite; got {shorten(value)}")
-    return value
-
-
-def positive(owner: str, name: str, value: object) -> float:
-    """Validate a finite, strictly positive real number."""
-    v = _real(owner, name, value)
-    if v <= 0.0:
-        raise ParameterError(f"{owner}.{name} must be > 0; got {shorten(value)}")
-    return v
-
-
-def nonnegative(owner: str, name: str, value: object) -> float:
-    """Validate a finite real number >= 0."""
-    v = _real(owner, name, value)
-    if v < 0.0:
-        raise ParameterError(f"{owner}.{name} must be >= 0; got {shorten(value)}")
-    return v
-
-
-def finite(owner: str, name: str, value: object) -> float:
-    """Validate a finite real number."""
-    return _real(owner, name, value)
-
+from .errors import ParameterError, _real, finite, nonnegative, positive, shorten  # noqa: F401
 
 #: Most joints of a ``planar-N`` arm.
 PLANAR_MAX = 6
@@ -226,487 +196,55 @@ class ArmParams(_Named):
         return ArmParams(self.model, **{**self._values, **changes})
 
 
-# --------------------------------------------------------------------------- gains
-
-
-def gain_names(n: int) -> tuple[str, ...]:
-    """Names of the gain vector of an ``n``-joint arm, in the order of the compiled input:
-    ``kp1, kd1, …, kpn, kdn`` (per joint) then ``Ks, gamma, mu`` (shared by the joints).
-
-    >>> gain_names(2)
-    ('kp1', 'kd1', 'kp2', 'kd2', 'Ks', 'gamma', 'mu')
-    """
-    per = [f"{k}{i}" for i in range(1, n + 1) for k in ("kp", "kd")]
-    return (*per, "Ks", "gamma", "mu")
-
-
-def _joints_of_vector(size: int) -> int:
-    n, rem = divmod(size - 3, 2)
-    if size < 5 or rem:
-        raise ParameterError(
-            f"a gain vector has 2n + 3 entries for n joints (kp1, kd1, …, kpn, kdn, Ks, gamma, "
-            f"mu); got {size}"
-        )
-    return n
-
-
-#: The tuning vector of the paper, ``X = [kp1, kd1, kp2, kd2, K_s, γ, μ]``; for n joints
-#: :func:`gain_names`. It is also the gain input of every compiled law (PD and computed
-#: torque read the per-joint part).
-GAIN_NAMES = gain_names(2)
-
-#: Controllers: the sliding family shares one compiled law (SMC and PDSMC are NSMC with
-#: γ = 0), PD and the computed-torque/LQR baseline have their own.
-CONTROLLERS = ("pd", "smc", "pdsmc", "nsmc", "ctlqr")
-SLIDING = ("smc", "pdsmc", "nsmc")
-REACHING = ("decoupled", "torque", "paper")
-SWITCHING = ("sign", "sat", "tanh")
-
-
-def gain_keys(controller: str, n: int) -> tuple[str, ...]:
-    """The gain names ``controller`` accepts for an ``n``-joint arm (``--gains``,
-    ``[gains]``): PD ``kp_i, kd_i``; SMC ``lam_i, Ks``; PDSMC ``kp_i, kd_i, Ks``; NSMC
-    :func:`gain_names`; CT/LQR the LQR weights ``qe, qv, r`` (shared by the joints)."""
-    per = gain_names(n)[: 2 * n]
-    return {
-        "pd": per,
-        "smc": (*(f"lam{i}" for i in range(1, n + 1)), "Ks"),
-        "pdsmc": (*per, "Ks"),
-        "nsmc": gain_names(n),
-        "ctlqr": ("qe", "qv", "r"),
-    }[controller]
-
-
-#: Names each controller accepts in ``--gains`` / ``[gains]`` on the paper's arm.
-GAIN_KEYS = {c: gain_keys(c, 2) for c in CONTROLLERS}
-
-#: Default value of each gain name without its joint index.
-_GAIN_DEFAULTS = {"kp": 200.0, "kd": 30.0, "Ks": 10.0, "gamma": 800.0, "mu": 5.0}
-
-
-def _gains_from(controller: str, values: dict) -> Gains:
-    return Gains(controller, n=_joints_of_vector(len(values)), **values)
-
-
-class Gains(_Named):
-    """Gains of one controller, as the vector the compiled laws take.
-
-    The vector is ``kp1, kd1, …, kpn, kdn, Ks, gamma, mu`` (:func:`gain_names`): per-joint
-    surface (or PD) gains and the shared reaching gain and NSMC term. For SMC, ``s = ė + λ e``
-    is stored as ``kp = λ, kd = 1``; for PDSMC, ``γ = 0, μ = 1``; PD uses ``kp, kd`` as
-    ``τ = −kp e − kd ė``; the computed-torque/LQR baseline stores the LQR gains of the error
-    double integrator in ``kp, kd``. Gains are read as attributes (``g.kp1``, ``g.Ks``).
-
-    Parameters
-    ----------
-    controller : str
-        One of :data:`CONTROLLERS`.
-    *values : float
-        The whole vector, positionally (its length gives the joint count).
-    n : int, optional
-        Joint count; by default from the values given, else 2 (the paper's arm).
-    **named : float
-        Gains by name; names not given take defaults (kp 200, kd 30, Ks 10, γ 800, μ 5).
-
-    ``kp, kd > 0``; for the sliding family ``Ks > 0``, ``γ >= 0`` and ``μ >= 1`` (for
-    μ < 1 the equivalent control is singular at e = 0).
-    """
-
-    __slots__ = ("controller", "_values")
-
-    def __init__(self, controller: str = "nsmc", *values: float, n: int | None = None,
-                 **named: float) -> None:  # fmt: skip
-        from .errors import check_choice, closest
-
-        check_choice("controller", controller, CONTROLLERS)
-        if values:
-            nv = _joints_of_vector(len(values))
-            if n is not None and n != nv:
-                raise ParameterError(f"gains: {len(values)} values are not a {n}-joint vector")
-            n = nv
-        elif n is None:
-            idx = [int(k[2:]) for k in named if k[:2] in ("kp", "kd") and k[2:].isdigit()]
-            n = max([2, *idx])
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ParameterError(f"gains: the joint count must be an integer >= 1; got {n!r}")
-        names = gain_names(n)
-        vals = dict(zip(names, values, strict=False))
-        for k, v in named.items():
-            if k not in names:
-                raise ParameterError(
-                    f"gains.{shorten(k)} is not a gain of an {n}-joint arm{closest(k, names)}; "
-                    f"allowed: {', '.join(names)}"
-                )
-            if k in vals:
-                raise ParameterError(f"gains.{k} given twice")
-            vals[k] = v
-        out = {}
-        for k in names:
-            v = vals.get(k, _GAIN_DEFAULTS[k.rstrip("0123456789")])
-            out[k] = positive("gains", k, v) if k[:2] in ("kp", "kd") else v
-        if controller in SLIDING:
-            out["Ks"] = positive("gains", "Ks", out["Ks"])
-            out["gamma"] = nonnegative("gains", "gamma", out["gamma"])
-            mu = finite("gains", "mu", out["mu"])
-            if mu < 1.0:
-                raise ParameterError(
-                    f"gains.mu must be >= 1 (for mu < 1 the equivalent control is singular "
-                    f"at e = 0); got {out['mu']!r}"
-                )
-            out["mu"] = mu
-        else:
-            for k in ("Ks", "gamma", "mu"):
-                out[k] = finite("gains", k, out[k])
-        object.__setattr__(self, "controller", controller)
-        object.__setattr__(self, "_values", out)
-
-    _KIND = "controller"
-
-    def _missing(self, name: str) -> str:
-        return f"gains of {self.n} joints have no {name!r}"
-
-    def __reduce__(self):
-        return (_gains_from, (self.controller, dict(self._values)))
-
-    @property
-    def n(self) -> int:
-        """Number of joints."""
-        return (len(self._values) - 3) // 2
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """The names of :meth:`as_vector`, in order (:func:`gain_names`)."""
-        return tuple(self._values)
-
-    @property
-    def kp(self) -> np.ndarray:
-        """``kp1 … kpn`` as an array."""
-        return np.array([self._values[f"kp{i}"] for i in range(1, self.n + 1)])
-
-    @property
-    def kd(self) -> np.ndarray:
-        """``kd1 … kdn`` as an array."""
-        return np.array([self._values[f"kd{i}"] for i in range(1, self.n + 1)])
-
-    def as_vector(self) -> list[float]:
-        """The vector ``[kp1, kd1, …, kpn, kdn, Ks, gamma, mu]``."""
-        return list(self._values.values())
-
-    def as_dict(self) -> dict[str, float]:
-        """The gains by name (the tuning-vector names)."""
-        return dict(self._values)
-
-    def replace(self, **changes: float) -> Gains:
-        """A copy with gains changed (validated again)."""
-        return Gains(self.controller, n=self.n, **{**self._values, **changes})
-
-    @classmethod
-    def from_vector(cls, controller: str, x) -> Gains:
-        """Gains from a vector in the order of :func:`gain_names` (2n + 3 entries)."""
-        vals = [float(v) for v in x]
-        return cls(controller, *vals, n=_joints_of_vector(len(vals)))
-
-    @classmethod
-    def from_user(
-        cls, controller: str, values: dict[str, float], base: Gains | None = None,
-        n: int | None = None,
-    ) -> Gains:  # fmt: skip
-        """Gains from user-given names (:func:`gain_keys`) over ``base``, for ``n`` joints
-        (default: ``base``'s, else 2)."""
-        from .errors import check_choice
-
-        check_choice("controller", controller, CONTROLLERS)
-        n = n if n is not None else (base.n if base is not None else 2)
-        allowed = gain_keys(controller, n)
-        for k in values:
-            if k not in allowed:
-                raise ParameterError(
-                    f"gain {shorten(k)} is not a gain of {controller}{_hint(k, allowed)}; "
-                    f"allowed: {', '.join(allowed)}"
-                )
-        usable = base is not None and base.controller == controller and base.n == n
-        start = base.as_dict() if usable else default_gains(controller, n).as_dict()
-        vals = dict(start)
-        if controller == "smc":
-            for i in range(1, n + 1):
-                if f"lam{i}" in values:
-                    vals[f"kp{i}"] = values[f"lam{i}"]
-            if "Ks" in values:
-                vals["Ks"] = values["Ks"]
-            vals.update({f"kd{i}": 1.0 for i in range(1, n + 1)}, gamma=0.0, mu=1.0)
-        elif controller == "ctlqr":
-            weights = {"qe": 1.0e4, "qv": 1.0, "r": 1.0}
-            weights.update(values)
-            return lqr_gains(**weights, n=n)
-        else:
-            vals.update(values)
-            if controller == "pdsmc":
-                vals.update(gamma=0.0, mu=1.0)
-        return cls(controller, n=n, **vals)
-
-
-def _hint(name: str, allowed) -> str:
-    from .errors import closest
-
-    return closest(name, allowed)
-
-
-def lqr_gains(qe: float = 1.0e4, qv: float = 1.0, r: float = 1.0, n: int = 2) -> Gains:
-    """Computed-torque outer-loop gains from LQR on the error double integrator.
-
-    With ``τ = B(q̈_d − kp e − kd ė) + C q̇ + G`` each joint's error obeys ``ë = v``; the
-    LQR gain of ``(e, ė)`` for ``Q = diag(qe, qv)``, ``R = r`` (python-control
-    ``control.lqr``) gives ``v = −kp e − kd ė``.
-    """
-    import control
-
-    qe = positive("gains", "qe", qe)
-    qv = nonnegative("gains", "qv", qv)
-    r = positive("gains", "r", r)
-    A = np.array([[0.0, 1.0], [0.0, 0.0]])
-    Bm = np.array([[0.0], [1.0]])
-    try:
-        K, _, _ = control.lqr(A, Bm, np.diag([qe, qv]), np.array([[r]]))
-        kp, kd = float(K[0, 0]), float(K[0, 1])
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-        kp = kd = math.nan
-    # Exactly kp = sqrt(qe/r), kd = sqrt((qv + 2 sqrt(qe r))/r); extreme weights break the
-    # solver (no solution, or a wrong sign): one line, not a traceback.
-    if not (math.isfinite(kp) and math.isfinite(kd) and kp > 0 and kd > 0):
-        raise ParameterError(
-            f"gains qe={qe:g}, qv={qv:g}, r={r:g}: the LQR solver finds no stabilising gains "
-            "for weights this extreme; use less extreme ratios qe/r and qv/r"
-        )
-    per = {k: (kp if k.startswith("kp") else kd) for k in gain_names(n)[: 2 * n]}
-    return Gains("ctlqr", n=n, **per, Ks=0.0, gamma=0.0, mu=1.0)
-
-
-#: Gain presets: section 6 and Table 1 of the paper (and the LQR baseline beyond it).
-PRESETS: dict[str, Gains] = {
-    "pd": Gains("pd", 200.0, 30.0, 200.0, 30.0, 0.0, 0.0, 1.0),
-    "smc": Gains("smc", 0.1, 1.0, 0.1, 1.0, 10.0, 0.0, 1.0),
-    "pdsmc": Gains("pdsmc", 200.0, 30.0, 200.0, 30.0, 10.0, 0.0, 1.0),
-    "nsmc": Gains("nsmc", 200.0, 30.0, 200.0, 30.0, 10.0, 800.0, 5.0),
-    "nsmc-gwo": Gains("nsmc", 325.4975, 11.7131, 323.9779, 18.4774, 5.3635, 876.8679, 1.0410),
-    "nsmc-egwo": Gains("nsmc", 345.1600, 10.0639, 353.9430, 10.7992, 5.1602, 821.2728, 1.0031),
-}
-_DEFAULT_PRESET = {"pd": "pd", "smc": "smc", "pdsmc": "pdsmc", "nsmc": "nsmc", "ctlqr": "pd"}
-
-
-def default_gains(controller: str, n: int = 2) -> Gains:
-    """The default gains of ``controller`` for ``n`` joints: each joint takes the paper's
-    default preset's joint values (PD ``kp = 200, kd = 30``; SMC ``λ = 0.1, Ks = 10``; PDSMC
-    ``200, 30, Ks = 10``; NSMC ``200, 30, Ks = 10, γ = 800, μ = 5``), CT/LQR the LQR gains of
-    ``qe = 1e4, qv = 1, r = 1``. For ``n = 2`` these are the presets ``pd``, ``smc``, ….
-    """
-    from .errors import check_choice
-
-    check_choice("controller", controller, CONTROLLERS)
-    if controller == "ctlqr":
-        return lqr_gains(n=n)
-    base = PRESETS[_DEFAULT_PRESET[controller]].as_dict()
-    per = {f"{k}{i}": base[f"{k}1"] for i in range(1, n + 1) for k in ("kp", "kd")}
-    return Gains(controller, n=n, **per, Ks=base["Ks"], gamma=base["gamma"], mu=base["mu"])
-
-
-def preset(name: str, n: int = 2) -> Gains:
-    """The gains of a named preset (``pd``, ``smc``, ``pdsmc``, ``nsmc``, ``nsmc-gwo``,
-    ``nsmc-egwo``, ``ctlqr``). For an ``n``-joint arm the controller presets are
-    :func:`default_gains`; the paper's tuned presets exist for its 2-joint arm only."""
-    from .errors import check_choice
-
-    check_choice("preset", name, [*PRESETS, "ctlqr"])
-    if n != 2 and name in CONTROLLERS:
-        return default_gains(name, n)
-    if n != 2:
-        raise ParameterError(
-            f"preset {name} holds the paper's gains for its 2-joint arm; an arm of {n} joints "
-            f"takes one of {', '.join(CONTROLLERS)}"
-        )
-    return lqr_gains() if name == "ctlqr" else PRESETS[name]
-
-
-# --------------------------------------------------------------------------- bounds
-
-#: Default tuning bounds (our assumption; they contain Table 1). Every joint of an n-joint
-#: arm takes the same per-joint box (:func:`default_bounds`).
-DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
-    "kp1": (1.0, 500.0),
-    "kd1": (1.0, 50.0),
-    "kp2": (1.0, 500.0),
-    "kd2": (1.0, 50.0),
-    "Ks": (0.1, 50.0),
-    "gamma": (0.0, 1000.0),
-    "mu": (1.0, 5.0),
-}
-
-
-def default_bounds(n: int = 2) -> dict[str, tuple[float, float]]:
-    """The default tuning box of an ``n``-joint arm: ``kp_i ∈ [1, 500]``, ``kd_i ∈ [1, 50]``,
-    ``Ks ∈ [0.1, 50]``, ``γ ∈ [0, 1000]``, ``μ ∈ [1, 5]``."""
-    per = {"kp": DEFAULT_BOUNDS["kp1"], "kd": DEFAULT_BOUNDS["kd1"]}
-    out = {k: per[k[:2]] for k in gain_names(n)[: 2 * n]}
-    out.update({k: DEFAULT_BOUNDS[k] for k in ("Ks", "gamma", "mu")})
-    return out
-
-
-def validate_bounds(bounds: dict, n: int = 2) -> dict[str, tuple[float, float]]:
-    """Check a name → (lo, hi) mapping over :func:`gain_names` of ``n`` joints; missing
-    names default (:func:`default_bounds`)."""
-    names = gain_names(n)
-    out = default_bounds(n)
-    for k, v in bounds.items():
-        if k not in names:
-            raise ParameterError(
-                f"bounds: {shorten(k)} is not a tuning parameter{_hint(k, names)}; "
-                f"allowed: {', '.join(names)}"
-            )
-        try:
-            lo, hi = v
-        except (TypeError, ValueError):
-            raise ParameterError(f"bounds.{k} must be a pair [lo, hi]; got {shorten(v)}") from None
-        lo, hi = finite("bounds", f"{k}[0]", lo), finite("bounds", f"{k}[1]", hi)
-        if lo >= hi:
-            raise ParameterError(f"bounds.{k} needs lo < hi; got [{lo:g}, {hi:g}]")
-        out[k] = (lo, hi)
-    if out["mu"][0] < 1.0:
-        raise ParameterError(f"bounds.mu must lie in [1, inf) (mu >= 1); got {out['mu']}")
-    for k in (*names[: 2 * n], "Ks"):
-        if out[k][0] <= 0:
-            raise ParameterError(f"bounds.{k} must be > 0 (the law needs it positive)")
-    if out["gamma"][0] < 0:
-        raise ParameterError("bounds.gamma must be >= 0")
-    return out
-
-
-# --------------------------------------------------------------------------- scenario
+# --------------------------------------------------------------------------- plant
 
 #: Most integration steps one rollout may take (a recorded trajectory, its signals and the
 #: disturbance input take about 130 bytes per step: 2·10⁶ steps ≈ 260 MB).
 MAX_STEPS = 2_000_000
+#: Integrators of the closed loop (``numerics.integrator``).
+INTEGRATORS = ("rk4",)
+
+
+def arm_table(arm: ArmParams) -> dict:
+    """The ``[arm]`` table of ``arm`` (the model named unless it is the paper's, so the
+    paper scenario's description and digest are those of earlier versions)."""
+    d = arm.as_dict()
+    return d if arm.model == "paper" else {"model": arm.model, **d}
 
 
 @dataclass(frozen=True)
-class Scenario:
-    """Everything that defines one closed-loop experiment except the gains being tuned.
-
-    Fields marked * are our assumptions where the paper is silent (docs/assumptions.md).
+class Plant:
+    """The arm of an experiment: the controller's nominal model and the simulated arm.
 
     Attributes
     ----------
-    name : str
-        Label used in reports.
     arm : ArmParams
-        The controller's nominal model (*).
+        The controller's nominal model (the paper gives no values: ours are assumed).
     plant : ArmParams or None
-        The simulated arm; ``None`` means equal to ``arm`` (no model mismatch).
-    reference : tuple of str
-        ``q_d(t)`` per joint, expressions in ``t`` (whitelisted, see :mod:`armsmc.expr`).
-    q0, dq0 : tuple of float
-        Initial joint angles and velocities.
-    horizon : float
-        T in s, > 0 (*: 10 s).
-    dt : float
-        RK4 step in s, > 0 (*: 1 ms); ``horizon/dt`` must be (close to) an integer.
-    controller : str
-        Default controller of the scenario.
-    gains : Gains
-        Default gains of the scenario.
-    reaching, switching : str
-        Reaching term (``decoupled``, ``torque``, ``paper``) and switching function
-        (``sign``, ``sat``, ``tanh``).
-    phi : float
-        Boundary layer of ``sat``/``tanh``, > 0.
-    noise_std : float
-        σ of the disturbance ``d_k ~ σ N(0, 1)`` per joint and step (eq. 29 uses 2), >= 0.
-    seed : int
-        Seed of the disturbance generator.
+        The simulated arm's parameters; ``None`` means equal to ``arm`` (no mismatch). The
+        simulated arm adds the arm's own friction and torque limits.
     torque_limit : tuple of float or None
-        Per-joint ``|τ| <= limit``, or no limit.
-    divergence_bound : float
-        A rollout with ``|q|`` or ``|q̇|`` above this (or non-finite) has diverged.
-    bounds : dict
-        Tuning bounds per name of :data:`GAIN_NAMES`.
+        A per-joint ``|τ| <= limit`` of the experiment, over the arm's own limits.
     """
 
-    name: str = "paper"
     arm: ArmParams = ArmParams()
     plant: ArmParams | None = None
-    reference: tuple[str, ...] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
-    q0: tuple[float, ...] = (math.pi, -math.pi)
-    dq0: tuple[float, ...] = (0.0, 0.0)
-    horizon: float = 10.0
-    dt: float = 1e-3
-    controller: str = "nsmc"
-    gains: Gains = PRESETS["nsmc-egwo"]
-    reaching: str = "decoupled"
-    switching: str = "sign"
-    phi: float = 0.05
-    noise_std: float = 0.0
-    seed: int = 0
     torque_limit: tuple[float, ...] | None = None
-    divergence_bound: float = 1e6
-    bounds: tuple = tuple(DEFAULT_BOUNDS.items())
 
     def __post_init__(self) -> None:
-        from .errors import check_choice
-        from .expr import canonical
-
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise ParameterError(f"scenario.name must be a non-empty string; got {self.name!r}")
         if not isinstance(self.arm, ArmParams):
             raise ParameterError(f"scenario.arm must be ArmParams; got {type(self.arm).__name__}")
         if self.plant is not None and not isinstance(self.plant, ArmParams):
             raise ParameterError("scenario.plant must be ArmParams or None")
-        n = self.arm.n
         if self.plant is not None and self.plant.model != self.arm.model:
             raise ParameterError(
                 f"scenario.plant must be the same arm model as scenario.arm ({self.arm.model}); "
                 f"got {self.plant.model}"
             )
-        if isinstance(self.reference, str) or len(self.reference) != n:
-            raise ParameterError(
-                f"scenario.reference needs {n} expressions (one per joint of the "
-                f"{self.arm.model} arm); got {shorten(self.reference)}"
-            )
-        # The canonical text of each expression, never the user's string (expr.canonical).
-        ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
-        object.__setattr__(self, "reference", ref)
-        for fld in ("q0", "dq0"):
-            vals = getattr(self, fld)
-            v = tuple(finite("scenario", f"{fld}[{i}]", x) for i, x in enumerate(vals))
-            if len(v) != n:
-                raise ParameterError(
-                    f"scenario.{fld} needs {n} values (one per joint); got {len(v)}"
-                )
-            object.__setattr__(self, fld, v)
-        object.__setattr__(self, "horizon", positive("scenario", "horizon", self.horizon))
-        object.__setattr__(self, "dt", positive("scenario", "dt", self.dt))
-        steps = self.horizon / self.dt
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            raise ParameterError(
-                f"scenario.horizon/dt must be a whole number of steps; got "
-                f"{self.horizon:g}/{self.dt:g} = {steps:g}"
-            )
-        if round(steps) > MAX_STEPS:
-            raise ParameterError(
-                f"scenario.horizon/dt = {round(steps)} steps is more than the {MAX_STEPS} allowed "
-                "(memory); use a larger dt or a shorter horizon"
-            )
-        check_choice("scenario.controller", self.controller, CONTROLLERS)
-        check_choice("scenario.reaching", self.reaching, REACHING)
-        check_choice("scenario.switching", self.switching, SWITCHING)
-        if not isinstance(self.gains, Gains):
-            raise ParameterError("scenario.gains must be Gains")
-        if self.gains.n != n:
-            raise ParameterError(
-                f"scenario.gains are for {self.gains.n} joints; the {self.arm.model} arm has {n}"
-            )
-        object.__setattr__(self, "phi", positive("scenario", "phi", self.phi))
-        object.__setattr__(self, "noise_std", nonnegative("scenario", "noise_std", self.noise_std))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ParameterError(f"scenario.seed must be an integer >= 0; got {self.seed!r}")
+        n = self.arm.n
         if self.torque_limit is not None:
+            if isinstance(self.torque_limit, (str, bytes)):
+                raise ParameterError("scenario.torque_limit must be numbers, one per joint")
             lim = tuple(
                 positive("scenario", f"torque_limit[{i}]", x)
                 for i, x in enumerate(self.torque_limit)
@@ -714,144 +252,205 @@ class Scenario:
             if len(lim) != n:
                 raise ParameterError(f"scenario.torque_limit needs {n} values (one per joint)")
             object.__setattr__(self, "torque_limit", lim)
-        bound = positive("scenario", "divergence_bound", self.divergence_bound)
-        object.__setattr__(self, "divergence_bound", bound)
-        b = dict(self.bounds) if not isinstance(self.bounds, dict) else self.bounds
-        object.__setattr__(self, "bounds", tuple(validate_bounds(b, n).items()))
 
-    # ----------------------------------------------------------------- derived values
     @property
     def n(self) -> int:
-        """Number of joints of the arm."""
+        """Number of joints."""
         return self.arm.n
 
     @property
-    def gain_names(self) -> tuple[str, ...]:
-        """Names of the gain vector (:func:`gain_names` of the arm's joint count)."""
-        return gain_names(self.n)
-
-    @property
-    def n_steps(self) -> int:
-        """Number of RK4 steps, ``round(horizon/dt)``."""
-        return int(round(self.horizon / self.dt))
-
-    @property
-    def plant_params(self) -> ArmParams:
-        """The simulated arm (the nominal one unless a plant was given)."""
+    def params(self) -> ArmParams:
+        """The simulated arm's parameters (the nominal ones unless a plant was given)."""
         return self.plant if self.plant is not None else self.arm
 
     @property
     def effective_torque_limit(self) -> tuple[float, ...] | None:
-        """The torque limit the plant applies per joint: the smaller of
-        :attr:`torque_limit` and the arm's own limits (a URDF ``effort``); ``None`` when
-        neither limits any joint."""
+        """The limit the plant applies per joint: the smaller of :attr:`torque_limit` and
+        the arm's own (a URDF ``effort``); ``None`` when neither limits any joint."""
         own = arm_torque_limits(self.arm.model)
         user = self.torque_limit or (math.inf,) * self.n
         lim = tuple(min(a, b) for a, b in zip(own, user, strict=True))
         return None if all(math.isinf(v) for v in lim) else lim
 
     @property
-    def bounds_dict(self) -> dict[str, tuple[float, float]]:
-        return dict(self.bounds)
-
-    def replace(self, **changes) -> Scenario:
-        """A copy with fields changed (validated again)."""
-        import dataclasses
-
-        return dataclasses.replace(self, **changes)
-
-    def disturbance(self, seed: int | None = None) -> np.ndarray:
-        """The per-step disturbance, shape (n_steps, n joints): ``σ N(0, 1)`` from a seeded
-        ``numpy.random.Generator`` (zeros when σ = 0)."""
-        shape = (self.n_steps, self.n)
-        if self.noise_std == 0.0:
-            return np.zeros(shape)
-        rng = np.random.default_rng(self.seed if seed is None else seed)
-        return self.noise_std * rng.standard_normal(shape)
+    def nominal(self) -> bool:
+        """Whether the simulated arm is the nominal model, without limit or friction."""
+        return (
+            self.effective_torque_limit is None
+            and self.params.as_vector() == self.arm.as_vector()
+            and not arm_has_friction(self.arm.model)
+        )
 
     def to_dict(self) -> dict:
-        """Plain, TOML-compatible description (the inverse of
-        :func:`armsmc.scenario_file.scenario_from_dict`)."""
-        d = {
-            "name": self.name,
-            "controller": self.controller,
-            "horizon": self.horizon,
-            "dt": self.dt,
-            "reaching": self.reaching,
-            "switching": self.switching,
-            "phi": self.phi,
-            "noise_std": self.noise_std,
-            "seed": self.seed,
-            "divergence_bound": self.divergence_bound,
-            "arm": _arm_table(self.arm),
-            "reference": {f"qd{i + 1}": r for i, r in enumerate(self.reference)},
-            "initial": {"q": list(self.q0), "dq": list(self.dq0)},
-            "gains": self.gains.as_dict(),
-            "bounds": {k: list(v) for k, v in self.bounds},
-        }
+        """The ``arm``, ``plant`` and ``torque_limit`` entries of a scenario's table."""
+        d = {"arm": arm_table(self.arm)}
         if self.plant is not None:
-            d["plant"] = _arm_table(self.plant)
+            d["plant"] = arm_table(self.plant)
         if self.torque_limit is not None:
             d["torque_limit"] = list(self.torque_limit)
         return d
 
-    def digest(self) -> str:
-        """SHA-256 (first 16 hex digits) of the scenario's canonical JSON, without its default
-        controller and gains (so tuned gains can be matched to the experiment they were
-        tuned on, whatever gains the scenario file carries)."""
-        import hashlib
-        import json
 
-        d = self.to_dict()
-        d.pop("gains")
-        d.pop("controller")
-        d["name"] = unmarked_name(self.name)  # "(modified: ...)" labels, it does not define
-        text = json.dumps(d, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+# --------------------------------------------------------------------------- task
 
 
-def _arm_table(arm: ArmParams) -> dict:
-    """The ``[arm]`` table of ``arm`` (the model named unless it is the paper's, so the
-    paper scenario's description and digest are those of earlier versions)."""
-    d = arm.as_dict()
-    return d if arm.model == "paper" else {"model": arm.model, **d}
+@dataclass(frozen=True)
+class Task:
+    """What the arm is asked to do: follow a reference from a start, for a time, under a
+    disturbance.
 
-
-def default_scenario(model: str = "paper") -> Scenario:
-    """The scenario an arm model runs on when nothing else is given.
-
-    ``paper``: :data:`PAPER`. ``planar-N`` (our choice, README "Arms"): the arm's default
-    parameters (1 kg, 1 m, g = 9.81), the reference ``q_di = 0.5 sin((i + 1) t)`` rad, the
-    initial state at rest in the upright configuration (``q = q̇ = 0``), NSMC with
-    :func:`default_gains` and :func:`default_bounds` per joint, and otherwise the paper's
-    settings (T = 10 s, dt = 1 ms, decoupled reaching, ``sign`` switching). A described arm
-    (a shipped arm or a file) the same, at its file's parameters, named after the arm, with
-    its own torque limits applied in the plant (:attr:`Scenario.effective_torque_limit`).
+    Attributes
+    ----------
+    reference : tuple of str
+        ``q_d(t)`` per joint, expressions in ``t`` (whitelisted, :mod:`armsmc.expr`); kept as
+        their canonical text (:func:`armsmc.expr.canonical`).
+    q0, dq0 : tuple of float
+        The initial joint positions and velocities.
+    horizon : float
+        T in s, > 0 (the paper is silent: 10 s assumed).
+    noise_std : float
+        σ of the disturbance ``d_k ~ σ N(0, 1)`` per joint and step (eq. 29 uses 2), >= 0.
+    seed : int
+        Seed of the disturbance generator, >= 0.
     """
-    n = arm_joints(model)
-    if model == "paper":
-        return PAPER
-    name = model
-    if model not in ARM_MODELS:
-        from .models.arm import describe
 
-        name = describe(model).name
-    return Scenario(
-        name=name,
-        arm=ArmParams(model),
-        reference=tuple(f"0.5*sin({i + 1}*t)" for i in range(1, n + 1)),
-        q0=(0.0,) * n,
-        dq0=(0.0,) * n,
-        gains=default_gains("nsmc", n),
-        bounds=tuple(default_bounds(n).items()),
-    )
+    reference: tuple[str, ...] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
+    q0: tuple[float, ...] = (math.pi, -math.pi)
+    dq0: tuple[float, ...] = (0.0, 0.0)
+    horizon: float = 10.0
+    noise_std: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        from .expr import canonical
+
+        if isinstance(self.reference, str) or not isinstance(self.reference, (tuple, list)):
+            raise ParameterError(
+                f"scenario.reference needs one expression per joint; got {shorten(self.reference)}"
+            )
+        # The canonical text of each expression, never the user's string (expr.canonical).
+        ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
+        object.__setattr__(self, "reference", ref)
+        for fld in ("q0", "dq0"):
+            vals = getattr(self, fld)
+            if isinstance(vals, (str, bytes)):
+                raise ParameterError(f"scenario.{fld} needs numbers, one per joint")
+            v = tuple(finite("scenario", f"{fld}[{i}]", x) for i, x in enumerate(vals))
+            object.__setattr__(self, fld, v)
+        object.__setattr__(self, "horizon", positive("scenario", "horizon", self.horizon))
+        object.__setattr__(self, "noise_std", nonnegative("scenario", "noise_std", self.noise_std))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"scenario.seed must be an integer >= 0; got {self.seed!r}")
+
+    def check_joints(self, n: int, arm: str) -> None:
+        """One value per joint of an ``n``-joint arm (one line naming the field)."""
+        if len(self.reference) != n:
+            raise ParameterError(
+                f"scenario.reference needs {n} expressions (one per joint of the {arm} arm); "
+                f"got {shorten(self.reference)}"
+            )
+        for fld in ("q0", "dq0"):
+            got = len(getattr(self, fld))
+            if got != n:
+                raise ParameterError(f"scenario.{fld} needs {n} values (one per joint); got {got}")
+
+    def to_dict(self) -> dict:
+        return {
+            "horizon": self.horizon,
+            "noise_std": self.noise_std,
+            "seed": self.seed,
+            "reference": {f"qd{i + 1}": r for i, r in enumerate(self.reference)},
+            "initial": {"q": list(self.q0), "dq": list(self.dq0)},
+        }
+
+
+# --------------------------------------------------------------------------- numerics
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """How the closed loop is integrated.
+
+    Attributes
+    ----------
+    dt : float
+        The integrator's step in s, > 0 (the paper is silent: 1 ms assumed).
+    integrator : str
+        ``rk4`` (classic fourth-order Runge–Kutta, fixed step; :data:`INTEGRATORS`).
+    control_period : float or None
+        ``None``: the law is evaluated at every stage of the integrator (a continuous-time
+        controller). A period ``T`` (a whole multiple of ``dt``): the law is evaluated from
+        the state at ``t_k = kT`` and its torque held until ``t_{k+1}`` (a sampled-data
+        controller; every stage inside uses the held torque).
+    divergence_bound : float
+        A rollout with ``|q|`` or ``|q̇|`` above this (or a non-finite value) has diverged.
+    """
+
+    dt: float = 1e-3
+    integrator: str = "rk4"
+    control_period: float | None = None
+    divergence_bound: float = 1e6
+
+    def __post_init__(self) -> None:
+        from .errors import check_choice
+
+        object.__setattr__(self, "dt", positive("scenario", "dt", self.dt))
+        check_choice("scenario.integrator", self.integrator, INTEGRATORS)
+        if self.control_period is not None:
+            T = positive("scenario", "control_period", self.control_period)
+            m = T / self.dt
+            if abs(m - round(m)) > 1e-9 * max(1.0, m) or round(m) < 1:
+                raise ParameterError(
+                    f"scenario.control_period must be a whole multiple of dt = {self.dt:g} s; "
+                    f"got {T:g} s ({m:g} steps)"
+                )
+            object.__setattr__(self, "control_period", T)
+        bound = positive("scenario", "divergence_bound", self.divergence_bound)
+        object.__setattr__(self, "divergence_bound", bound)
+
+    @property
+    def hold_steps(self) -> int:
+        """Steps per control period (0: a continuous-time controller)."""
+        if self.control_period is None:
+            return 0
+        return int(round(self.control_period / self.dt))
+
+    def steps(self, horizon: float) -> int:
+        """The number of steps of ``horizon``, which must be whole and at most
+        :data:`MAX_STEPS` (one line otherwise)."""
+        steps = horizon / self.dt
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ParameterError(
+                f"scenario.horizon/dt must be a whole number of steps; got "
+                f"{horizon:g}/{self.dt:g} = {steps:g}"
+            )
+        if round(steps) < 1:
+            raise ParameterError(
+                f"scenario.horizon = {horizon:g} s is shorter than one step (dt = {self.dt:g} s)"
+            )
+        if round(steps) > MAX_STEPS:
+            raise ParameterError(
+                f"scenario.horizon/dt = {round(steps)} steps is more than the {MAX_STEPS} allowed "
+                "(memory); use a larger dt or a shorter horizon"
+            )
+        return int(round(steps))
+
+    def to_dict(self) -> dict:
+        """``dt`` and ``divergence_bound``, and the integrator and control period when they
+        are not the defaults (so a scenario's description and digest stay those of 0.1)."""
+        d = {"dt": self.dt, "divergence_bound": self.divergence_bound}
+        if self.integrator != "rk4":
+            d["integrator"] = self.integrator
+        if self.control_period is not None:
+            d["control_period"] = self.control_period
+        return d
 
 
 _MODIFIED_RE = r"(.*) \(modified: (.*)\)"
 
 
 def unmarked_name(name: str) -> str:
-    """``name`` without the ``" (modified: ...)"`` of :func:`mark_modified`.
+    """``name`` without the ``" (modified: ...)"`` of a changed scenario's label.
 
     >>> unmarked_name("paper (modified: horizon)")
     'paper'
@@ -860,7 +459,3 @@ def unmarked_name(name: str) -> str:
 
     m = re.fullmatch(_MODIFIED_RE, name)
     return m.group(1) if m else name
-
-
-#: The paper scenario (docs/assumptions.md, "The paper scenario").
-PAPER = Scenario()

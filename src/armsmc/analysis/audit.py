@@ -64,23 +64,17 @@ import numpy as np
 
 from .. import __version__
 from ..control import laws
+from ..control.scenario import PAPER, PRESETS, Gains, Scenario, lqr_gains
 from ..errors import ParameterError
 from ..io import jsonable as _jsonable
-from ..params import (
-    PAPER,
-    PRESETS,
-    SLIDING,
-    Gains,
-    Scenario,
-    lqr_gains,
-)
 from ..sim.simulate import SimResult, simulate
+from . import conditions
 from .symbolic import sliding_dynamics, symbolic_audit
 
 #: Version of the JSON schema written by :meth:`AuditReport.to_dict`.
 SCHEMA = 1
 #: The sign band is this many times the switching term's largest one-step change of ``s``.
-BAND_FACTOR = 2.0
+BAND_FACTOR = conditions.BAND_FACTOR
 #: Verdicts.
 PASS, FAIL, NOT_APPLICABLE = "pass", "fail", "not applicable"
 
@@ -153,7 +147,7 @@ def default_name(scn: Scenario, gains: Gains) -> str:
     """
     label = preset_name(gains)
     parts = [label or gains.controller]
-    if gains.controller in SLIDING:
+    if gains.family.law.options:
         parts += [scn.reaching, scn.switching]
     if label is None or _scenario_key(scn) != _scenario_key(PAPER.replace(switching=scn.switching)):
         blob = json.dumps([_scenario_key(scn), gains.as_dict()], sort_keys=True)
@@ -204,15 +198,16 @@ def sdot_function(spec: laws.LawSpec) -> ca.Function:
     lay = spec.layout
     de_dt = cl.xdot[lay.q] - cl.ref.dqd
     dde = cl.xdot[lay.dq] - cl.ref.ddqd
-    Ke_, Kv_, _, _, _ = laws.unpack_gains(cl.p)
-    sdot = Ke_ * de_dt + Kv_ * dde
-    if spec.law == "sliding":
-        sdot = sdot + laws.dphi_de(cl.e, cl.p) * de_dt
-    _, _, _, tau_s = laws.control(spec, cl.x, cl.ref, cl.p, cl.arm, cl.cfg, parts=True)
-    sw = Kv_ * laws.solve_spd(laws.arm_sx(cl.x, cl.plant, spec.arm).B, tau_s)
+    g = spec.law_object.unpack(cl.p)
+    sdot = g["kp"] * de_dt + g["kd"] * dde
+    if "gamma" in g:  # the NSMC surface: its term's analytic derivative
+        sdot = sdot + g["gamma"] * g["mu"] * ca.fabs(cl.e) ** (g["mu"] - 1) * de_dt
+    out = laws.control(spec, cl.x, cl.ref, cl.p, cl.arm, cl.cfg, cl.xc, parts=True)
+    sw = g["kd"] * laws.solve_spd(laws.arm_sx(cl.x, cl.plant, spec.arm).B, out.tau_s)
+    x = ca.vertcat(cl.x, cl.xc)  # (q, q̇) and the law's own states
     return ca.Function(
         "armsmc_sdot",
-        [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
+        [x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d],
         [cl.s, sdot, sw],
         ["x", "t", "p", "arm", "plant", "cfg", "d"],
         ["s", "sdot", "sdot_switch"],
@@ -266,21 +261,16 @@ def trajectory_signals(res: SimResult, n: int | None = None) -> dict[str, np.nda
         d = np.zeros((len(res.t), scn.n))
     else:
         d = np.vstack([res.disturbance, res.disturbance[-1:]])
-    lim = scn.effective_torque_limit or (math.inf,) * scn.n
-    cfg = np.array([scn.phi, *lim], float)
-    args = (
-        np.array(gains.as_vector(), float),
-        np.array(scn.arm.as_vector(), float),
-        np.array(scn.plant_params.as_vector(), float),
-        cfg,
-    )
+    ins = scn.inputs(gains, steps=0)  # the one packing of the compiled inputs
+    args = (ins.p, ins.arm, ins.plant, ins.cfg)
     out = {"t": res.t[:n], "d": d[:n], "e": res.e[:n], "de": res.de[:n]}
     if n == 0:
         z = np.zeros((0, scn.n))
         out.update(s=z, sdot=z, sdot_switch=z, sdot_nominal=z)
         return out
     F = f.map(n)
-    X, T = res.x[:n].T, res.t[None, :n]
+    xs = res.x if res.xc is None else np.hstack([res.x, res.xc])
+    X, T = xs[:n].T, res.t[None, :n]
     s, sdot, sw = (np.array(v, float).T for v in F(X, T, *args, d[:n].T))
     _, sdot0, _ = (np.array(v, float).T for v in F(X, T, *args, np.zeros((scn.n, n))))
     out.update(s=s, sdot=sdot, sdot_switch=sw, sdot_nominal=sdot0)
@@ -350,8 +340,8 @@ class AuditReport:
                 "preset": preset_name(g),
                 "law": {
                     "law": self.spec.law,
-                    "reaching": scn.reaching if g.controller in SLIDING else None,
-                    "switching": scn.switching if g.controller in SLIDING else None,
+                    "reaching": scn.reaching if g.family.law.options else None,
+                    "switching": scn.switching if g.family.law.options else None,
                 },
                 "figures": self.figures,
                 "violations": self.violations,
@@ -481,6 +471,8 @@ def _interval_rows(
         n = i1 - i0 + 1
         neg0 = V0[sl] < 0
         cause = "disturbance" if neg0.all() else ("law" if not neg0.any() else "mixed")
+        if np.isnan(V0[sl]).all():
+            cause = "unknown"  # the sampled condition: the disturbance acts between instants
         row = {
             "t_start": float(t[i0]),
             "t_end": float(t[i1]),
@@ -537,31 +529,43 @@ def audit_trajectory(
 
     t0 = time.perf_counter()
     scn, gains = res.scenario, res.gains
-    sliding = gains.controller in SLIDING
+    sliding = gains.family.condition == "reaching"
     if band is not None:
         band = float(band)
         if not math.isfinite(band) or band <= 0:
             raise ParameterError(f"--band must be a positive number; got {band!r}")
     name = check_name(name) if name is not None else default_name(scn, gains)
     raw = trajectory_signals(res)
-    m = len(raw["t"])
-    s, sdot, sw = raw["s"], raw["sdot"], raw["sdot_switch"]
-    V = 0.5 * np.sum(s * s, axis=1)
-    Vdot = np.sum(s * sdot, axis=1)
-    Vdot0 = np.sum(s * raw["sdot_nominal"], axis=1)
-    Kv = gains.kd
+    kind = conditions.kind_of(scn, gains)
+    if kind == "stsmc":
+        cond = conditions.stsmc(raw, res, band)
+    elif kind == "sampled":
+        cond = conditions.sampled(raw, res, band)
+    else:
+        cond = conditions.reaching(raw, scn, gains, band)
+    sliding = sliding or kind in ("stsmc", "sampled")
+    at = np.searchsorted(raw["t"], cond.t)  # the audited samples among the recorded ones
+    raw = {k: (v[at] if k in ("t", "d", "e", "de", "sdot_switch", "sdot_nominal") else v)
+           for k, v in raw.items()}  # fmt: skip
+    m = len(cond.t)
+    s, sdot, sw = cond.s, cond.sdot, raw["sdot_switch"]
+    V, Vdot = cond.V, cond.Vdot
+    Vdot0 = cond.Vdot_nominal if cond.Vdot_nominal is not None else np.full(m, np.nan)
+    Kv = gains.family.surface_gains(gains)[1]
     Kvd = np.max(np.abs(raw["d"] * Kv), axis=1) if m else np.zeros(0)
-    band, rule = _surface_band(scn, sliding, sw, band, m)
-    reaching, on, viol, exits = _reaching(raw["t"], s, sdot, Vdot, band)
+    band, rule = cond.band, cond.rule
+    reaching, on, viol, exits = _reaching(cond.t, s, sdot, Vdot, band)
 
     sig = {"t": raw["t"], "Vdot": Vdot, "Vdot_nominal": Vdot0, "Kvd_inf": Kvd, "s": s}
-    Ks = float(gains.Ks) if sliding else None
+    Ks = float(gains.Ks) if kind == "reaching" else None
     violations = _interval_rows(_intervals(viol), sig, Ks, "violation")
     band_exits = _interval_rows(_intervals(exits), sig, Ks, "band_exit")
     figures = {
         "n_samples": len(res.t),
         "n_audited": m,
         "t_audited_end": float(raw["t"][-1]) if m else None,
+        "condition": kind,
+        "condition_text": cond.text,
         "band": band,
         "band_rule": rule,
         **reaching,
@@ -597,22 +601,6 @@ def audit_trajectory(
         signals=signals,
         elapsed=time.perf_counter() - t0,
     )
-
-
-def _surface_band(scn: Scenario, sliding: bool, sw: np.ndarray, band: float | None,
-                  m: int) -> tuple[float, str]:  # fmt: skip
-    """The band (``--band``, else by the module docstring's rule) and its rule in words."""
-    if band is not None:
-        return band, "given (--band)"
-    if sliding and scn.switching in ("sat", "tanh"):
-        return scn.phi, f"φ (boundary layer of {scn.switching})"
-    if sliding:
-        band = BAND_FACTOR * scn.dt * float(np.max(np.abs(sw))) if m else 0.0
-        return (
-            band,
-            "sign: 2·dt·max_k ‖K_v B_p(q_k)⁻¹ τ_s(x_k)‖∞ (= 2 K_s dt for decoupled, nominal)",
-        )
-    return 0.0, "none (no switching term): every sample with s ≠ 0 is off the surface"
 
 
 def _reaching(t: np.ndarray, s: np.ndarray, sdot: np.ndarray, Vdot: np.ndarray, band: float):
@@ -680,7 +668,7 @@ def _disturbance_margin(scn: Scenario, Ks: float | None, Kvd: np.ndarray, viol: 
         dist["violation_samples_Ks_gt_Kvd"] = int(np.sum(viol & ok))
         dist["violation_samples_Ks_le_Kvd"] = int(np.sum(viol & ~ok))
     causes = {c: sum(r["n_samples"] for r in violations if r["cause"] == c)
-              for c in ("law", "disturbance", "mixed")}  # fmt: skip
+              for c in ("law", "disturbance", "mixed", "unknown")}  # fmt: skip
     dist["violation_samples_by_cause"] = causes
     return dist
 
@@ -697,7 +685,7 @@ def _verdict(res: SimResult, f: dict, violations: list[dict], band_exits: list[d
             f"the trajectory diverged — {res.diagnosis}; the {m} sample(s) before the "
             "divergence are audited below"
         )
-    if gains.controller not in SLIDING:
+    if f["condition"] == "none":
         if not res.diverged:
             verdict = NOT_APPLICABLE
         reasons.append(
@@ -706,20 +694,26 @@ def _verdict(res: SimResult, f: dict, violations: list[dict], band_exits: list[d
         )
         return verdict, reasons
     n_off, t_reach = f["n_off_surface"], f["t_reach"]
+    quantity = conditions.QUANTITY[f["condition"]]
+    where = "control instants" if f["condition"] == "sampled" else "samples"
+    if f["condition"] != "reaching":
+        reasons.append(f"the condition checked: {conditions.TEXT[f['condition']]}")
     if violations:
         first = violations[0]
         causes = f["disturbance"]["violation_samples_by_cause"]
         causes_txt = ", ".join(f"{k} {v}" for k, v in causes.items() if v)
         reasons.append(
-            f"V̇ = sᵀṡ ≥ 0 at {f['n_violation_samples']} of {n_off} off-surface samples in "
+            f"{quantity} ≥ 0 at {f['n_violation_samples']} of {n_off} off-surface {where} in "
             f"{len(violations)} interval(s), the first from t = {fmt(first['t_start'])} s "
             f"(samples by cause: {causes_txt})"
         )
-    elif n_off:
+    elif n_off and f["condition"] == "reaching":
         reasons.append(
             f"V̇ = sᵀṡ < 0 at every one of the {n_off} off-surface samples "
             f"(η = {fmt(f['eta'])}, η_c = {fmt(f['eta_componentwise'])})"
         )
+    elif n_off:
+        reasons.append(f"{quantity} < 0 at every one of the {n_off} off-surface {where}")
     bad = ~np.isfinite(Vdot)
     if bad.any():
         reasons.append(
@@ -731,7 +725,15 @@ def _verdict(res: SimResult, f: dict, violations: list[dict], band_exits: list[d
         reasons.append(
             f"after reaching the band at t = {fmt(t_reach)} s the trajectory leaves it "
             f"at {f['n_band_exit_samples']} samples in {len(band_exits)} interval(s)"
+            + (
+                " (informational: V_i still decreases wherever it is defined off the band, "
+                "so the exits are the integrator's, not the law's)"
+                if f["condition"] == "stsmc" and not violations
+                else ""
+            )
         )
+        if f["condition"] == "stsmc" and not violations:
+            band_exits = []
     elif f["reached"]:
         reasons.append(
             f"the surface (‖s‖∞ ≤ {fmt(f['band'])}) is reached at t = {fmt(t_reach)} s and "
@@ -782,7 +784,7 @@ def audit(
 
 def table1_reports(*, backend: str = "auto") -> list[AuditReport]:
     """Audit every entry of :data:`TABLE1` under the paper scenario (``sign`` switching)."""
-    from ..params import preset
+    from ..control.scenario import preset
 
     out = []
     for name, reaching in TABLE1:

@@ -61,8 +61,10 @@ import numpy as np
 
 from .. import __version__
 from ..control import laws
+from ..control.scenario import GAIN_NAMES, Gains, Scenario
 from ..errors import ParameterError
-from ..params import GAIN_NAMES, ArmParams, Gains, Scenario
+from ..params import ArmParams
+from ..sim.integrators import integrator
 from .region_problem import (
     Problem,
     Region,
@@ -631,11 +633,8 @@ def sampled_data(
     h = scn.dt
     x, t = cl.x, cl.t
     args = [cl.p, cl.arm, cl.plant, cl.cfg, cl.d]
-    k1 = f(x, t, *args)[0]
-    k2 = f(x + h / 2 * k1, t + h / 2, *args)[0]
-    k3 = f(x + h / 2 * k2, t + h / 2, *args)[0]
-    k4 = f(x + h * k3, t + h, *args)[0]
-    x1 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    method = integrator(scn.numerics.integrator)  # the compiled rollouts' integrator
+    x1, _ = method.step(lambda y, tt: [f(y, tt, *args)[0]], x, t, h)
     s0 = f(x, t, *args)[1]
     s1 = f(x1, t + h, *args)[1]
     step = ca.Function("step_s", [x, t, *args], [s0, s1])
@@ -648,12 +647,11 @@ def sampled_data(
         PL.append(list(rec["plant"].values()))
         D.append(rec["d"])
     N = Z.shape[1]
-    lim = scn.torque_limit or (math.inf, math.inf)
+    ins = scn.inputs(gains, steps=0)  # the one packing (the arm's own limits included)
     S0, S1 = (
         np.array(v, float)
         for v in step.map(N)(
-            np.array(X).T, np.array(T)[None, :], np.array(gains.as_vector()),
-            np.array(scn.arm.as_vector()), np.array(PL).T, np.array([scn.phi, *lim]),
+            np.array(X).T, np.array(T)[None, :], ins.p, ins.arm, np.array(PL).T, ins.cfg,
             np.array(D).T,
         )
     )  # fmt: skip
@@ -821,7 +819,7 @@ def run(
     (``max_d``) the largest certified disturbance bound D for the given gains."""
     spec = laws.LawSpec.for_scenario(scn, gains.controller)
     problem = build_problem(region, scn, spec)
-    p = np.array(gains.as_vector(), float)
+    p = np.array(gains.law_vector(), float)
     sec = {}
     t0 = time.perf_counter()
     cex = falsify(problem, p, region, settings)

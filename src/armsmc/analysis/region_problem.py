@@ -22,8 +22,9 @@ import casadi as ca
 import numpy as np
 
 from ..control import laws
+from ..control.scenario import GAIN_NAMES, Scenario
 from ..errors import ParameterError
-from ..params import GAIN_NAMES, ArmParams, Scenario
+from ..params import ArmParams
 from .interval import IntervalFunction
 
 #: Operations after which the graph is not Lipschitz in its inputs (no mean-value form).

@@ -17,8 +17,10 @@ import casadi as ca
 import numpy as np
 
 from ..control import laws
+from ..control.registry import FAMILIES
+from ..control.scenario import Gains
 from ..errors import ParameterError
-from ..params import ArmParams, Gains, default_bounds, gain_names
+from ..params import ArmParams
 
 #: Tolerance (relative to the cancellation scale) of the symbolic audit.
 SYMBOLIC_TOL = 1e-9
@@ -150,6 +152,8 @@ def symbolic_audit(
     out = [np.array(v, float) for v in f.map(n_points)(X, T, P, A, CFG, D)]
     if spec.law == "ct":
         return _ct_check(base, spec.layout, out, P, D)
+    if spec.law == "stsmc":
+        return _stsmc_checks(base, spec, out, X, P, D)
     return _sliding_checks(base, spec, arm, out, X, P, CFG[0], D)
 
 
@@ -160,18 +164,19 @@ def _symbolic_closed_loop(spec: laws.LawSpec, arm: ArmParams, control) -> ca.Fun
     nj = spec.n
     ref = laws.reference(spec.reference)
     lay = spec.layout
-    x = ca.SX.sym("x", 2 * nj)
-    p = ca.SX.sym("p", lay.n_p)
+    x = ca.SX.sym("x", 2 * nj + spec.law_object.states * nj)  # (q, q̇) and the law's states
+    p = ca.SX.sym("p", spec.law_object.n_params(nj))
     a = ca.SX.sym("arm", len(arm.names()))
     cfg = ca.SX.sym("cfg", lay.n_cfg)
     d = ca.SX.sym("d", nj)
-    _, s, tau_eq, tau_s = control(spec, x, ref, p, a, cfg, parts=True)
-    nom = laws.arm_sx(x, a, spec.arm)
+    out = control(spec, x[: 2 * nj], ref, p, a, cfg, x[2 * nj :], parts=True)
+    s, tau_eq, tau_s = out.s, out.tau_eq, out.tau_s
+    nom = laws.arm_sx(x[: 2 * nj], a, spec.arm)
     Js, st = ca.jacobian(s, x), ca.jacobian(s, ref.t)
 
     def closed(tau):
         ddq = laws.solve_spd(nom.B, tau - nom.Cq - nom.G) + d
-        xdot = ca.vertcat(x[lay.dq], ddq)
+        xdot = ca.vertcat(x[lay.dq], ddq, out.state_dot)
         sd = ca.mtimes(Js, xdot) + st
         scale = 1 + ca.mtimes(ca.fabs(Js), ca.fabs(xdot)) + ca.fabs(st)
         return ddq, sd, scale
@@ -180,6 +185,8 @@ def _symbolic_closed_loop(spec: laws.LawSpec, arm: ArmParams, control) -> ca.Fun
     ddq, sd, sc = closed(tau_eq + tau_s)
     e = x[lay.q] - ref.qd
     de = x[lay.dq] - ref.dqd
+    if spec.law_object.states == 0:
+        x = x[: 2 * nj]
     return ca.Function(
         "symaudit",
         [x, ref.t, p, a, cfg, d],
@@ -187,14 +194,24 @@ def _symbolic_closed_loop(spec: laws.LawSpec, arm: ArmParams, control) -> ca.Fun
     )
 
 
+def law_box(law: str, n: int) -> dict[str, tuple[float, float]]:
+    """The default box of a law's vector: that of the family whose gains are the law's own
+    vector (NSMC for the sliding law)."""
+    for f in FAMILIES.values():
+        if f.law.name == law and f.gain_names(n) == f.law_names(n):
+            return {k: f.param(k).box for k in f.gain_names(n)}
+    raise ParameterError(f"no family runs the law {law!r} with its own vector")
+
+
 def _random_points(spec: laws.LawSpec, arm: ArmParams, N: int, seed: int) -> tuple:
     """``X, T, P, A, CFG, D`` at ``N`` points drawn as :data:`RANDOM_POINTS` says."""
     nj = spec.n
     rng = np.random.default_rng(seed)
-    X = np.vstack([rng.uniform(-math.pi, math.pi, (nj, N)), rng.uniform(-5, 5, (nj, N))])
+    X = np.vstack([rng.uniform(-math.pi, math.pi, (nj, N)), rng.uniform(-5, 5, (nj, N)),
+                   rng.uniform(-5, 5, (spec.law_object.states * nj, N))])  # fmt: skip
     T = rng.uniform(0, 10, (1, N))
-    box = default_bounds(nj)
-    P = np.vstack([rng.uniform(*box[k], N) for k in gain_names(nj)])
+    box = law_box(spec.law, nj)
+    P = np.vstack([rng.uniform(*box[k], N) for k in spec.law_object.param_names(nj)])
     A = np.tile(np.array(arm.as_vector(), float)[:, None], (1, N))
     phi = rng.uniform(0.01, 1.0, N)
     CFG = np.vstack([phi, *(np.full(N, math.inf) for _ in range(nj))])
@@ -224,6 +241,43 @@ def _ct_check(base: dict, lay: laws.Layout, out: list, P: np.ndarray, D: np.ndar
         "sign_definite": None,
         "fraction_vdot_negative": None,
         "note": "computed torque has no sliding surface; the check is its error dynamics.",
+    }
+
+
+def _stsmc_checks(base: dict, spec: laws.LawSpec, out: list, X: np.ndarray, P: np.ndarray,
+                  D: np.ndarray) -> dict:  # fmt: skip
+    """Super-twisting: ``s``, and ``ṡ`` of ``τ_eq`` alone (``K_v d``) and of the whole law
+    (``−k1 |s|^½ sign(s) + v + K_v d``), against NumPy."""
+    s_c, sd_eq_c, sc_eq_c, sd_c, sc_c, e_n, de_n, _, _ = out
+    nj = spec.n
+    g = dict(zip(spec.law_object.param_names(nj), P, strict=True))
+    kp = np.array([g[f"kp{i}"] for i in range(1, nj + 1)])
+    kd = np.array([g[f"kd{i}"] for i in range(1, nj + 1)])
+    s_n = kp * e_n + kd * de_n + g["gamma"] * np.sign(e_n) * np.abs(e_n) ** g["mu"]
+    v = X[2 * nj :]
+    reach = -g["k1"] * np.sqrt(np.abs(s_n)) * np.sign(s_n) + v
+    Kvd = kd * D
+    checks = [
+        {"name": "surface", "form": "s = K_p e + K_d ė + γ sig(e)^μ",
+         "max_rel_error": float(np.max(np.abs(s_c - s_n) / (1 + np.abs(s_n))))},
+        {"name": "equivalent control alone", "form": "ṡ = K_v d",
+         "max_rel_error": float(np.max(np.abs(sd_eq_c - Kvd) / sc_eq_c))},
+        {"name": "closed loop", "form": "ṡ = −k1 |s|^½ sign(s) + v + K_v d",
+         "max_rel_error": float(np.max(np.abs(sd_c - (reach + Kvd)) / sc_c))},
+    ]  # fmt: skip
+    for c in checks:
+        c["passed"] = c["max_rel_error"] <= SYMBOLIC_TOL
+    return {
+        **base,
+        "applicable": True,
+        "passed": all(c["passed"] for c in checks),
+        "checks": checks,
+        "sdot_form": "ṡ = −k1 |s|^½ sign(s) + v + K_v d, v̇ = −k2 sign(s) (the super-twisting "
+        "algorithm)",
+        "vdot_form": "V = ζᵀPζ, ζ = (|s|^½ sign(s), v): V̇ = −|s|^(−½) ζᵀQζ + (terms in K_v d)",
+        "sign_definite": True,
+        "fraction_vdot_negative": None,
+        "note": "",
     }
 
 
@@ -347,13 +401,12 @@ def sliding_dynamics(gains: Gains, e0) -> dict:
             "the state: there is no fixed linear model to analyse.",
         }
     joints = []
+    Ke, Kv, g, mu = gains.family.surface_gains(gains)
     for j in range(gains.n):
-        kp = float(getattr(gains, f"kp{j + 1}"))
-        kd = float(getattr(gains, f"kd{j + 1}"))
+        kp, kd = float(Ke[j]), float(Kv[j])
         if c == "ctlqr":
             joints.append(_ct_joint(j, kp, kd))
         else:
-            g, mu = float(gains.gamma), float(gains.mu)
             joints.append(_sliding_joint(j, kp, kd, g, mu, float(e0[j])))
     kind = "error dynamics (computed torque)" if c == "ctlqr" else "sliding phase"
     return {"applicable": True, "kind": kind, "joints": joints, "note": ""}

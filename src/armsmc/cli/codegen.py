@@ -46,7 +46,7 @@ def _arm_options(args: argparse.Namespace) -> str:
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
-    from ..params import default_scenario
+    from ..control.scenario import default_scenario
     from ..sim import codegen
 
     arm = arm_from_args(args) or "paper"

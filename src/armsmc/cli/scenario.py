@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from .. import __version__
+from ..control.registry import CONTROLLERS
 from ..errors import ArmsmcError, shorten
 from .common import ARM_HELP, UsageError, add_arm_args, arm_from_args
 
@@ -25,7 +26,9 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
             "--preset",
             help="gains of a preset: pd, smc, pdsmc, nsmc, nsmc-gwo, nsmc-egwo (Table 1), ctlqr",
         )
-        g.add_argument("--controller", help="pd, smc, pdsmc, nsmc or ctlqr (with --gains)")
+        g.add_argument(
+            "--controller", help=f"{', '.join(CONTROLLERS)} (with --gains; README 'Tuning')"
+        )
         g.add_argument(
             "--gains",
             help="gains as name=value pairs, e.g. kp1=200,kd1=30 (smc: lam1,lam2,Ks; "
@@ -50,6 +53,14 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     g.add_argument("--noise-seed", type=int, help="seed of the disturbance generator")
     g.add_argument("--dt", type=float, help="RK4 step [s] (default 0.001)")
     g.add_argument("--horizon", type=float, help="T [s] (default 10)")
+    g.add_argument(
+        "--control-period",
+        type=float,
+        metavar="T",
+        help="a sampled-data controller: the law evaluated every T seconds (a whole multiple "
+        "of --dt) from the state then, its torque held in between (default: the law at every "
+        "integration stage, a continuous-time controller)",
+    )
     g.add_argument(
         "--torque-limit",
         help="|tau| limit [N m]: one number for every joint or one per joint, e.g. 50,80",
@@ -97,7 +108,7 @@ def _parse_pairs(text: str) -> dict[str, float]:
 
 def _numbers(opt: str, text: str, counts: tuple[int, ...], *, constants: bool = False):
     """Comma-separated numbers of ``opt`` (``pi``-style constants when ``constants``)."""
-    from ..scenario_file import _constant
+    from ..control.scenario_file import _constant
 
     items = [t.strip() for t in text.split(",")]
     want = " or ".join(map(str, counts))
@@ -245,7 +256,7 @@ def _pick(path: Path, pick: str | None, names: list[str], what: str) -> str:
 
 
 def _replay(controller: str, gains: dict, scenario: dict, version, where: str) -> tuple:
-    from ..scenario_file import scenario_from_dict
+    from ..control.scenario_file import scenario_from_dict
 
     try:
         digest = scenario_from_dict(scenario).digest()
@@ -305,7 +316,7 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
         # Recomputed from the recorded scenario: digests are taken over the canonical text
         # of the references (armsmc.expr.canonical), and a 0.1 file recorded the text as
         # the user wrote it, so its own digest may differ for the same scenario.
-        from ..scenario_file import scenario_from_dict
+        from ..control.scenario_file import scenario_from_dict
 
         try:
             digest = scenario_from_dict(data["scenario"]).digest()
@@ -320,8 +331,9 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
 
 def scenario_from_args(args: argparse.Namespace):
     """``(Scenario, Gains)`` from the options of :func:`add_scenario_args`."""
-    from ..params import Gains, default_scenario, preset
-    from ..scenario_file import load_scenario, mark_modified, scenario_from_dict
+    from ..control.family import family
+    from ..control.scenario import OVERRIDES, default_scenario, override_changes, preset
+    from ..control.scenario_file import load_scenario, mark_modified, scenario_from_dict
 
     gains_file = None
     if getattr(args, "gains_file", None) and not getattr(args, "preset", None):
@@ -343,13 +355,10 @@ def scenario_from_args(args: argparse.Namespace):
                 f"--arm {arm} disagrees with the scenario's arm {scn.arm.model} "
                 f"({'--config' if args.config else '--gains-file'}); give one of them"
             )
-    changes = {}
-    for opt, fld in (("reaching", "reaching"), ("switching", "switching"), ("phi", "phi"),
-                     ("noise_std", "noise_std"), ("noise_seed", "seed"), ("dt", "dt"),
-                     ("horizon", "horizon")):  # fmt: skip
-        v = getattr(args, opt, None)
-        if v is not None:
-            changes[fld] = v
+    # The simple options are the overrides every channel shares (scenario.OVERRIDES).
+    simple = {k: getattr(args, k) for k in OVERRIDES
+              if k != "torque_limit" and getattr(args, k, None) is not None}  # fmt: skip
+    changes = override_changes(scn, simple)
     changes.update(_scenario_option_changes(args, scn))
     if changes:
         base = scn
@@ -376,18 +385,15 @@ def scenario_from_args(args: argparse.Namespace):
         elif gains_file is not None:
             ctrl, values, data = gains_file
             _check_gains_file(args.gains_file, data, scn, args.any_scenario)
-            if set(values) == set(scn.gain_names):  # a recorded gain vector, as it ran
-                try:
-                    gains = Gains(ctrl, n=scn.n, **{k: float(values[k]) for k in scn.gain_names})
-                except (ArmsmcError, TypeError, ValueError) as exc:
-                    raise UsageError(f"--gains-file {args.gains_file}: {exc}") from None
-            else:
-                gains = Gains.from_user(ctrl, values, n=scn.n)
+            try:  # its own names, or the compiled vector armsmc 0.1 recorded
+                gains = family(ctrl).from_record(values, scn.n)
+            except (ArmsmcError, TypeError, ValueError) as exc:
+                raise UsageError(f"--gains-file {args.gains_file}: {exc}") from None
         controller = args.controller or gains.controller
         if args.gains:
-            gains = Gains.from_user(controller, _parse_pairs(args.gains), gains, n=scn.n)
+            gains = family(controller).from_user(_parse_pairs(args.gains), scn.n, gains)
         elif controller != gains.controller:
-            gains = Gains.from_user(controller, {}, n=scn.n)
+            gains = family(controller).from_user({}, scn.n)
     if gains.controller != scn.controller:
         scn = scn.replace(controller=gains.controller)
     return scn, gains

@@ -8,9 +8,9 @@ import math
 import sys
 from pathlib import Path
 
+from ..control.scenario import CONTROLLERS
 from ..errors import ParameterError, check_choice, shorten
 from ..io import lock_beside, output_file, output_problem
-from ..params import CONTROLLERS
 from ..sim.executors import EXECUTORS
 from ..tuning.peers import PEER_METHODS
 from ..tuning.polish import GRAD_COST

@@ -16,6 +16,69 @@ from ..expr import reference_functions
 
 
 @dataclass(frozen=True)
+class LawOutput:
+    """What a law gives at one state: the torque before any limit, the surface (for PD and
+    computed torque the plot-only ``k_p e + k_d ė``), its two parts ``τ_eq`` and ``τ_s``
+    (for the audit), and the derivative of the law's own states (empty for a law without
+    state)."""
+
+    tau: ca.SX
+    s: ca.SX
+    tau_eq: ca.SX
+    tau_s: ca.SX
+    state_dot: ca.SX
+
+
+@dataclass(frozen=True)
+class Law:
+    """One compiled law: the vector it takes, its own states, and its CasADi builders.
+
+    Attributes
+    ----------
+    name : str
+        The key a :class:`~armsmc.control.laws.LawSpec` names it by (``sliding``, ``pd``,
+        ``ct``, ``stsmc``).
+    params : tuple of (str, bool)
+        The roots of its parameter vector and whether each is per joint, in order: per-joint
+        roots interleave (``kp1, kd1, kp2, …``), shared ones follow.
+    torque : callable
+        ``torque(spec, e, de, ref, p, cfg, nom, xc) -> LawOutput``.
+    nominal_accel : callable or None
+        ``q̈`` with the law substituted into the nominal plant (``B⁻¹B`` cancelled), for
+        laws where that holds; ``nominal_accel(spec, x, e, de, ref, p, arm, cfg, d, xc)``.
+    states : int
+        Its own states per joint (super-twisting's ``v``: 1), integrated with the plant.
+    options : bool
+        Whether the reaching term and the switching function of the spec enter it.
+    """
+
+    name: str
+    params: tuple[tuple[str, bool], ...]
+    torque: object
+    nominal_accel: object = None
+    states: int = 0
+    options: bool = False
+
+    def param_names(self, n: int) -> tuple[str, ...]:
+        per = [r for r, pj in self.params if pj]
+        shared = [r for r, pj in self.params if not pj]
+        return (*(f"{r}{i}" for i in range(1, n + 1) for r in per), *shared)
+
+    def n_params(self, n: int) -> int:
+        return len(self.param_names(n))
+
+    def unpack(self, p: ca.SX) -> dict[str, ca.SX]:
+        """Root → SX: a per-joint root as the column of its joints' entries, a shared one
+        as its entry."""
+        per = [r for r, pj in self.params if pj]
+        shared = [r for r, pj in self.params if not pj]
+        n = (p.numel() - len(shared)) // len(per)
+        out = {r: ca.vertcat(*(p[len(per) * i + k] for i in range(n))) for k, r in enumerate(per)}
+        out.update({r: p[len(per) * n + k] for k, r in enumerate(shared)})
+        return out
+
+
+@dataclass(frozen=True)
 class Layout:
     """Sizes and positions of the closed loop's input vectors, from the arm's joint count.
 

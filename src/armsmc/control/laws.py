@@ -32,17 +32,7 @@ import casadi as ca
 
 from ..errors import ParameterError, check_choice
 from ..expr import canonical
-from ..params import (
-    CONTROLLERS,
-    REACHING,
-    SLIDING,
-    SWITCHING,
-    Scenario,
-    arm_has_friction,
-    arm_joints,
-    arm_param_names,
-)
-from . import computed_torque, pd, sliding
+from ..params import arm_joints, arm_param_names
 from .base import (
     ArmSX,
     Layout,
@@ -54,25 +44,24 @@ from .base import (
     solve_spd,
     unpack_gains,
 )
-from .sliding import dphi_de, sig, surface, switch
+from .family import family
+from .registry import laws as _laws
+from .scenario import Scenario
+from .sliding import REACHING, SWITCHING, dphi_de, sig, surface, switch
 
 #: The closed loop and, for its users (the audits, the region check), the building blocks
 #: it is made of, re-exported from :mod:`.base` and :mod:`.sliding`.
 __all__ = [
-    "FAMILY", "LAWS", "LAW_OF", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout",
+    "LAWS", "NOMINAL_LAWS", "ArmSX", "ClosedLoop", "LawSpec", "Layout",
     "Reference", "arm_sx", "closed_loop", "control", "dphi_de", "limit", "nominal_accel",
     "nominal_applies", "plant_accel", "reference", "sig", "solve_spd", "surface", "switch",
     "unpack_gains",
 ]  # fmt: skip
 
-#: The module that builds each law (:func:`control`, :func:`nominal_accel`).
-FAMILY = {"sliding": sliding, "pd": pd, "ct": computed_torque}
-
-#: Which compiled law each controller uses.
-LAW_OF = {"pd": "pd", "smc": "sliding", "pdsmc": "sliding", "nsmc": "sliding", "ctlqr": "ct"}
-LAWS = ("sliding", "pd", "ct")
+#: Every compiled law by its key (each family brings its own: :mod:`.registry`).
+LAWS = _laws()
 #: Laws whose closed loop simplifies when the plant is the nominal model (``B⁻¹ B = I``).
-NOMINAL_LAWS = ("sliding", "ct")
+NOMINAL_LAWS = tuple(k for k, law in LAWS.items() if law.nominal_accel is not None)
 
 
 @dataclass(frozen=True)
@@ -82,11 +71,19 @@ class LawSpec:
     Attributes
     ----------
     law : str
-        ``sliding`` (SMC, PDSMC, NSMC), ``pd`` or ``ct`` (computed torque / LQR).
+        The compiled law (:data:`LAWS`: ``sliding`` for SMC, PDSMC and NSMC, ``pd``,
+        ``ct`` for computed torque / LQR, …).
     reaching, switching : str
-        See module docstring; ignored by ``pd`` and ``ct``.
+        See module docstring; only the laws that take them (the sliding law) use them.
     reference : tuple of str
-        ``q_d(t)`` expressions.
+        ``q_d(t)`` expressions (kept as their canonical text).
+    nominal_plant : bool
+        The closed loop with ``B⁻¹ B`` cancelled (valid only for the nominal plant).
+    arm : str
+        The arm's key.
+    held : bool
+        A sampled-data controller: the law is evaluated at the control instants and its
+        torque held (:class:`~armsmc.params.Numerics` ``control_period``).
     """
 
     law: str = "sliding"
@@ -95,9 +92,10 @@ class LawSpec:
     reference: tuple[str, ...] = ("sin(4.17*t)", "1.2*sin(5.11*t)")
     nominal_plant: bool = False
     arm: str = "paper"
+    held: bool = False
 
     def __post_init__(self) -> None:
-        check_choice("law", self.law, LAWS)
+        check_choice("law", self.law, list(LAWS))
         check_choice("reaching", self.reaching, REACHING)
         check_choice("switching", self.switching, SWITCHING)
         n = arm_joints(self.arm)
@@ -110,35 +108,40 @@ class LawSpec:
         # what the generated code is built from; the user's string goes no further).
         ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
         object.__setattr__(self, "reference", ref)
-        if not isinstance(self.nominal_plant, bool):
-            raise ParameterError(f"nominal_plant must be True or False; got {self.nominal_plant!r}")
+        for flag in ("nominal_plant", "held"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ParameterError(f"{flag} must be True or False; got {getattr(self, flag)!r}")
         if self.nominal_plant and self.law not in NOMINAL_LAWS:
             raise ParameterError(
                 f"nominal_plant=True is only defined for the laws {', '.join(NOMINAL_LAWS)} "
                 f"(where B⁻¹B cancels); got law {self.law!r}"
             )
+        if self.nominal_plant and self.held:
+            raise ParameterError("nominal_plant=True needs the law at every stage (held=False)")
 
     @classmethod
     def for_scenario(cls, scn: Scenario, controller: str | None = None) -> LawSpec:
         """The structure used by ``controller`` (default: the scenario's) in ``scn``."""
-        c = check_choice("controller", controller or scn.controller, CONTROLLERS)
-        arm = scn.arm.model
-        if c in SLIDING:
-            return cls("sliding", scn.reaching, scn.switching, tuple(scn.reference), arm=arm)
-        # reaching/switching do not enter PD or CT: normalise so they share one library.
-        return cls(LAW_OF[c], "decoupled", "sign", tuple(scn.reference), arm=arm)
+        law = family(controller or scn.controller).law
+        held = scn.numerics.hold_steps > 0
+        ref, arm = tuple(scn.reference), scn.arm.model
+        if law.options:
+            return cls(law.name, scn.reaching, scn.switching, ref, arm=arm, held=held)
+        # reaching/switching do not enter the law: normalise so they share one library.
+        return cls(law.name, "decoupled", "sign", ref, arm=arm, held=held)
 
     @classmethod
     def for_rollout(cls, scn: Scenario, controller: str | None = None) -> LawSpec:
         """The structure the fast rollouts use for ``controller`` in ``scn``.
 
         This is :meth:`for_scenario` with ``nominal_plant=True`` exactly when the
-        specialisation is valid: the plant equals the nominal model (same five parameters)
-        and there is no torque limit, and the law cancels ``B⁻¹ B`` (sliding family, computed
-        torque). Otherwise it is :meth:`for_scenario` unchanged.
+        specialisation is valid: the plant equals the nominal model (same parameters, no
+        friction) and there is no torque limit, the law cancels ``B⁻¹ B`` (sliding family,
+        computed torque) and it is evaluated at every stage (not held). Otherwise it is
+        :meth:`for_scenario` unchanged.
         """
         spec = cls.for_scenario(scn, controller)
-        if spec.law in NOMINAL_LAWS and nominal_applies(scn):
+        if spec.law in NOMINAL_LAWS and not spec.held and nominal_applies(scn):
             return replace(spec, nominal_plant=True)
         return spec
 
@@ -152,24 +155,26 @@ class LawSpec:
         return Layout(self.n)
 
     @property
+    def law_object(self):
+        """The :class:`~armsmc.control.base.Law` of :attr:`law`."""
+        return LAWS[self.law]
+
+    @property
     def tag(self) -> str:
         from ..models.arm import c_tag
 
         nom = "_nominal" if self.nominal_plant else ""
+        held = "_held" if self.held else ""
         arm = "" if self.arm == "paper" else "_" + c_tag(self.arm)
-        if self.law == "sliding":
-            return f"sliding_{self.reaching}_{self.switching}{nom}{arm}"
-        return f"{self.law}{nom}{arm}"
+        if self.law_object.options:
+            return f"{self.law}_{self.reaching}_{self.switching}{nom}{held}{arm}"
+        return f"{self.law}{nom}{held}{arm}"
 
 
 def nominal_applies(scn: Scenario) -> bool:
     """Whether ``scn`` simulates the nominal model without a torque limit and without
     friction (the condition of the ``nominal_plant`` specialisation)."""
-    return (
-        scn.effective_torque_limit is None
-        and scn.plant_params.as_vector() == scn.arm.as_vector()
-        and not arm_has_friction(scn.arm.model)
-    )
+    return scn.system.nominal
 
 
 def control(
@@ -179,6 +184,7 @@ def control(
     p: ca.SX,
     arm: ca.SX,
     cfg: ca.SX,
+    xc: ca.SX | None = None,
     *,
     parts: bool = False,
 ):
@@ -192,9 +198,13 @@ def control(
     ref : Reference
         ``q_d`` and derivatives, in the symbol ``ref.t``.
     p, arm, cfg : SX
-        Gains (2n + 3), nominal parameters, ``[phi, lim1 … limn]``.
+        The law's vector (:meth:`armsmc.control.base.Law.param_names`), nominal parameters,
+        ``[phi, lim1 … limn]``.
+    xc : SX, optional
+        The law's own states (super-twisting's ``v``); empty for a law without.
     parts : bool
-        Also return ``(τ_eq, τ_s)`` for the sliding law (for the audit).
+        Return the whole :class:`~armsmc.control.base.LawOutput` (``τ_eq``, ``τ_s`` for the
+        audit, the states' derivative).
 
     Returns
     -------
@@ -206,8 +216,9 @@ def control(
     e = q - ref.qd
     de = dq - ref.dqd
     nom = arm_sx(x, arm, spec.arm)
-    tau, s, tau_eq, tau_s = FAMILY[spec.law].torque(spec, e, de, ref, p, cfg, nom)
-    return (tau, s, tau_eq, tau_s) if parts else (tau, s)
+    xc = ca.SX(0, 1) if xc is None else xc
+    out = spec.law_object.torque(spec, e, de, ref, p, cfg, nom, xc)
+    return out if parts else (out.tau, out.s)
 
 
 def limit(tau: ca.SX, cfg: ca.SX) -> ca.SX:
@@ -228,8 +239,9 @@ def plant_accel(x: ca.SX, tau: ca.SX, plant: ca.SX, d: ca.SX, arm: str = "paper"
 
 
 def nominal_accel(
-    spec: LawSpec, x: ca.SX, ref: Reference, p: ca.SX, arm: ca.SX, cfg: ca.SX, d: ca.SX
-) -> ca.SX:
+    spec: LawSpec, x: ca.SX, ref: Reference, p: ca.SX, arm: ca.SX, cfg: ca.SX, d: ca.SX,
+    xc: ca.SX | None = None,
+) -> ca.SX:  # fmt: skip
     """``q̈`` of the closed loop with ``τ = τ_eq + τ_s`` substituted into the nominal plant.
 
     Valid only when the plant *is* the nominal model and ``τ`` is not limited
@@ -247,12 +259,19 @@ def nominal_accel(
     lay = spec.layout
     e = x[lay.q] - ref.qd
     de = x[lay.dq] - ref.dqd
-    return FAMILY[spec.law].nominal_accel(spec, x, e, de, ref, p, arm, cfg, d)
+    xc = ca.SX(0, 1) if xc is None else xc
+    return spec.law_object.nominal_accel(spec, x, e, de, ref, p, arm, cfg, d, xc)
 
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """Symbols and expressions of one closed loop, shared by codegen and the audit."""
+    """Symbols and expressions of one closed loop, shared by codegen and the audit.
+
+    ``xdot`` is ``(q̇, q̈)`` with the law's torque (limited) applied at the same instant;
+    ``xc_dot`` the derivative of the law's own states ``xc`` (empty for most laws). For a
+    held (sampled-data) spec, ``xdot_held`` is ``(q̇, q̈)`` driven by the held torque
+    ``tau_h`` (a symbol; the limit applied) instead.
+    """
 
     spec: LawSpec
     x: ca.SX  # (2n)
@@ -269,26 +288,37 @@ class ClosedLoop:
     de: ca.SX
     xdot: ca.SX  # (2n)
     ref: Reference
+    xc: ca.SX = ca.SX(0, 1)
+    xc_dot: ca.SX = ca.SX(0, 1)
+    tau_h: ca.SX = ca.SX(0, 1)
+    xdot_held: ca.SX = ca.SX(0, 1)
 
 
 def closed_loop(spec: LawSpec) -> ClosedLoop:
     """Build the closed loop ``ẋ = f(x, t, p, arm, plant, cfg, d)`` for ``spec``."""
     ref = reference(spec.reference)
     lay = spec.layout
+    law = spec.law_object
     n_par = len(arm_param_names(spec.arm))
     x = ca.SX.sym("x", 2 * lay.n)
-    p = ca.SX.sym("p", lay.n_p)
+    p = ca.SX.sym("p", law.n_params(lay.n))
     arm = ca.SX.sym("arm", n_par)
     plant = ca.SX.sym("plant", n_par)
     cfg = ca.SX.sym("cfg", lay.n_cfg)
     d = ca.SX.sym("d", lay.n)
-    tau_raw, s = control(spec, x, ref, p, arm, cfg)
+    xc = ca.SX.sym("xc", law.states * lay.n)
+    out = control(spec, x, ref, p, arm, cfg, xc, parts=True)
+    tau_raw, s = out.tau, out.s
     tau = limit(tau_raw, cfg)
     if spec.nominal_plant:
-        ddq = nominal_accel(spec, x, ref, p, arm, cfg, d)
+        ddq = nominal_accel(spec, x, ref, p, arm, cfg, d, xc)
     else:
         ddq = plant_accel(x, tau, plant, d, spec.arm)
     xdot = ca.vertcat(x[lay.dq], ddq)
+    tau_h, xdot_held = ca.SX(0, 1), ca.SX(0, 1)
+    if spec.held:
+        tau_h = ca.SX.sym("tau_h", lay.n)
+        xdot_held = ca.vertcat(x[lay.dq], plant_accel(x, limit(tau_h, cfg), plant, d, spec.arm))
     return ClosedLoop(
         spec=spec,
         x=x,
@@ -305,4 +335,8 @@ def closed_loop(spec: LawSpec) -> ClosedLoop:
         de=x[lay.dq] - ref.dqd,
         xdot=xdot,
         ref=ref,
+        xc=xc,
+        xc_dot=out.state_dot,
+        tau_h=tau_h,
+        xdot_held=xdot_held,
     )

@@ -12,8 +12,12 @@ from __future__ import annotations
 import casadi as ca
 
 from ..errors import check_choice
-from ..params import SWITCHING
-from .base import ArmSX, Reference, arm_sx, solve_spd, unpack_gains
+from .base import ArmSX, Law, LawOutput, Reference, arm_sx, solve_spd, unpack_gains
+
+#: Switching functions ``w(s)`` of the sliding laws (``--switching``).
+SWITCHING = ("sign", "sat", "tanh")
+#: Reaching terms (``--reaching``): see the module docstring.
+REACHING = ("decoupled", "torque", "paper")
 
 
 def sig(e: ca.SX, mu: ca.SX) -> ca.SX:
@@ -53,8 +57,13 @@ def switch(s: ca.SX, kind: str, phi: ca.SX) -> ca.SX:
     return ca.tanh(s / phi)
 
 
-def torque(spec, e: ca.SX, de: ca.SX, ref: Reference, p: ca.SX, cfg: ca.SX, nom: ArmSX):
-    """``(τ, s, τ_eq, τ_s)`` of the sliding law (before any torque limit)."""
+def torque(spec, e: ca.SX, de: ca.SX, ref: Reference, p: ca.SX, cfg: ca.SX, nom: ArmSX,
+           xc: ca.SX | None = None) -> LawOutput:  # fmt: skip
+    """The sliding law (before any torque limit): ``τ``, ``s``, ``τ_eq``, ``τ_s``."""
+    return LawOutput(*_torque(spec, e, de, ref, p, cfg, nom), ca.SX(0, 1))
+
+
+def _torque(spec, e: ca.SX, de: ca.SX, ref: Reference, p: ca.SX, cfg: ca.SX, nom: ArmSX):
     Ke, Kv, Ks, _, _ = unpack_gains(p)
     s = surface(e, de, p)
     a_eq = ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv
@@ -73,7 +82,7 @@ def torque(spec, e: ca.SX, de: ca.SX, ref: Reference, p: ca.SX, cfg: ca.SX, nom:
     return tau_eq + tau_s, s, tau_eq, tau_s
 
 
-def nominal_accel(spec, x, e, de, ref: Reference, p, arm, cfg, d) -> ca.SX:
+def nominal_accel(spec, x, e, de, ref: Reference, p, arm, cfg, d, xc=None) -> ca.SX:
     """``q̈`` with the law substituted into the nominal plant (see
     :func:`armsmc.control.laws.nominal_accel`)."""
     Ke, Kv, Ks, _, _ = unpack_gains(p)
@@ -87,3 +96,13 @@ def nominal_accel(spec, x, e, de, ref: Reference, p, arm, cfg, d) -> ca.SX:
         tau_s = Ks * ca.sign(s)
     B = arm_sx(x, arm, spec.arm).B
     return ref.ddqd - (Ke * de + dphi_de(e, p) * de) / Kv + solve_spd(B, tau_s) + d
+
+
+#: The compiled sliding law of SMC, PDSMC and NSMC (they differ in the gains they fill in).
+LAW = Law(
+    "sliding",
+    (("kp", True), ("kd", True), ("Ks", False), ("gamma", False), ("mu", False)),
+    torque,
+    nominal_accel,
+    options=True,
+)

@@ -26,7 +26,8 @@ import time
 from typing import Any
 
 from .. import __version__
-from ..params import arm_joints, default_scenario
+from ..control.scenario import default_scenario
+from ..params import arm_joints
 from .bench import _cold_compile, _timed, machine
 
 SCHEMA = "armsmc.bench.arms/1"

@@ -319,7 +319,7 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
         ``schema``, ``config``, ``scenario``, ``machine``, ``results``, ``ratios``,
         ``targets`` (see ``reports/bench/README.md``).
     """
-    from ..params import PAPER, preset
+    from ..control.scenario import PAPER, preset
 
     cfg = config or BenchConfig.make()
     say = progress or (lambda msg: None)
@@ -485,7 +485,7 @@ def _numpy(ctx: _Context, J_c):
 def _batches(ctx: _Context):
     """Batches of ``n_batch`` candidates on one core and on all cores."""
 
-    from ..params import GAIN_NAMES
+    from ..control.scenario import GAIN_NAMES
     from ..sim import simulate
 
     cfg = ctx.cfg
@@ -499,7 +499,7 @@ def _batches(ctx: _Context):
     rng = np.random.default_rng(cfg.seed)
     bounds = np.array([scn.bounds_dict[n] for n in GAIN_NAMES])
     X = bounds[:, 0] + (bounds[:, 1] - bounds[:, 0]) * rng.random((cfg.n_batch, len(GAIN_NAMES)))
-    X[0] = g.as_vector()
+    X[0] = g.law_vector()
     say(f"C: batch of {cfg.n_batch} on one core and on all cores")
     cores = {"one_core": 1, "all_cores": 0}
     tbs, Jbs = _timed_together(
@@ -531,7 +531,7 @@ def _batches(ctx: _Context):
 def _tuning(ctx: _Context):
     """A full EGWO tuning over batched C rollouts; returns the tuned gains."""
 
-    from ..params import GAIN_NAMES, Gains
+    from ..control.scenario import GAIN_NAMES, Gains
     from ..sim import simulate
     from ..tuning import optimize
 
@@ -543,7 +543,7 @@ def _tuning(ctx: _Context):
     # --- tuning
     say(f"C: EGWO tuning {cfg.n_agents} x {cfg.max_iter}")
     lo_hi = [tuple(scn.bounds_dict[n]) for n in GAIN_NAMES]
-    simulate.rollout_batch(scn, "nsmc", np.tile(g.as_vector(), (cfg.n_agents, 1)), backend="c")
+    simulate.rollout_batch(scn, "nsmc", np.tile(g.law_vector(), (cfg.n_agents, 1)), backend="c")
     t0, cpu0 = time.perf_counter(), time.process_time()
     opt = optimize.minimize(
         lambda P: simulate.rollout_batch(scn, "nsmc", P, backend="c"),
@@ -685,7 +685,7 @@ def _floor(ctx: _Context, lib, gen_lib, one):
 def _scaling(ctx: _Context, bounds, rng, cores):
     """The scaling of the cost with the horizon and with the population."""
 
-    from ..params import GAIN_NAMES, PAPER
+    from ..control.scenario import GAIN_NAMES, PAPER
     from ..sim import simulate
 
     cfg = ctx.cfg

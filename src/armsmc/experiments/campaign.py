@@ -69,12 +69,9 @@ import numpy as np
 
 from .. import __version__
 from ..analysis.optimizer_stats import ALPHA, _f, _finite_quantile, compare, describe_J
+from ..control.scenario import Gains, gain_names
 from ..errors import ArmsmcError, ParameterError, check_choice
 from ..io import atomic_write_json
-from ..params import (
-    Gains,
-    gain_names,
-)
 from ..sim.executors import (
     DASK_TIMEOUT,
     DaskExecutor,

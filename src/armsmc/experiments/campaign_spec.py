@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..control.scenario import OVERRIDES, PAPER, Scenario, override_changes
+from ..control.scenario_file import scenario_from_dict
 from ..errors import ArmsmcError, ParameterError, check_choice
-from ..params import PAPER, ArmParams, Scenario
-from ..scenario_file import scenario_from_dict
+from ..params import ArmParams
 from ..tuning.optimize import METHODS
 from .records import ROBUSTNESS_FORMAT, RUN_FORMAT
 
@@ -55,17 +56,9 @@ def _real(what: str, value: object, lo: float, hi: float = math.inf, hi_open: bo
     return v
 
 
-#: Scenario fields a variant may change: user name -> (Scenario field, parser).
-VARIANT_FIELDS: dict[str, tuple[str, Callable[[str], Any]]] = {
-    "reaching": ("reaching", str),
-    "switching": ("switching", str),
-    "phi": ("phi", float),
-    "noise_std": ("noise_std", float),
-    "noise_seed": ("seed", int),
-    "dt": ("dt", float),
-    "horizon": ("horizon", float),
-    "torque_limit": ("torque_limit", float),
-}
+#: Scenario fields a variant may change: user name -> (Scenario field, parser); the
+#: overrides every channel shares (:data:`armsmc.control.scenario.OVERRIDES`).
+VARIANT_FIELDS: dict[str, tuple[str, Callable[[str], Any]]] = OVERRIDES
 
 
 @dataclass(frozen=True)
@@ -78,7 +71,7 @@ class Variant:
         Its name in the results (letters, digits, ``._+-``).
     overrides : tuple of (str, value)
         Changes by the names of :data:`VARIANT_FIELDS` (``noise_seed`` is the scenario's
-        disturbance seed; ``torque_limit`` applies to both joints).
+        disturbance seed; ``torque_limit`` applies to every joint).
 
     Examples
     --------
@@ -130,11 +123,8 @@ class Variant:
 
     def apply(self, base: Scenario) -> Scenario:
         """``base`` with the overrides (validated; errors name the variant)."""
-        changes: dict[str, Any] = {}
-        for k, v in self.overrides:
-            fld = VARIANT_FIELDS[k][0]
-            changes[fld] = (v, v) if fld == "torque_limit" else v
         try:
+            changes = override_changes(base, dict(self.overrides))
             return base.replace(**changes) if changes else base
         except ArmsmcError as exc:
             raise ParameterError(f"variant {self.label}: {exc}") from None

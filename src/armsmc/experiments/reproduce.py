@@ -27,9 +27,9 @@ from .. import __version__
 from ..analysis.metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
 from ..analysis.metrics import overshoot as overshoot  # re-exported
 from ..analysis.metrics import settling_time as settling_time  # re-exported
+from ..control.scenario import DEFAULT_BOUNDS, PAPER, Gains, Scenario, preset
 from ..errors import ParameterError
 from ..io import atomic_write_json, atomic_write_text, jsonable
-from ..params import DEFAULT_BOUNDS, PAPER, Gains, Scenario, preset
 
 #: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
 NOISE_TOLERANCE = 1.10
@@ -419,7 +419,7 @@ def tune_nsmc(scn: Scenario, method: str, seed: int, wolves: int, iterations: in
     return {
         "method": method,
         "seed": seed,
-        "x": res.gains.as_vector(),
+        "x": res.gains.law_vector(),
         "gains": res.gains.as_dict(),
         "J": float(res.J),
         "history": [float(v) for v in res.history],

@@ -32,10 +32,10 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..control.scenario import PAPER, Scenario
+from ..control.scenario_file import scenario_from_dict
 from ..errors import ParameterError, check_choice
 from ..io import atomic_write_json
-from ..params import PAPER, Scenario
-from ..scenario_file import scenario_from_dict
 from .records import CampaignError, _inf, _num, _Store, check_results_files, read_jsonl
 from .runners import _LocalRunner
 

@@ -29,7 +29,6 @@ from ..analysis.audit import (
 )
 from ..analysis.symbolic import SYMBOLIC_TOL
 from ..io import atomic_write_text
-from ..params import SLIDING
 
 #: At most this many intervals are listed in the Markdown (all are in the JSON).
 MD_MAX_INTERVALS = 20
@@ -151,12 +150,13 @@ def phase_figure(rep: AuditReport):
         if len(e):
             a.plot(e[0], de[0], "o", color="C2", label="start")
             a.plot(e[-1], de[-1], "s", color="C3", label="end")
-        if g.controller in SLIDING and len(e):
-            kp, kd = getattr(g, f"kp{j + 1}"), getattr(g, f"kd{j + 1}")
+        if g.family.has_surface and len(e):
+            Ke, Kv, gamma, mu = g.family.surface_gains(g)
+            kp, kd = Ke[j], Kv[j]
             lo, hi = min(float(np.min(e)), 0.0), max(float(np.max(e)), 0.0)
             span = max(hi - lo, 1e-6)
             ee = np.linspace(lo - 0.05 * span, hi + 0.05 * span, 400)
-            line = -(kp * ee + g.gamma * np.sign(ee) * np.abs(ee) ** g.mu) / kd
+            line = -(kp * ee + gamma * np.sign(ee) * np.abs(ee) ** mu) / kd
             ylo, yhi = float(np.min(de)), float(np.max(de))
             pad = 0.1 * max(yhi - ylo, 1e-6)
             a.plot(ee, line, "k--", lw=1, label="s = 0")
@@ -176,7 +176,7 @@ def phase_figure(rep: AuditReport):
 def report_markdown(rep: AuditReport) -> str:
     """The report of ``rep``: verdict first, figures, disturbance margin, intervals,
     symbolic audit, sliding phase, plots and assumptions."""
-    sliding = rep.sim.gains.controller in SLIDING
+    sliding = rep.sim.gains.family.condition == "reaching"
     L = _header_lines(rep)
     L += _figure_lines(rep.figures, sliding)
     L += _disturbance_lines(rep, sliding)
@@ -197,7 +197,7 @@ def report_markdown(rep: AuditReport) -> str:
 def _header_lines(rep: AuditReport) -> list[str]:
     scn, g = rep.sim.scenario, rep.sim.gains
     title = f"{preset_name(g) or g.controller}"
-    if g.controller in SLIDING:
+    if g.family.law.options:
         title += f", {scn.reaching} reaching, {scn.switching} switching"
     L = [f"# Lyapunov audit: {title}", ""]
     note = verdict_note(rep)

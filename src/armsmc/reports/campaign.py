@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..analysis.optimizer_stats import ALPHA
+from ..control.scenario import GAIN_NAMES, default_scenario
 from ..experiments.campaign import (
     NEAR_BEST,
     _duration,
@@ -28,7 +29,6 @@ from ..experiments.campaign import (
 from ..experiments.campaign_spec import CampaignSpec
 from ..experiments.records import CampaignError, _inf
 from ..io import atomic_write_text
-from ..params import GAIN_NAMES, default_scenario
 from .format import num
 
 __all__ = ["check_folder", "command_line", "page_differs", "render_readme", "scenario_flags",

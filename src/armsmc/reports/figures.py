@@ -100,8 +100,8 @@ def symlog_axis(ax, linthresh: float, top: float, *, per_side: int = 3) -> list[
 
 def sliding_line(gains, j: int, e: np.ndarray) -> np.ndarray:
     """``ė`` on the surface ``s_j = 0`` of joint ``j`` (0-based) at errors ``e``."""
-    kp, kd = getattr(gains, f"kp{j + 1}"), getattr(gains, f"kd{j + 1}")
-    return -(kp * e + gains.gamma * np.sign(e) * np.abs(e) ** gains.mu) / kd
+    Ke, Kv, gamma, mu = gains.family.surface_gains(gains)
+    return -(Ke[j] * e + gamma * np.sign(e) * np.abs(e) ** mu) / Kv[j]
 
 
 def _phase(a, res, j: int) -> None:
@@ -133,10 +133,8 @@ def simulation_figure(res, title: str | None = None):
     """Tracking, tracking error and torque of every joint; for a sliding controller also
     ``s(t)`` (symmetric log) and the phase portrait ``(e, ė)`` with the line ``s = 0``.
     Returns the matplotlib figure."""
-    from ..params import SLIDING
-
     plt = _plt()
-    sliding = res.gains.controller in SLIDING
+    sliding = res.gains.family.has_surface
     rows = 5 if sliding else 3
     nj = res.q.shape[1]
     fig = plt.figure(figsize=(5 * nj, 2.6 * rows + 0.4))

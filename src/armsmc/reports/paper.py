@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.metrics import SETTLE_BAND, SETTLE_BAND_V
+from ..control.scenario import GAIN_NAMES
 from ..experiments.reproduce import LABELS, NOISE_TOLERANCE, _sum, _unclean, _worst
-from ..params import GAIN_NAMES
 from .format import num
 
 __all__ = ["render_readme", "write_figures"]

@@ -63,6 +63,8 @@ from ..io import (
     write_private_bytes,
 )
 from .driver import driver_source
+from .integrators import FIXED_STEP
+from .integrators import integrator as integrator_object
 
 BACKENDS = ("auto", "c", "vm")
 #: Compiler flags of every library. ``-fno-semantic-interposition`` lets gcc inline CasADi's
@@ -75,7 +77,7 @@ CFLAGS = ("-O3", "-fPIC", "-shared", "-pthread", "-fno-semantic-interposition")
 
 @dataclass(frozen=True)
 class BuildKey:
-    """What determines one generated library: the closed loop's structure, nothing else.
+    """What determines one generated library: the closed loop's structure and the integrator.
 
     The number of steps, the population size and the thread count are inputs of the
     compiled loop (:data:`armsmc.sim.driver.DRIVER_C`), so one library serves every horizon and
@@ -87,12 +89,14 @@ class BuildKey:
 
     spec: LawSpec
     sensitivities: bool = False
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
         if not isinstance(self.spec, LawSpec):
             raise ParameterError(f"BuildKey.spec must be a LawSpec; got {self.spec!r:.80}")
         if not isinstance(self.sensitivities, bool):
             raise ParameterError("BuildKey.sensitivities must be True or False")
+        check_choice("BuildKey.integrator", self.integrator, FIXED_STEP)
 
     @property
     def name(self) -> str:
@@ -101,13 +105,18 @@ class BuildKey:
 
 @dataclass(frozen=True)
 class StateLayout:
-    """Positions in the integrator state ``X = (q, q̇, z, diverged, t_div)``.
+    """Positions in the integrator state ``X = (q, q̇, z, diverged, t_div, extra)``.
 
-    ``z`` are the quadrature states of the objective (one per joint, ``ż = e∘e``); the
-    sizes come from the closed loop, never from literal positions.
+    ``z`` are the quadrature states of the objective (one per joint, ``ż = e∘e``);
+    ``extra`` the law's own states (:attr:`xc`, e.g. super-twisting's ``v``) and, for a
+    held (sampled-data) law, the held torque (:attr:`tau_h`) and the step counter within
+    the control period (:attr:`counter`). The sizes come from the closed loop, never from
+    literal positions; the compiled driver reads only the fixed part before ``extra``.
     """
 
     n_joints: int
+    n_c: int = 0
+    held: bool = False
 
     @property
     def n_x(self) -> int:  # physical state (q, q̇)
@@ -126,8 +135,26 @@ class StateLayout:
         return self.flag + 1
 
     @property
+    def xc(self) -> slice:
+        return slice(self.t_div + 1, self.t_div + 1 + self.n_c)
+
+    @property
+    def tau_h(self) -> slice:
+        start = self.xc.stop
+        return slice(start, start + (self.n_joints if self.held else 0))
+
+    @property
+    def counter(self) -> int | None:
+        return self.tau_h.stop if self.held else None
+
+    @property
     def size(self) -> int:
-        return self.t_div + 1
+        return self.tau_h.stop + (1 if self.held else 0)
+
+    @property
+    def n_signal(self) -> int:
+        """The size of the state the signals function takes: ``(q, q̇, xc)``."""
+        return self.n_x + self.n_c
 
 
 def _finite(v: ca.SX) -> ca.SX:
@@ -138,48 +165,109 @@ def _finite(v: ca.SX) -> ca.SX:
     return ok
 
 
-def step_function(spec: LawSpec) -> ca.Function:
-    """The SX function of one RK4 step with quadrature and the divergence latch.
+def state_layout(spec: LawSpec) -> StateLayout:
+    """The :class:`StateLayout` of a closed loop."""
+    return StateLayout(spec.n, spec.law_object.states * spec.n, spec.held)
+
+
+def step_function(spec: LawSpec, integrator: str = "rk4") -> ca.Function:
+    """The SX function of one integrator step with quadrature and the divergence latch.
 
     The step latches divergence (and freezes the state) when any of ``q, q̇`` leaves the
     bound, or when any value the step computed is not finite: the new state and quadrature,
     and — where the plant is simulated from the torque — the torque before the limit at each
-    of the four stages (a NaN torque would otherwise be clipped to a finite one).
+    stage (a NaN torque would otherwise be clipped to a finite one).
+
+    A held (sampled-data) law is evaluated once per step at the start of the step, from
+    the state then; at the first step of each control period (the counter at 0) its torque
+    replaces the held one and its own states advance by one period (explicit Euler, ``T =
+    steps × dt``); every stage of the step then applies the held torque.
     """
     cl = closed_loop(spec)
     n = cl.e.numel()
-    lay = StateLayout(n)
+    lay = state_layout(spec)
     X = ca.SX.sym("X", lay.size)
-    sc = ca.SX.sym("sc", 2)
+    sc = ca.SX.sym("sc", 3 if spec.held else 2)
     u = ca.SX.sym("u", 1 + n)
     dt, bound = sc[0], sc[1]
     tk, d = u[0], u[1 : 1 + n]
-    outs = [ca.vertcat(cl.xdot, cl.e * cl.e)]
+    nx, nq = lay.n_x, lay.flag  # (q, q̇) and (q, q̇, z)
+    method = integrator_object(integrator)
+    flag, tdiv = X[lay.flag], X[lay.t_div]
+    args = [cl.p, cl.arm, cl.plant, cl.cfg, d]
+    if spec.held:
+        return _held_step(cl, lay, X, sc, u, method)
+    outs = [ca.vertcat(cl.xdot, cl.e * cl.e, cl.xc_dot)]
     if not spec.nominal_plant:
         outs.append(cl.tau_raw)
-    f = ca.Function("f", [cl.x, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d], outs)
-    args = [cl.p, cl.arm, cl.plant, cl.cfg, d]
-    nx = lay.n_x
-    y = X[0 : lay.flag]
-    k1 = f.call([y[0:nx], tk, *args])  # a list of outputs, whatever their number
-    k2 = f.call([(y + dt / 2 * k1[0])[0:nx], tk + dt / 2, *args])
-    k3 = f.call([(y + dt / 2 * k2[0])[0:nx], tk + dt / 2, *args])
-    k4 = f.call([(y + dt * k3[0])[0:nx], tk + dt, *args])
-    ynew = y + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-    flag, tdiv = X[lay.flag], X[lay.t_div]
+    f = ca.Function("f", [cl.x, cl.xc, cl.t, cl.p, cl.arm, cl.plant, cl.cfg, cl.d], outs)
+    # y = (q, q̇, z, xc): the integrated part of X
+    y = ca.vertcat(X[0:nq], X[lay.xc])
+
+    def rhs(yy, t):
+        return f.call([yy[0:nx], yy[nq:], t, *args])  # a list of outputs, whatever their number
+
+    ynew, stages = method.step(rhs, y, tk, dt)
     inside = 1
     for i in range(nx):
         inside = ca.logic_and(inside, ca.fabs(ynew[i]) < bound)
     inside = ca.logic_and(inside, _finite(ynew[nx:]))
     if not spec.nominal_plant:
-        for k in (k1, k2, k3, k4):
+        for k in stages:
             inside = ca.logic_and(inside, _finite(k[1]))
     ok = ca.logic_and(inside, flag == 0)
     newly = ca.logic_and(flag == 0, ca.logic_not(inside))
     Xn = ca.vertcat(
+        ca.if_else(ok, ynew[0:nq], y[0:nq]),
+        ca.if_else(ok, 0, 1),
+        ca.if_else(newly, tk + dt, tdiv),
+        ca.if_else(ok, ynew[nq:], y[nq:]),
+    )
+    return ca.Function(
+        "armsmc_step",
+        [X, cl.p, cl.arm, cl.plant, cl.cfg, sc, u],
+        [Xn],
+        ["X", "p", "arm", "plant", "cfg", "sc", "u"],
+        ["Xnext"],
+        {"cse": True},
+    )
+
+
+def _held_step(cl, lay: StateLayout, X, sc, u, method) -> ca.Function:
+    """The step of a held law (see :func:`step_function`)."""
+    n = lay.n_joints
+    dt, bound, hold = sc[0], sc[1], sc[2]
+    tk, d = u[0], u[1 : 1 + n]
+    nx, nq = lay.n_x, lay.flag
+    flag, tdiv = X[lay.flag], X[lay.t_div]
+    x, xc, th, count = X[0:nx], X[lay.xc], X[lay.tau_h], X[lay.counter]
+    law = ca.Function("law", [cl.x, cl.xc, cl.t, cl.p, cl.arm, cl.cfg], [cl.tau_raw, cl.xc_dot])
+    tau_k, xc_dot_k = law.call([x, xc, tk, cl.p, cl.arm, cl.cfg])
+    sample = count == 0
+    tau_use = ca.if_else(sample, tau_k, th)
+    xc_new = ca.if_else(sample, xc + hold * dt * xc_dot_k, xc)
+    f = ca.Function("f", [cl.x, cl.tau_h, cl.t, cl.plant, cl.cfg, cl.d],
+                    [ca.vertcat(cl.xdot_held, cl.e * cl.e)])  # fmt: skip
+    y = X[0:nq]
+
+    def rhs(yy, t):
+        return f.call([yy[0:nx], tau_use, t, cl.plant, cl.cfg, d])
+
+    ynew, _ = method.step(rhs, y, tk, dt)
+    inside = 1
+    for i in range(nx):
+        inside = ca.logic_and(inside, ca.fabs(ynew[i]) < bound)
+    inside = ca.logic_and(inside, _finite(ca.vertcat(ynew[nx:], tau_use, xc_new)))
+    ok = ca.logic_and(inside, flag == 0)
+    newly = ca.logic_and(flag == 0, ca.logic_not(inside))
+    nxt = count + 1
+    Xn = ca.vertcat(
         ca.if_else(ok, ynew, y),
         ca.if_else(ok, 0, 1),
         ca.if_else(newly, tk + dt, tdiv),
+        ca.if_else(ok, xc_new, xc),
+        ca.if_else(ok, tau_use, th),
+        ca.if_else(nxt >= hold, 0, nxt),
     )
     return ca.Function(
         "armsmc_step",
@@ -193,11 +281,12 @@ def step_function(spec: LawSpec) -> ca.Function:
 
 def signals_function(spec: LawSpec) -> ca.Function:
     """SX function ``armsmc_signals1(x, t, p, arm, cfg) -> (τ applied, s, q_d, q̇_d)`` at
-    one sample."""
+    one sample (``x = (q, q̇, xc)``: the law's own states after the arm's). For a held law
+    ``τ`` is the law's at the sample, not the held torque (that is a state of the step)."""
     cl = closed_loop(spec)
     return ca.Function(
         "armsmc_signals1",
-        [cl.x, cl.t, cl.p, cl.arm, cl.cfg],
+        [ca.vertcat(cl.x, cl.xc), cl.t, cl.p, cl.arm, cl.cfg],
         [cl.tau, cl.s, cl.ref.qd, cl.ref.dqd],
         ["x", "t", "p", "arm", "cfg"],
         ["tau", "s", "qd", "dqd"],
@@ -213,7 +302,10 @@ def build_functions(key: BuildKey) -> dict[str, ca.Function]:
     compiled driver's (:data:`armsmc.sim.driver.DRIVER_C`), or :meth:`Library.vm_functions` in the
     VM.
     """
-    fns = {"armsmc_step": step_function(key.spec), "armsmc_signals1": signals_function(key.spec)}
+    fns = {
+        "armsmc_step": step_function(key.spec, key.integrator),
+        "armsmc_signals1": signals_function(key.spec),
+    }
     if key.sensitivities:
         fns["armsmc_step_sens"] = sensitivity_step_function(fns["armsmc_step"])
     return fns
@@ -438,7 +530,8 @@ def _load_compiled(source: str, names: tuple[str, ...] = ()) -> tuple[Path, dict
 # --------------------------------------------------------------------------- library
 
 #: Names :meth:`Library.call` takes, with the inputs of each (``U`` is ``(1 + n_joints) x N``,
-#: its columns ``(t_k, d_k)``; ``P`` is ``n_gains x population``; ``Xs`` ``2 n_joints x M``).
+#: its columns ``(t_k, d_k)``; ``P`` is ``n_gains x population``; ``Xs`` ``(2 n_joints + the law's
+#: own states) x M``).
 CALLS = {
     "armsmc_rollout": ("x0", "p", "arm", "plant", "cfg", "sc", "U"),
     "armsmc_traj": ("x0", "p", "arm", "plant", "cfg", "sc", "U"),
@@ -470,7 +563,7 @@ class Library:
         self.path = path
         step = functions["armsmc_step"]
         self.n_joints = step.numel_in(6) - 1
-        self.layout = StateLayout(self.n_joints)
+        self.layout = state_layout(key.spec)
         self._sizes = {name: step.numel_in(i) for i, name in enumerate(step.name_in())}
         self._vm: dict[tuple, ca.Function] = {}
         self._c = _bind(path) if backend == "c" else None
@@ -511,7 +604,7 @@ class Library:
             raise ParameterError(f"{name} takes {len(names)} inputs; got {len(args)}")
         nj, sz = self.n_joints, self._sizes
         if name == "armsmc_signals":
-            Xs = self._cols("Xs", args[0], 2 * nj)
+            Xs = self._cols("Xs", args[0], self.layout.n_signal)
             m = Xs.shape[1]
             ts = self._vec("ts", args[1], m)
             names3 = ("p", "arm", "cfg")
@@ -612,7 +705,7 @@ def _vm_function(key: BuildKey, fns: dict, n: int, what: str, npop: int) -> ca.F
         p, arm, cfg = (ca.MX.sym(step.name_in(i), step.numel_in(i)) for i in (1, 2, 4))
         outs = sig1.map(n, "serial").call([Xs, ts, p, arm, cfg])
         return ca.Function("armsmc_signals", [Xs, ts, p, arm, cfg], outs)
-    lay = StateLayout(step.numel_in(6) - 1)
+    lay = state_layout(key.spec)
     x0 = ca.MX.sym("x0", lay.n_x)
     p, arm, plant, cfg, sc = (ca.MX.sym(step.name_in(i), step.numel_in(i)) for i in range(1, 6))
     U = ca.MX.sym("U", step.numel_in(6), n)
@@ -743,7 +836,7 @@ def paper_keys(scn=None) -> list[BuildKey]:
     its three laws, each in its general form (any plant, torque limits) and, where it
     exists, in the specialised form the scenario's rollouts run (plant = nominal model, no
     limit; see :meth:`LawSpec.for_rollout`)."""
-    from ..params import PAPER
+    from ..control.scenario import PAPER
 
     scn = PAPER if scn is None else scn
     keys = []

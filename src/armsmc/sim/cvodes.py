@@ -31,8 +31,9 @@ import casadi as ca
 import numpy as np
 
 from ..control.laws import LawSpec, closed_loop, reference
+from ..control.scenario import Gains, Scenario
 from ..errors import ParameterError
-from ..params import SLIDING, Gains, Scenario
+from .integrators import integrator
 from .simulate import SimResult
 
 #: Default tolerances of the reference run (tight: it is the yardstick for RK4).
@@ -63,8 +64,8 @@ def _functions(spec: LawSpec, dt: float, reltol: float, abstol: float, max_num_s
         "max_num_steps": max_num_steps,
         "disable_internal_warnings": True,
     }
-    F = ca.integrator("armsmc_cvodes", "cvodes", {"x": y, "t": tloc, "p": par, "ode": ode},
-                      0.0, dt, opts)  # fmt: skip
+    ode = {"x": y, "t": tloc, "p": par, "ode": ode}
+    F = integrator("cvodes").interval("armsmc_cvodes", ode, dt, opts)
     sig = ca.Function("signals", [cl.x, cl.t, cl.p, cl.arm, cl.cfg], [cl.tau, cl.s])
     ref = reference(spec.reference)
     fref = ca.Function("ref", [ref.t], [ref.qd, ref.dqd])
@@ -100,18 +101,20 @@ def simulate_cvodes(
     if isinstance(max_num_steps, bool) or not isinstance(max_num_steps, int) or max_num_steps < 1:
         raise ParameterError(f"cvodes max_num_steps must be an integer >= 1; got {max_num_steps!r}")
     spec = LawSpec.for_scenario(scn, gains.controller)
+    if spec.held or spec.law_object.states:
+        raise ParameterError(
+            "the CVODES reference run takes a continuous-time law without states of its own; "
+            f"got {gains.controller}" + (" with a control period" if spec.held else "")
+        )
     F, sig, fref = _functions(spec, float(scn.dt), float(reltol), float(abstol), max_num_steps)
     n, dt = scn.n_steps, scn.dt
     d = scn.disturbance() if disturbance is None else np.asarray(disturbance, float)
     nj = scn.n
     if d.shape != (n, nj):
         raise ParameterError(f"disturbance must have shape ({n}, {nj}); got {d.shape}")
-    lim = scn.effective_torque_limit or (math.inf,) * nj
-    p = np.array(gains.as_vector(), float)
-    arm = np.array(scn.arm.as_vector(), float)
-    plant = np.array(scn.plant_params.as_vector(), float)
-    cfg = np.array([scn.phi, *lim], float)
-    par = np.concatenate([p, arm, plant, cfg, np.zeros(nj + 1)])
+    ins = scn.inputs(gains, d)  # the one packing of the compiled inputs
+    p, arm, cfg = ins.p, ins.arm, ins.cfg
+    par = np.concatenate([p, arm, ins.plant, cfg, np.zeros(nj + 1)])
     Y = np.full((n + 1, 3 * nj), np.nan)
     Y[0] = [*scn.q0, *scn.dq0, *np.zeros(nj)]
     t_div = math.nan
@@ -135,7 +138,7 @@ def simulate_cvodes(
     tau, s = sig.map(n + 1)(Y[:, 0 : 2 * nj].T, t[None, :], p, arm, cfg)
     tau = np.array(tau, float).T
     s = np.array(s, float).T
-    if gains.controller not in SLIDING:
+    if not gains.family.has_surface:
         s = np.full_like(s, np.nan)
     z = Y[n, 2 * nj :]
     res = SimResult(

@@ -20,6 +20,7 @@ def sizes(fns: dict[str, ca.Function]) -> dict[str, int]:
     nu = step.numel_in(6)
     return {
         "NX": step.numel_in(0),
+        "NS": fns["armsmc_signals1"].numel_in(0),
         "NJ": nu - 1,
         "NP": step.numel_in(1),
         "NARM": step.numel_in(2),
@@ -43,7 +44,7 @@ DRIVER_C = r"""
 
 #define AS_NX @NX@
 #define AS_NJ @NJ@
-#define AS_NQ (2 * AS_NJ)
+#define AS_NQ (2 * AS_NJ)@NSDEF@
 #define AS_FLAG (AS_NQ + AS_NJ)
 #define AS_TDIV (AS_FLAG + 1)
 #define AS_NP @NP@
@@ -193,7 +194,7 @@ CASADI_SYMBOL_EXPORT int armsmc_signals_n(casadi_int m, const casadi_real *Xs,
   if (as_work_open(&ws)) { as_work_close(&ws); return 2; }
   ws.arg[2] = p; ws.arg[3] = arm; ws.arg[4] = cfg;
   for (casadi_int k = 0; k < m && !flag; ++k) {
-    ws.arg[0] = Xs + AS_NQ * k;
+    ws.arg[0] = Xs + @NSSTRIDE@ * k;
     ws.arg[1] = ts + k;
     ws.res[0] = tau + AS_NJ * k;
     ws.res[1] = s + AS_NJ * k;
@@ -217,7 +218,14 @@ def driver_source(fns: dict[str, ca.Function], *, nominal: bool, sensitivities: 
     """The driver of :data:`DRIVER_C` (and :data:`SENS_DRIVER_C`) with the sizes of the
     step in ``fns`` filled in."""
     text = DRIVER_C + (SENS_DRIVER_C if sensitivities else "")
-    for k, v in {**sizes(fns), "NOMINAL": int(nominal)}.items():
+    sz = sizes(fns)
+    # The signals take (q, q̇) and the law's own states; a law without states keeps the
+    # driver text of earlier versions (so their libraries, and the committed campaigns'
+    # code fingerprints, do not change).
+    own = sz["NS"] != 2 * sz["NJ"]
+    text = text.replace("@NSDEF@", f"\n#define AS_NS {sz['NS']}" if own else "")
+    text = text.replace("@NSSTRIDE@", "AS_NS" if own else "AS_NQ")
+    for k, v in {**sz, "NOMINAL": int(nominal)}.items():
         text = text.replace(f"@{k}@", str(v))
     return text
 

@@ -25,7 +25,7 @@ Examples
 --------
 >>> import numpy as np
 >>> from armsmc.params import PAPER, preset
->>> X = np.array([preset("nsmc-egwo").as_vector()] * 2)
+>>> X = np.array([preset("nsmc-egwo").law_vector()] * 2)
 >>> with make_executor("serial") as ex:
 ...     J = ex.map_population(PAPER.replace(horizon=0.2), "nsmc", X)
 >>> J.shape, bool(J[0] == J[1])
@@ -46,8 +46,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..control.scenario import Scenario
 from ..errors import ArmsmcError, ParameterError, check_choice
-from ..params import Scenario
 
 __all__ = [
     "EXECUTORS",
@@ -499,7 +499,7 @@ class DaskExecutor(Executor):
     >>> from armsmc.params import PAPER, preset
     >>> with DaskExecutor(2) as ex:  # doctest: +SKIP
     ...     J = ex.map_population(PAPER.replace(horizon=0.2), "nsmc",
-    ...                           np.array([preset("nsmc-egwo").as_vector()] * 4))
+    ...                           np.array([preset("nsmc-egwo").law_vector()] * 4))
     """
 
     name = "dask"

@@ -16,11 +16,11 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ..control.family import family
 from ..control.laws import LawSpec, reference
-from ..control.registry import controller as controller_entry
+from ..control.scenario import Gains, Scenario
 from ..errors import ParameterError
 from ..io import write_output_text
-from ..params import SLIDING, Gains, Scenario
 from .codegen import BuildKey, Library, load
 
 #: Classic RK4's stability limit on the negative real axis, |λ dt| <= 2.785.
@@ -43,22 +43,9 @@ CSV_COLUMNS = csv_columns(2)
 
 
 def _inputs(scn: Scenario, gains: Gains, disturbance: np.ndarray | None):
-    n = scn.n_steps
-    x0 = np.array([*scn.q0, *scn.dq0], float)
-    p = np.array(gains.as_vector(), float)
-    arm = np.array(scn.arm.as_vector(), float)
-    plant = np.array(scn.plant_params.as_vector(), float)
-    if gains.n != scn.n:
-        raise ParameterError(f"gains are for {gains.n} joints; the scenario's arm has {scn.n}")
-    lim = scn.effective_torque_limit or (math.inf,) * scn.n
-    cfg = np.array([scn.phi, *lim], float)
-    sc = np.array([scn.dt, scn.divergence_bound], float)
-    d = scn.disturbance() if disturbance is None else np.asarray(disturbance, float)
-    if d.shape != (n, scn.n):
-        raise ParameterError(f"disturbance must have shape ({n}, {scn.n}); got {d.shape}")
-    # (1 + joints, n) with column-major memory, the order the compiled functions read.
-    U = np.column_stack([np.arange(n) * scn.dt, d]).T
-    return x0, p, arm, plant, cfg, sc, U
+    """The compiled inputs, as a tuple in the order of :data:`armsmc.sim.codegen.CALLS`
+    (:meth:`armsmc.control.scenario.Scenario.inputs`, the one place that packs them)."""
+    return tuple(scn.inputs(gains, disturbance))
 
 
 def library(
@@ -77,7 +64,7 @@ def library(
         spec = LawSpec.for_rollout(scn, controller)
     else:
         spec = LawSpec.for_scenario(scn, controller)
-    return load(BuildKey(spec), backend)
+    return load(BuildKey(spec, integrator=scn.numerics.integrator), backend)
 
 
 @dataclass(frozen=True)
@@ -132,7 +119,8 @@ def load_sensitivities(
     """The library with forward sensitivities for ``controller`` under ``scn`` (see
     :func:`library`; a library of its own, compiled and cached like the rollout's)."""
     make = LawSpec.for_rollout if specialise else LawSpec.for_scenario
-    return load(BuildKey(make(scn, controller), sensitivities=True), backend)
+    key = BuildKey(make(scn, controller), sensitivities=True, integrator=scn.numerics.integrator)
+    return load(key, backend)
 
 
 def rollout_grad(
@@ -157,7 +145,7 @@ def rollout_grad(
     -------
     RolloutResult, ndarray
         The rollout (same ``J`` as :func:`rollout`, bit for bit) and ``dJ/dp`` in the order
-        of :meth:`Gains.as_vector`.
+        of :meth:`Gains.law_vector` (the compiled law's vector).
     """
     lib = load_sensitivities(scn, gains.controller, backend=backend, specialise=specialise)
     J, ise, div, tdiv, _, grad = lib.call("armsmc_rollout_grad", *_inputs(scn, gains, disturbance))
@@ -181,53 +169,35 @@ def rollout_batch(
     disturbance: np.ndarray | None = None,
     specialise: bool = True,
 ) -> np.ndarray:
-    """Objective ``J`` of every row of ``X`` in one call: gain vectors in the order of
-    ``scn.gain_names`` (shape ``(rows, 2n + 3)``), or ``controller``'s own tuning vectors
-    (:meth:`armsmc.control.registry.Controller.tuning_names`, e.g. ``kp_i, kd_i`` for PD).
+    """Objective ``J`` of every row of ``X`` in one call: ``controller``'s own tuning
+    vectors (:meth:`armsmc.control.family.Family.tuning_names`, e.g. ``kp_i, kd_i`` for
+    PD, ``kp1, kd1, …, Ks, gamma, mu`` for NSMC).
 
     Rows are evaluated by the compiled ``armsmc_batch`` map (with ``threads`` workers
-    inside C; 0 means all cores). Rows that the laws would reject (``mu < 1``, non-positive
-    gains) are not simulated and get ``inf``.
+    inside C; 0 means all cores). Rows the family rejects (``mu < 1``, non-positive
+    gains, non-finite entries) are not simulated and get ``inf``.
     """
+    fam = family(controller)
     X = np.atleast_2d(np.asarray(X, float))
-    width = len(scn.gain_names)
-    own = controller_entry(controller)
-    mapped = None
-    if X.ndim == 2 and X.shape[1] != width and X.shape[1] == len(own.tuning_names(scn.n)):
-        X, mapped = own.compiled_rows(X, scn.n)  # the controller's own vector
-        X = np.where(mapped[:, None], X, np.asarray(scn.gains.as_vector())[None, :])
-    if X.ndim != 2 or X.shape[1] != width:
+    names = fam.tuning_names(scn.n)
+    if X.ndim != 2 or X.shape[1] != len(names):
         raise ParameterError(
-            f"X must have shape (rows, {width}) ({', '.join(scn.gain_names)}) or "
-            f"(rows, {len(own.tuning_names(scn.n))}), {controller}'s own vector "
-            f"({', '.join(own.tuning_names(scn.n))}); got {X.shape}"
+            f"X must have shape (rows, {len(names)}), {controller}'s own vector "
+            f"({', '.join(names)}); got {X.shape}"
         )
+    P, valid = fam.law_rows(X, scn.n)
     n = X.shape[0]
     lib = library(scn, controller, backend=backend, specialise=specialise)
     if threads <= 0:
         threads = os.cpu_count() or 1
     threads = max(1, min(int(threads), n))
-    base = Gains.from_vector(controller, X[0]) if _valid_row(controller, X[0]) else None
-    x0, _, arm, plant, cfg, sc, U = _inputs(scn, base or scn.gains, disturbance)
-    valid = np.array([_valid_row(controller, r) for r in X])
-    if mapped is not None:
-        valid &= mapped
-    P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
+    base = fam.default_gains(scn.n)
+    x0, _, arm, plant, cfg, sc, U = _inputs(scn, base, disturbance)
+    P = np.where(valid[:, None], P, np.asarray(base.law_vector())[None, :]).T
     J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads)[0].ravel()
     J[~valid] = np.inf
     J[~np.isfinite(J)] = np.inf
     return J
-
-
-def _valid_row(controller: str, row: np.ndarray) -> bool:
-    if not np.all(np.isfinite(row)):
-        return False
-    m = row.size - 3  # the per-joint kp, kd
-    if np.any(row[:m] <= 0):
-        return False
-    if controller in SLIDING and (row[m] <= 0 or row[m + 1] < 0 or row[m + 2] < 1):
-        return False
-    return True
 
 
 # --------------------------------------------------------------------------- trajectories
@@ -255,6 +225,9 @@ class SimResult:
     t_diverged : float
     diagnosis : str
         One line: why it diverged and what to try, or "" when it did not.
+    xc : ndarray (n+1, states)
+        The law's own states per sample (super-twisting's ``v``); no columns for a law
+        without them.
     """
 
     t: np.ndarray
@@ -273,6 +246,7 @@ class SimResult:
     backend: str
     diagnosis: str = ""
     disturbance: np.ndarray | None = field(default=None, repr=False)
+    xc: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def e(self) -> np.ndarray:
@@ -366,22 +340,26 @@ def simulate(
     ins = _inputs(scn, gains, disturbance)
     X = lib.call("armsmc_traj", *ins)[0]  # (n_x, n), a view of an (n, n_x) array
     lay = lib.layout
-    nq = lay.n_x
+    nq, ns = lay.n_x, lay.n_signal
     n = scn.n_steps
     t = np.arange(n + 1) * scn.dt
     x0 = ins[0]
-    states = np.empty((n + 1, nq))
-    states[0] = x0
-    states[1:] = X[0:nq, :].T
+    states = np.zeros((n + 1, ns))  # (q, q̇, the law's own states)
+    states[0, :nq] = x0
+    states[1:, :nq] = X[0:nq, :].T
+    states[1:, nq:] = X[lay.xc, :].T
     flag = X[lay.flag, -1] > 0
     t_div = float(X[lay.t_div, -1]) if flag else math.nan
     z = np.array(X[lay.z, -1])
+    held = np.array(X[lay.tau_h, :].T) if lay.held else None  # the torque of each step
     del X
     if flag:
         k = int(round(t_div / scn.dt))  # first sample that is not a valid state
         states[k:, :] = np.nan
     tau, s, qd, dqd = (a.T for a in lib.call("armsmc_signals", states.T, t, *ins[1:3], ins[4]))
-    if gains.controller not in SLIDING:
+    if held is not None:
+        tau = _held_torque(scn, tau, held, ins[4])
+    if not gains.family.has_surface:
         s = np.full_like(s, np.nan)
     nj = scn.n
     J = math.inf if flag else float(sum(np.sqrt(z[i]) for i in range(nj)))
@@ -402,10 +380,24 @@ def simulate(
         gains=gains,
         backend=lib.backend,
         disturbance=ins[6][1 : 1 + nj].T,
+        xc=states[:, nq:],
     )
     if flag:
         res.diagnosis = diagnose(scn, gains, t_div)
     return res
+
+
+def _held_torque(scn: Scenario, at_samples: np.ndarray, held: np.ndarray, cfg) -> np.ndarray:
+    """The applied torque of a held law per sample: sample ``k`` (time ``t_k``) shows the
+    torque held over the step that starts there (row ``k`` of ``held``, limited as the plant
+    applies it); the last sample the law's own at ``t_N`` if a control instant falls there,
+    else the torque still held."""
+    lim = np.asarray(cfg, float)[1 : 1 + scn.n]
+    out = np.empty_like(at_samples)
+    out[:-1] = np.clip(held, -lim, lim)
+    m, N = scn.numerics.hold_steps, scn.n_steps
+    out[-1] = at_samples[-1] if N % m == 0 else out[-2]
+    return np.where(np.isnan(at_samples), np.nan, out)  # none after a divergence
 
 
 def stiffness(scn: Scenario, gains: Gains, e: np.ndarray | None = None) -> float:
@@ -415,9 +407,9 @@ def stiffness(scn: Scenario, gains: Gains, e: np.ndarray | None = None) -> float
         fref = _reference_function(tuple(scn.reference))
         e = np.array(scn.q0) - np.array(fref(0.0)[0], float).ravel()
     e = np.abs(np.asarray(e, float))
-    kp, kd = gains.kp, gains.kd
-    if gains.controller in SLIDING:
-        rate = (kp + gains.gamma * gains.mu * e ** (gains.mu - 1)) / kd
+    kp, kd, gamma, mu = gains.family.surface_gains(gains)
+    if gains.family.has_surface:
+        rate = (kp + gamma * mu * e ** (mu - 1)) / kd
     else:
         rate = np.array([kd.max(), math.sqrt(kp.max())])
     return float(np.max(rate))
@@ -436,7 +428,7 @@ def diagnose(scn: Scenario, gains: Gains, t_div: float) -> str:
     with np.errstate(all="ignore"):
         lam = stiffness(scn, gains)
     ratio = lam * scn.dt
-    if gains.controller in SLIDING and ratio > RK4_LIMIT:
+    if gains.family.has_surface and ratio > RK4_LIMIT:
         dt_ok = 0.9 * RK4_LIMIT / lam
         if not (math.isfinite(dt_ok) and dt_ok >= MIN_SUGGESTED_DT):
             return (

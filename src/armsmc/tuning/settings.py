@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from ..control.registry import controller as controller_entry
+from ..control.scenario import CONTROLLERS, Scenario, validate_bounds
 from ..errors import ParameterError, check_choice, shorten
-from ..params import CONTROLLERS, Scenario, gain_names, validate_bounds
 from .optimize import METHODS
 from .peers import PEER_METHODS
 from .polish import GRAD_COST
@@ -182,8 +182,8 @@ class TuneSettings:
             if self.controller == TUNED_CONTROLLER:
                 validate_bounds(b, _joints_named(b))  # names and values; the scenario the rest
             else:
-                n = reg.joints(b) if any(k[-1].isdigit() for k in b) else None
-                reg.box(n or 1, {k: v for k, v in b.items() if not k[-1].isdigit()})
+                n = reg.joints_of(b)
+                reg.box(n or 1, {k: v for k, v in b.items() if reg.joints_of([k]) is None})
                 if n:
                     reg.box(n, b)
             object.__setattr__(self, "bounds", b)
@@ -296,15 +296,9 @@ class TuneSettings:
         """The joint count of the resolved box (1 for CT/LQR's shared weights)."""
         if self.bounds is None:
             raise ParameterError("bounds are not resolved: call TuneSettings.resolve(scn)")
-        if self.controller == TUNED_CONTROLLER:
-            return max(1, (len(self.bounds) - 3) // 2)
-        return controller_entry(self.controller).joints(self.bounds) or 1
+        return controller_entry(self.controller).joints_of(self.bounds) or 1
 
     @property
     def tuning_names(self) -> tuple[str, ...]:
         """The names of the tuned vector, in order (after :meth:`resolve`)."""
-        if self.controller == TUNED_CONTROLLER:
-            return gain_names(self.joints)
-        if self.controller == "ctlqr":
-            return controller_entry("ctlqr").tuning_names(1)
         return controller_entry(self.controller).tuning_names(self.joints)

@@ -42,9 +42,9 @@ import numpy as np
 
 from .. import __version__
 from ..control.registry import controller as controller_entry
+from ..control.scenario import Gains, Scenario
 from ..errors import ArmsmcError, ParameterError
 from ..io import atomic_write_json
-from ..params import Gains, Scenario
 from ..sim.executors import EXECUTORS, Executor, make_executor
 from .optimize import GreyWolfSolver
 from .peers import PEER_METHODS
@@ -110,7 +110,7 @@ class ArmObjective:
     >>> from armsmc.sim.executors import make_executor
     >>> from armsmc.params import PAPER, preset
     >>> fun = ArmObjective(PAPER.replace(horizon=0.2), make_executor("serial"))
-    >>> fun(np.array([preset("nsmc-egwo").as_vector()])).shape
+    >>> fun(np.array([preset("nsmc-egwo").law_vector()])).shape
     (1,)
     """
 
@@ -152,7 +152,7 @@ def _accepted(x: np.ndarray) -> bool:
 
 def _gains_of(scn: Scenario, settings: TuneSettings, x) -> Gains:
     """The :class:`Gains` of the tuned vector ``x``."""
-    return controller_entry(settings.controller).gains(x, scn.n)
+    return controller_entry(settings.controller).from_tuning(x, scn.n)
 
 
 class CostObjective(ArmObjective):
@@ -295,10 +295,12 @@ class TuneResult:
     def tuned_vector(self) -> dict[str, float]:
         """The tuned vector by name (the controller's own: NSMC's gains, PD's ``kp, kd``, …;
         CT/LQR's weights are not recoverable from its gains, so its gains are given)."""
-        if self.controller == "ctlqr":
-            return {}
         reg = controller_entry(self.controller)
-        return dict(zip(reg.tuning_names(self.gains.n), reg.vector(self.gains), strict=True))
+        try:
+            vec = reg.tuning_vector(self.gains)
+        except ParameterError:  # CT/LQR: its weights do not follow from its gains
+            return {}
+        return dict(zip(reg.tuning_names(self.gains.n), vec, strict=True))
 
     def at_bounds(self, rtol: float = 1e-6) -> dict[str, str]:
         """The gains that sit on an edge of the search box: name → ``"lower"``/``"upper"``

@@ -1,4 +1,5 @@
-"""Scenario files: a TOML table (or a file of them) into a :class:`~armsmc.params.Scenario`.
+"""Scenario files: a TOML table (or a file of them) into a
+:class:`~armsmc.control.scenario.Scenario`.
 
 :func:`load_scenario` reads ``examples/paper.toml``-style files, :func:`scenario_from_dict`
 builds from a parsed table (also the ``scenario`` recorded in every result file, which is
@@ -8,33 +9,21 @@ is checked; a wrong one is one line naming it (:class:`armsmc.errors.ConfigError
 
 from __future__ import annotations
 
-from .errors import ParameterError, shorten
-from .params import (
-    _MODIFIED_RE,
-    CONTROLLERS,
-    ArmParams,
-    Gains,
-    Scenario,
-    arm_joints,
-    arm_param_names,
-    default_gains,
-    default_scenario,
-    finite,
-    gain_keys,
-    gain_names,
-    preset,
-    validate_bounds,
-)
+from ..errors import ParameterError, shorten
+from ..params import _MODIFIED_RE, ArmParams, arm_joints, arm_param_names, finite
+from .family import family
+from .registry import CONTROLLERS
+from .scenario import Scenario, default_gains, default_scenario, preset, validate_bounds
 
 _TOP_KEYS = (
     "name", "controller", "horizon", "dt", "reaching", "switching", "phi", "noise_std",
     "seed", "divergence_bound", "torque_limit", "arm", "plant", "reference", "initial",
-    "gains", "bounds", "preset",
+    "gains", "bounds", "preset", "integrator", "control_period",
 )  # fmt: skip
 
 
 def _check_keys(where: str, table: object, allowed) -> dict:
-    from .errors import ConfigError, closest
+    from ..errors import ConfigError, closest
 
     if not isinstance(table, dict):
         raise ConfigError(f"{where} must be a table; got {type(table).__name__}")
@@ -52,7 +41,7 @@ def _constant(where: str, value: object) -> float:
     if isinstance(value, str):
         import casadi as ca
 
-        from .expr import parse
+        from ..expr import parse
 
         t = ca.SX.sym("t")
         ex = parse(value, t, what=where)
@@ -63,7 +52,7 @@ def _constant(where: str, value: object) -> float:
 
 
 def _joint_list(where: str, vals: object, n: int, convert) -> tuple:
-    from .errors import ConfigError
+    from ..errors import ConfigError
 
     if not isinstance(vals, list) or len(vals) != n:
         raise ConfigError(
@@ -78,8 +67,8 @@ def _arm_model(tab: dict, root) -> str:
     three keys from ``tab``."""
     import os
 
-    from .errors import ConfigError
-    from .models.arm import arm_key
+    from ..errors import ConfigError
+    from ..models.arm import arm_key
 
     model, tip, base = tab.pop("model"), tab.pop("tip", None), tab.pop("base", None)
     if not isinstance(model, str):
@@ -100,7 +89,7 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
     ``torque_limit`` a number or a list). ``[arm] model`` may be a shipped arm or an arm
     file (relative to ``root``, the scenario file's folder), with ``tip``/``base`` for URDF.
     """
-    from .errors import ConfigError, check_choice
+    from ..errors import ConfigError, check_choice
 
     base = base or Scenario()
     data = _check_keys("", data, _TOP_KEYS)
@@ -115,7 +104,8 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
     for k in ("name", "controller", "reaching", "switching"):
         if k in data:
             kw[k] = data[k]
-    for k in ("horizon", "dt", "phi", "noise_std", "divergence_bound"):
+    for k in ("horizon", "dt", "phi", "noise_std", "divergence_bound", "integrator",
+              "control_period"):  # fmt: skip
         if k in data:
             kw[k] = data[k]
     if "seed" in data:
@@ -162,12 +152,17 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
         kw["controller"] = controller
         kw["gains"] = g
     if "gains" in data:
-        tab = _check_keys("gains", data["gains"], gain_keys(controller, n))
-        kw["gains"] = Gains.from_user(controller, tab, kw.get("gains", base.gains), n=n)
+        fam, tab = family(controller), data["gains"]
+        own, legacy = set(fam.user_names(n)), set(family("nsmc").gain_names(n))
+        if isinstance(tab, dict) and tab and not set(tab) <= own and set(tab) <= legacy:
+            kw["gains"] = fam.from_record(tab, n)  # 0.1 recorded the compiled vector
+        else:
+            tab = _check_keys("gains", tab, fam.user_names(n))
+            kw["gains"] = fam.from_user(tab, n, kw.get("gains", base.gains))
     elif "controller" in kw and "gains" not in kw and kw["controller"] != base.gains.controller:
         kw["gains"] = default_gains(kw["controller"], n)
     if "bounds" in data:
-        tab = _check_keys("bounds", data["bounds"], gain_names(n))
+        tab = _check_keys("bounds", data["bounds"], family("nsmc").gain_names(n))
         kw["bounds"] = tuple(validate_bounds(tab, n).items())
     return base.replace(**kw)
 
@@ -186,6 +181,7 @@ def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
     :meth:`Scenario.digest` unchanged); the digest ignores the added label, so a scenario
     has the same digest whether it was changed by options or built in Python.
 
+    >>> from armsmc.control.scenario import PAPER
     >>> mark_modified(PAPER.replace(horizon=2.0), PAPER).name
     'paper (modified: horizon)'
     """
@@ -211,7 +207,7 @@ def load_scenario(path) -> Scenario:
     import tomllib
     from pathlib import Path
 
-    from .errors import ConfigError
+    from ..errors import ConfigError
 
     path = Path(path)
     try:
