@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from armsmc.errors import ConfigError, ParameterError
+from armsmc.errors import ArmFileWarning, ConfigError, ParameterError
 from armsmc.models.urdf import read_urdf, rpy_of
 
 pin = pytest.importorskip("pinocchio")
@@ -412,8 +412,12 @@ def _two(tmp_path, j2: str = "", l2: str | None = None, head: str = "", name="ba
         (_joint("j2", "planar", "l1", "l2"), None, ConfigError, r"joint 'j2': type 'planar'"),
         (_joint("j2", "revolut", "l1", "l2"), None, ConfigError,
          r"type 'revolut' is not supported .*\(did you mean 'revolute'\?\)$"),
-        (_joint("j2", "revolute", "l1", "l2", extra='<mimic joint="j1"/>'), None, ConfigError,
-         r"joint 'j2': <mimic> joints are not supported on the chain$"),
+        (_joint("j2", "revolute", "l1", "l2", extra='<mimic joint="j1" multiplier="2"/>'), None,
+         ConfigError, r"joint 'j2': mimics joint 'j1' \(q = 2 q_j1 \+ 0\), which is on the chain "
+         r"too; coupled joints are not supported: take a tip above it \(--tip l1\), or delete "
+         r"its <mimic> to make it an independent joint$"),
+        (_joint("j2", "revolute", "l1", "l2", extra="<mimic/>"), None, ConfigError,
+         r"joint 'j2': <mimic joint=...> is missing$"),
         (_joint("j2", "revolute", "l1", "l2", xyz="0 0 abc"), None, ConfigError,
          r"joint 'j2': <origin xyz> must be 3 finite numbers; got '0 0 abc'$"),
         (_joint("j2", "revolute", "l1", "l2", rpy="0 0"), None, ConfigError,
@@ -423,9 +427,9 @@ def _two(tmp_path, j2: str = "", l2: str | None = None, head: str = "", name="ba
         (_joint("j2", "revolute", "l1", "l2", axis="0 0 0"), None, ParameterError,
          r"joint 'j2': <axis xyz> must be non-zero"),
         (_joint("j2", "revolute", "l1", "l2", extra='<limit effort="-1" velocity="1"/>'), None,
-         ParameterError, r"joint 'j2': <limit effort> must be > 0 \(leave it out for no "
-         r"limit\); got -1.0$"),
-        (_joint("j2", "revolute", "l1", "l2", extra='<limit effort="1" velocity="0"/>'), None,
+         ParameterError, r"joint 'j2': <limit effort> must be > 0 \(leave it out, or write "
+         r"effort=\"0\", for no limit\); got -1.0$"),
+        (_joint("j2", "revolute", "l1", "l2", extra='<limit effort="1" velocity="-2"/>'), None,
          ParameterError, r"joint 'j2': <limit velocity> must be > 0"),
         (_joint("j2", "revolute", "l1", "l2", extra='<dynamics damping="-0.1"/>'), None,
          ParameterError, r"joint 'j2': <dynamics damping> must be >= 0; got -0.1$"),
@@ -440,11 +444,10 @@ def _two(tmp_path, j2: str = "", l2: str | None = None, head: str = "", name="ba
         (_joint("j2", "revolute", "base", "l1"), None, ConfigError,
          r"joint 'j2': link 'l1' has two parents \(joints 'j1' and 'j2'\)$"),
         (_joint("j2", "revolute", "l1", "l2"),
-         _link("l2", _inertial(1.0, ixx=0.01, iyy=0.01, izz=0.05, ixy=0, ixz=0, iyz=0)),
-         ParameterError, r"link 'l2': <inertial>: inertia principal moments .* triangle"),
-        (_joint("j2", "revolute", "l1", "l2"),
-         _link("l2", _inertial(1.0, ixx=-0.01, iyy=0.01, izz=0.01, ixy=0, ixz=0, iyz=0)),
-         ParameterError, r"link 'l2': <inertial>: inertia must be positive semi-definite"),
+         _link("l2", _inertial(1.0, ixx=0.01, iyy=0.01, izz=-0.5, ixy=0, ixz=0, iyz=0)),
+         ParameterError, r"bad\.urdf: the mass matrix is not positive definite at q = \(0, 0\) "
+         r"\(eigenvalue -0\.\d+, largest .*\): link 'l2' has a negative principal moment of "
+         r"inertia \(principal moments -0\.5, 0\.01, 0\.01\)$"),
         (_joint("j2", "revolute", "l1", "l2"), _link("l2", _inertial(-1.0)), ParameterError,
          r"link 'l2': <inertial>: <mass value> must be >= 0; got -1.0$"),
         (_joint("j2", "revolute", "l1", "l2"), _link("l2", _inertial("1,5")), ConfigError,
@@ -455,11 +458,11 @@ def _two(tmp_path, j2: str = "", l2: str | None = None, head: str = "", name="ba
         (_joint("j2", "revolute", "l1", "l2", "0.2 0 0", axis="0 1 0"), _link("l2"),
          ParameterError, r"bad\.urdf: joint 'j2': the mass matrix is singular at q = 0 \(the "
          r"joint moves no mass or inertia; link 'l2' has no <inertial> and nothing rides on "
-         r"it\)$"),
+         r"it\); end the arm above it \(--tip l1\)$"),
         (_joint("j2", "revolute", "l1", "l2", "0.2 0 0", axis="0 0 1"),
          _link("l2", _inertial(1.0, ixx=0, iyy=0, izz=0, ixy=0, ixz=0, iyz=0)),
          ParameterError, r"joint 'j2': the mass matrix is singular at q = 0 \(the joint moves "
-         r"no mass or inertia\)$"),
+         r"no mass or inertia\); end the arm above it \(--tip l1\)$"),
     ],
 )  # fmt: skip
 def test_refused_elements(tmp_path, j2, l2, cls, match):
@@ -496,7 +499,8 @@ def test_tip_and_base_errors(tmp_path):
     with pytest.raises(
         ConfigError,
         match=r"tree\.urdf: robot 'tree' has several leaves below "
-        r"'base' \(base_branch, beyond, side_fixed\); choose one as the tip "
+        r"'base' on different moving chains \(base_branch, beyond, side_fixed\); choose one "
+        r"as the tip "
         r"\(--tip LINK, or tip= of load_arm\)$",
     ):
         read_urdf(path)  # fmt: skip
@@ -612,11 +616,25 @@ def test_joints_off_the_chain_are_locked_whatever_they_say(tmp_path):
     desc = read_urdf(path, tip="l1")
     assert desc.joint_names == ("j1",) and desc.parameters["m1"] == pytest.approx(1.2)
     compare(desc, _reduced(path, ["j1"]), "locked mimic fingers")
-    with pytest.raises(ConfigError, match=r"joint 'fj2': <mimic> joints are not supported on "
-                       r"the chain$"):  # fmt: skip
-        read_urdf(path, tip="f2")
-    with pytest.raises(ParameterError, match=r"joint 'fj1': <limit effort> must be > 0"):
-        read_urdf(path, tip="f1")
+    # on the chain: fj2 mimics fj1, which is locked off the chain, so fj2 is locked too (at
+    # its offset 0), with a note; fj1's effort="0" and velocity="0" mean no limit (a note)
+    with pytest.warns(
+        ArmFileWarning,
+        match=r"gripper\.urdf: joint 'fj2' mimics 'fj1', a joint "
+        r"off the chain \(locked at 0\), so it is locked at its offset 0$",
+    ):
+        desc2 = read_urdf(path, tip="f2")
+    assert desc2.joint_names == ("j1",)
+    compare(desc2, _reduced(path, ["j1"]), "mimic on the chain, locked")
+    with pytest.warns(
+        ArmFileWarning,
+        match=r'<limit effort="0"> read as no effort limit '
+        r'\(joint fj1\); <limit velocity="0"> read as no velocity limit',
+    ):
+        desc3 = read_urdf(path, tip="f1")
+    assert desc3.torque_limits == (100.0, math.inf)
+    assert desc3.velocity_limits == (10.0, math.inf)
+    assert desc3.joints[1].position_limit == (0.0, 0.04)
 
 
 @pytest.mark.parametrize(

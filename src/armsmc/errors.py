@@ -38,6 +38,12 @@ class BusyError(ArmsmcError, RuntimeError):
     """A file is in use by another armsmc process (its lock is held)."""
 
 
+class ArmFileWarning(UserWarning):
+    """An arm file read with a note: something it says is taken in a stated way (a URDF's
+    ``effort="0"`` as no limit, an inertia that is not a real body's but keeps ``B``
+    positive definite, a mimic joint locked)."""
+
+
 #: Longest echo of a user value in an error message (characters of its ``repr``).
 ECHO_LIMIT = 200
 

@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
+import warnings
 
 from .. import __version__
-from ..errors import ArmsmcError
+from ..errors import ArmFileWarning, ArmsmcError
 from .common import EXIT_BAD_INPUT, _Parser
 
 #: One module per command, in the order of ``armsmc --help``: ``register_cli(sub)`` adds
@@ -37,9 +38,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_note(message, category, filename, lineno, file=None, line=None) -> None:
+    """An arm file's notes (:class:`~armsmc.errors.ArmFileWarning`) as one line on stderr."""
+    if issubclass(category, ArmFileWarning):
+        print(f"armsmc: note: {message}", file=sys.stderr if file is None else file)
+    else:
+        _SHOW_WARNING(message, category, filename, lineno, file, line)
+
+
+_SHOW_WARNING = warnings.showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``armsmc`` console script; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    warnings.showwarning = _show_note
     debug = "--debug" in argv
     if debug:  # accepted anywhere on the line, before or after the subcommand
         argv = [a for a in argv if a != "--debug"]

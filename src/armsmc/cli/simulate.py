@@ -67,6 +67,19 @@ def _fmt_pair(v, unit: str, *, inf: str = "inf", nan: str = "n/a") -> str:
     return ", ".join(one(float(x)) for x in v)
 
 
+def _position_notes(scn, res) -> list[str]:
+    """The start, the reference and the run against the arm's position limits (URDF
+    ``lower``/``upper``): one line per joint that leaves them."""
+    from ..models.arm import describe
+
+    desc = describe(scn.arm.model)
+    if desc is None or all(j.position_limit is None for j in desc.joints):
+        return []
+    return desc.check_positions(scn.q0, res.qd, res.t) + desc.check_positions(
+        None, res.q, res.t, what="the run"
+    )
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ..reports.figures import plot_comparison, read_run, write_run
     from ..sim.simulate import simulate
@@ -110,6 +123,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             {"file": str(f), "controller": r.get("controller"), "J": r["J"]} for f, r in compared
         ]
     summary["integrator"] = args.integrator
+    summary["position_limits"] = _position_notes(scn, res)
     if args.json:
         emit_json(summary)
         return EXIT_OK
@@ -137,6 +151,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                          f"{m['velocity_limit'][i - 1]:g} rad/s)"
                          for i in m["velocity_limit_exceeded"])  # fmt: skip
         print(f"  velocity limit exceeded (reported, not enforced): {over}")
+    for line in m["position_limits"]:
+        print(f"  position limit (reported, not enforced): {line}")
     if m["arm_independent"]:
         print(f"  note: {m['arm_note']}")
     for f, run in compared:

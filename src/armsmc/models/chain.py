@@ -125,12 +125,15 @@ class Link:
 
     Numeric inertias must be symmetric and positive semi-definite with principal moments
     that satisfy the triangle inequality (``I1 + I2 ≥ I3``, as every real body's do); the
-    mass must be positive, or zero with a zero inertia (a massless link)."""
+    mass must be positive, or zero with a zero inertia (a massless link). With
+    ``physical=False`` only the mass's sign and the inertia's symmetry are checked (a URDF
+    whose inertias are not all physical: its reader checks the mass matrix instead)."""
 
     mass: object = 0.0
     com: tuple = (0.0, 0.0, 0.0)
     inertia: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     name: str = "link"
+    physical: bool = True
 
     def __post_init__(self) -> None:
         w = self.name
@@ -149,6 +152,8 @@ class Link:
         scale = max(1.0, float(np.abs(a).max()))
         if not np.allclose(a, a.T, rtol=0, atol=_TOL * scale):
             raise ParameterError(f"{w}: inertia must be symmetric, got {a.tolist()}")
+        if not self.physical:
+            return
         ev = np.linalg.eigvalsh(0.5 * (a + a.T))
         if ev[0] < -_TOL * scale:
             raise ParameterError(

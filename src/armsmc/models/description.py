@@ -52,6 +52,8 @@ Num = float | str
 PARAM_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 RESERVED = re.compile(r"(d?q[0-9]+|t)")
 COULOMB_MODELS = ("tanh", "sign")
+#: What :attr:`ArmDescription.inertia_check` may be.
+INERTIA_CHECKS = ("strict", "mass-matrix")
 #: Default ``ε`` of the smooth Coulomb model [rad/s or m/s].
 DEFAULT_EPS = 0.01
 
@@ -78,7 +80,9 @@ class JointSpec:
     ``kind`` ``revolute`` or ``prismatic``; ``axis`` (floats, normalised by the chain);
     ``xyz``/``rpy`` its origin in the parent link's frame (:data:`Num` each); ``viscous``
     [N m s/rad], ``coulomb`` [N m] and ``armature`` [kg m²] (:data:`Num`, ``>= 0``);
-    ``torque_limit`` [N m] and ``velocity_limit`` [rad/s] (floats ``> 0``, ``None``: none).
+    ``torque_limit`` [N m] and ``velocity_limit`` [rad/s] (floats ``> 0``, ``None``: none);
+    ``position_limit`` ``(lower, upper)`` [rad or m] with ``lower < upper`` (``None``: none),
+    checked on a start state and a reference by :func:`check_positions`, never enforced.
     """
 
     name: str
@@ -92,6 +96,7 @@ class JointSpec:
     armature: Num = 0.0
     torque_limit: float | None = None
     velocity_limit: float | None = None
+    position_limit: tuple | None = None
 
 
 def _resolve(x: Num, env: Mapping[str, object]) -> object:
@@ -129,6 +134,12 @@ class ArmDescription:
         What the arm is, and where its numbers come from (cited in reports).
     path : str or None
         The file it was read from.
+    inertia_check : str
+        ``"strict"`` (default): every link must be a real rigid body (inertia positive
+        semi-definite, principal moments satisfying the triangle inequality, a zero mass only
+        with a zero inertia). ``"mass-matrix"``: only masses ``>= 0`` per link — what a URDF
+        whose inertias are not all physical gets (:mod:`armsmc.models.urdf`, which then
+        checks that ``B`` is positive definite instead).
     """
 
     name: str
@@ -140,9 +151,15 @@ class ArmDescription:
     title: str = ""
     source: str = ""
     path: str | None = None
+    inertia_check: str = "strict"
 
     def __post_init__(self) -> None:
         w = f"arm {self.name}"
+        if self.inertia_check not in INERTIA_CHECKS:
+            raise ParameterError(
+                f"{w}: inertia_check must be one of {', '.join(INERTIA_CHECKS)}; "
+                f"got {shorten(self.inertia_check)}"
+            )
         if not self.joints:
             raise ParameterError(f"{w}: needs at least one joint")
         params = dict(self.parameters)
@@ -180,6 +197,17 @@ class ArmDescription:
             ):
                 if lim is not None and not (isinstance(lim, float) and lim > 0 and lim == lim):
                     raise ParameterError(f"{w}: joint {j.name}: {what} must be > 0; got {lim!r}")
+            pl = j.position_limit
+            if pl is not None and not (
+                isinstance(pl, tuple)
+                and len(pl) == 2
+                and all(isinstance(v, float) and math.isfinite(v) for v in pl)
+                and pl[0] < pl[1]
+            ):
+                raise ParameterError(
+                    f"{w}: joint {j.name}: position_limit must be (lower, upper) with "
+                    f"lower < upper; got {shorten(pl)}"
+                )
         unknown = sorted(used - set(params))
         if unknown:
             raise ParameterError(
@@ -214,6 +242,18 @@ class ArmDescription:
         )
 
     @property
+    def position_limits(self) -> tuple[tuple[float, float], ...]:
+        """Per joint ``(lower, upper)``, ``(-inf, inf)`` where none is given."""
+        return tuple(
+            (-math.inf, math.inf) if j.position_limit is None else j.position_limit
+            for j in self.joints
+        )
+
+    def check_positions(self, q0, reference_samples, times=None, **kw) -> list[str]:
+        """:func:`check_positions` of this arm."""
+        return check_positions(self, q0, reference_samples, times, **kw)
+
+    @property
     def has_friction(self) -> bool:
         return any(j.viscous != 0.0 or j.coulomb != 0.0 for j in self.joints)
 
@@ -243,9 +283,16 @@ class ArmDescription:
                     "torque_limit": j.torque_limit,
                     "velocity_limit": j.velocity_limit,
                     "link": link(j.link),
+                    # only when given, so that the digests of arms without them stay
+                    **(
+                        {}
+                        if j.position_limit is None
+                        else {"position_limit": list(j.position_limit)}
+                    ),
                 }  # fmt: skip
                 for j in self.joints
             ],
+            **({} if self.inertia_check == "strict" else {"inertia_check": self.inertia_check}),
         }
 
     @cached_property
@@ -273,8 +320,12 @@ class ArmDescription:
             )
             links.append(
                 Link(
-                    r(s.mass), r3(s.com), tuple(r3(row) for row in s.inertia), name=f"link {s.name}"
-                )
+                    r(s.mass),
+                    r3(s.com),
+                    tuple(r3(row) for row in s.inertia),
+                    name=f"link {s.name}",
+                    physical=self.inertia_check == "strict",
+                )  # fmt: skip
             )
         return Chain(tuple(joints), tuple(links), r3(self.gravity))
 
@@ -408,4 +459,80 @@ class ArmDescription:
         return self._lagrangian
 
 
-__all__ = ["COULOMB_MODELS", "ArmDescription", "JointSpec", "LinkSpec", "Num"]
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def check_positions(
+    desc: ArmDescription, q0, reference_samples, times=None, *, what: str = "the reference"
+) -> list[str]:
+    """The joints whose start position or reference leave their position limits, one line each.
+
+    Parameters
+    ----------
+    desc : ArmDescription
+    q0 : array_like, shape (n,)
+        The start state's joint positions (``None``: not checked).
+    reference_samples : array_like, shape (m, n)
+        The reference ``q_d`` (or a trajectory) at ``m`` sample times (``None``: none).
+    times : array_like, shape (m,), optional
+        The sample times, to say when a joint first leaves its range.
+    what : str
+        What the samples are, in the message (``"the reference"``, ``"the trajectory"``).
+
+    Returns
+    -------
+    list of str
+        Empty when every position lies in its joint's ``[lower, upper]``; otherwise one line
+        per joint and check, naming the joint (``joint 'elbow' (3): the start q0 = 2.1 lies
+        outside its position limits [-1.5, 1.5] rad``). Joints without limits are skipped.
+
+    Examples
+    --------
+    >>> from armsmc.models.arm import describe
+    >>> check_positions(describe("ur5"), [0.0] * 6, [[0.1] * 6])
+    []
+    """
+    import numpy as np
+
+    n = desc.n
+    out: list[str] = []
+    q0 = None if q0 is None else np.asarray(q0, dtype=float).reshape(-1)
+    ref = None if reference_samples is None else np.asarray(reference_samples, dtype=float)
+    if q0 is not None and q0.size != n:
+        raise ParameterError(f"check_positions: q0 needs {n} entries; got {q0.size}")
+    if ref is not None:
+        ref = ref.reshape(-1, n) if ref.ndim != 2 else ref
+        if ref.shape[1] != n:
+            raise ParameterError(f"check_positions: the reference needs {n} columns")
+    t = None if times is None else np.asarray(times, dtype=float).reshape(-1)
+    for i, j in enumerate(desc.joints):
+        if j.position_limit is None:
+            continue
+        lo, hi = j.position_limit
+        unit = "m" if j.kind == "prismatic" else "rad"
+        rng = f"[{_fmt(lo)}, {_fmt(hi)}] {unit}"
+        who = f"joint {j.name!r} ({i + 1})"
+        if q0 is not None and not lo <= q0[i] <= hi:
+            out.append(f"{who}: the start q0 = {_fmt(q0[i])} lies outside its position "
+                       f"limits {rng}")  # fmt: skip
+        if ref is not None and ref.shape[0]:
+            col = ref[:, i]
+            bad = (col < lo) | (col > hi)  # NaN (after a divergence) is not a position
+            if bad.any():
+                k = int(np.argmax(bad))
+                when = "" if t is None or t.size != col.size else f", first at t = {_fmt(t[k])} s"
+                out.append(f"{who}: {what} leaves its position limits {rng} (from "
+                           f"{_fmt(np.nanmin(col))} to {_fmt(np.nanmax(col))}{when})")  # fmt: skip
+    return out
+
+
+__all__ = [
+    "COULOMB_MODELS",
+    "INERTIA_CHECKS",
+    "ArmDescription",
+    "JointSpec",
+    "LinkSpec",
+    "Num",
+    "check_positions",
+]

@@ -39,13 +39,14 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from xml.parsers import expat
 
 import numpy as np
 
-from ..errors import ConfigError, ParameterError, closest, shorten
+from ..errors import ArmFileWarning, ConfigError, ParameterError, closest, shorten
 from .arm_file import check_mass_matrix, safe_arm_name
 from .chain import Link
 from .description import ArmDescription, JointSpec, LinkSpec
@@ -57,6 +58,16 @@ TYPES = (*MOVING, "fixed")
 MAX_BYTES = 20_000_000
 #: How many link names an error message lists at most.
 _LIST = 12
+#: A link's inertia may miss being a real body's by this much, relative to its largest
+#: principal moment, and count as round-off (accepted silently; see :func:`inertia_defect`).
+INERTIA_RTOL = 1e-6
+#: ... and by this much absolutely [kg m²] (an inertia of 1e-35 is a zero written in floats).
+INERTIA_ATOL = 1e-15
+#: ``B`` may have an eigenvalue down to ``-B_RTOL * max|λ|`` (round-off) at the random
+#: configurations checked when some inertia is not physical (:func:`_check_mass_matrix`).
+B_RTOL = 1e-12
+#: Random configurations at which ``B`` must be positive definite (seeded).
+B_SAMPLES = 32
 
 
 class _Refused(Exception):
@@ -190,7 +201,8 @@ class _Body:
 
 
 def _inertial(path: str, name: str, el: ET.Element) -> tuple | None:
-    """``(mass, com, inertia about com)`` in the link frame, or ``None``."""
+    """``(mass, com, inertia about com)`` in the link frame, or ``None``; the inertia as
+    written (its physics is judged later, for the links that move: :func:`inertia_defect`)."""
     inertial = el.find("inertial")
     if inertial is None:
         return None
@@ -213,11 +225,34 @@ def _inertial(path: str, name: str, el: ET.Element) -> tuple | None:
     )  # fmt: skip
     R = _rot(rpy)
     Ic = R @ inertia @ R.T
-    try:  # the same checks as a chain's links: a real body's inertia
-        Link(m, xyz, inertia.tolist(), name=w)
-    except ParameterError as e:
-        raise ParameterError(str(e)) from None
     return m, np.array(xyz), 0.5 * (Ic + Ic.T)
+
+
+def inertia_defect(mass: float, inertia) -> str | None:
+    """What keeps ``(mass, inertia)`` from being a real rigid body, beyond round-off; ``None``
+    if nothing does.
+
+    Round-off is anything within :data:`INERTIA_RTOL` of the largest principal moment (URDF
+    files write 6 or 7 significant digits): an eigenvalue of ``-2.5e-22`` beside ``3e-6``, or
+    principal moments that miss ``I1 + I2 >= I3`` by less. Beyond it: a negative principal
+    moment, the triangle inequality broken, or a zero mass with a non-zero inertia.
+    """
+    a = np.asarray(inertia, dtype=float)
+    ev = np.linalg.eigvalsh(0.5 * (a + a.T))
+    top = float(np.abs(ev).max())
+    tol = INERTIA_RTOL * top + INERTIA_ATOL
+    if ev[0] < -tol:
+        return f"a negative principal moment of inertia (principal moments {_moments(ev)})"
+    if ev[0] + ev[1] < ev[2] - tol:
+        return (f"principal moments {_moments(ev)} that break the triangle inequality "
+                "I1 + I2 >= I3")  # fmt: skip
+    if mass == 0 and top > INERTIA_ATOL:
+        return f"mass 0 with a non-zero inertia (principal moments {_moments(ev)})"
+    return None
+
+
+def _moments(ev) -> str:
+    return ", ".join(f"{v:.4g}" for v in ev)
 
 
 class _Joint:
@@ -257,33 +292,81 @@ class _Joint:
             raise ParameterError(f"{w}: <axis xyz> must be non-zero; got {self.axis}")
         lim = el.find("limit")
         self.effort = self.velocity = None
+        self.position: tuple | None = None
+        self.notes: list[str] = []
         if lim is not None:
-            for a in ("lower", "upper"):
-                _float(f"{w}: <limit {a}>", lim.get(a), 0.0)
+            lower, upper = (
+                None if lim.get(a) is None else _float(f"{w}: <limit {a}>", lim.get(a))
+                for a in ("lower", "upper")
+            )
+            if kind != "continuous" and lower is not None and upper is not None:
+                if lower < upper:
+                    self.position = (lower, upper)
+                else:
+                    self.notes.append("<limit lower upper> with lower >= upper read as no "
+                                      "position limit")  # fmt: skip
             for a in ("effort", "velocity"):
                 if lim.get(a) is not None:
-                    setattr(self, a, _float(f"{w}: <limit {a}>", lim.get(a)))
+                    v = _float(f"{w}: <limit {a}>", lim.get(a))
+                    if v == 0:  # what exporters write for "none", as other readers take it
+                        self.notes.append(f'<limit {a}="0"> read as no {a} limit')
+                    else:
+                        setattr(self, a, v)
         dyn = el.find("dynamics")
         self.damping = self.friction = 0.0
         if dyn is not None:
             for a in ("damping", "friction"):
                 setattr(self, a, _float(f"{w}: <dynamics {a}>", dyn.get(a), 0.0))
-        self.mimic = el.find("mimic") is not None
+        mim = el.find("mimic")
+        self.mimic: tuple | None = None
+        if mim is not None:
+            src = mim.get("joint")
+            if not src:
+                raise ConfigError(f"{w}: <mimic joint=...> is missing")
+            self.mimic = (
+                src,
+                _float(f"{w}: <mimic multiplier>", mim.get("multiplier"), 1.0),
+                _float(f"{w}: <mimic offset>", mim.get("offset"), 0.0),
+            )
+
+    def motion(self, q: float) -> np.ndarray:
+        """The joint's own motion by ``q`` (a rotation about, or a translation along, its
+        axis) as a 4×4 transform."""
+        T = np.eye(4)
+        if q == 0.0 or self.kind == "fixed":
+            return T
+        a = np.asarray(self.axis, dtype=float)
+        a = a / np.linalg.norm(a)
+        if self.kind == "prismatic":
+            T[:3, 3] = q * a
+            return T
+        K = np.array(((0, -a[2], a[1]), (a[2], 0, -a[0]), (-a[1], a[0], 0)))
+        T[:3, :3] = np.eye(3) + math.sin(q) * K + (1 - math.cos(q)) * (K @ K)
+        return T
 
     def check_moving(self) -> None:
         """What a joint of the chain must satisfy (joints off it are locked: not checked)."""
         w = self.where
-        if self.mimic:
-            raise ConfigError(f"{w}: <mimic> joints are not supported on the chain")
         for a in ("effort", "velocity"):
             v = getattr(self, a)
             if v is not None and not v > 0:
                 raise ParameterError(
-                    f"{w}: <limit {a}> must be > 0 (leave it out for no limit); got {v}"
+                    f'{w}: <limit {a}> must be > 0 (leave it out, or write {a}="0", for no '
+                    f"limit); got {v}"
                 )
         for a in ("damping", "friction"):
             if getattr(self, a) < 0:
                 raise ParameterError(f"{w}: <dynamics {a}> must be >= 0; got {getattr(self, a)}")
+
+
+def _tip_rule(leaves: list[str], depth: dict[str, int]) -> str:
+    """The tip among leaves on one moving chain: ``tool0`` (the ROS-Industrial tool frame)
+    if it is one of them, else the deepest (most joints from the base), else the first by
+    name. All of them give the same arm (the frames after the last moving joint are one
+    body), so the rule only names it."""
+    if "tool0" in leaves:
+        return "tool0"
+    return sorted(leaves, key=lambda ln: (-depth[ln], ln))[0]
 
 
 def _names(names: list[str]) -> str:
@@ -373,27 +456,55 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
             stack.extend(j.child for j in reversed(children[cur]))
         return out
 
+    def path_to(ln: str) -> list[_Joint]:
+        out, cur = [], ln
+        while cur != base:
+            if cur not in parent_of:
+                raise ConfigError(f"{path}: tip {tip!r} is not below base {base!r}")
+            out.append(parent_of[cur])
+            cur = parent_of[cur].parent
+        return out[::-1]
+
     if tip is None:
         leaves = sorted(ln for ln in below(base) if not children[ln])
-        if len(leaves) > 1:
+        paths = {ln: path_to(ln) for ln in leaves}
+        moves = {ln: [j.name for j in p if j.kind in MOVING] for ln, p in paths.items()}
+        deepest = max(moves.values(), key=len)
+        if any(m != deepest[: len(m)] for m in moves.values()):
             raise ConfigError(
-                f"{path}: robot {robot!r} has several leaves below {base!r} "
-                f"({_names(leaves)}); choose one as the tip (--tip LINK, or tip= of load_arm)"
+                f"{path}: robot {robot!r} has several leaves below {base!r} on different "
+                f"moving chains ({_names(leaves)}); choose one as the tip (--tip LINK, or "
+                "tip= of load_arm)"
             )
-        tip = leaves[0]
-    chain: list[_Joint] = []
-    cur = tip
-    while cur != base:
-        if cur not in parent_of:
-            raise ConfigError(f"{path}: tip {tip!r} is not below base {base!r}")
-        chain.append(parent_of[cur])
-        cur = parent_of[cur].parent
-    chain.reverse()
-    moving = [j for j in chain if j.kind in MOVING]
+        # leaves that differ only by fixed joints (ur5: base, ee_link, tool0): one chain
+        tip = _tip_rule([ln for ln in leaves if len(moves[ln]) == len(deepest)],
+                        {ln: len(p) for ln, p in paths.items()})  # fmt: skip
+    chain = path_to(tip)
+    notes: list[str] = []
+    on_chain = {j.name for j in chain if j.kind in MOVING}
+    locked_at: dict[str, float] = {}  # mimic joints of the chain whose source is locked
+    for j in chain:
+        if j.kind not in MOVING or j.mimic is None:
+            continue
+        src, mult, off = j.mimic
+        if src in on_chain:
+            raise ConfigError(
+                f"{j.where}: mimics joint {src!r} (q = {mult:g} q_{src} + {off:g}), which is on "
+                "the chain too; coupled joints are not supported: take a tip above it "
+                f"(--tip {j.parent}), or delete its <mimic> to make it an independent joint"
+            )
+        locked_at[j.name] = off
+        notes.append(f"joint {j.name!r} mimics {src!r}, a joint off the chain (locked at 0), "
+                     f"so it is locked at its offset {off:g}")  # fmt: skip
+    moving = [j for j in chain if j.kind in MOVING and j.name not in locked_at]
+    joint_notes: dict[str, list[str]] = {}
     if not moving:
         raise ConfigError(f"{path}: no moving joint between base {base!r} and tip {tip!r}")
     for j in moving:
         j.check_moving()
+        for x in j.notes:
+            joint_notes.setdefault(x, []).append(j.name)
+    notes += [f"{x} (joint{'s' * (len(js) > 1)} {_names(js)})" for x, js in joint_notes.items()]
     index = {j.name: k + 1 for k, j in enumerate(moving)}
 
     # every link below the base: its body (0 = the base) and its frame in that body's frame
@@ -405,14 +516,21 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
         for j in children[ln]:
             if j.name in index:
                 body_of[j.child], frame[j.child] = index[j.name], np.eye(4)
-            else:  # fixed, or a locked joint off the chain: at q = 0 its origin
-                body_of[j.child], frame[j.child] = body_of[ln], frame[ln] @ j.T
+            else:  # fixed, or a locked joint: at q = 0 (a locked mimic: at its offset)
+                T = j.T @ j.motion(locked_at.get(j.name, 0.0))
+                body_of[j.child], frame[j.child] = body_of[ln], frame[ln] @ T
             stack.append(j.child)
     bodies = [_Body() for _ in range(len(moving) + 1)]
+    defects = []
     for ln, k in body_of.items():
         bodies[k].add(frame[ln], inertials[ln])
+        if k and inertials[ln] is not None:  # the base's links play no part
+            bad = inertia_defect(inertials[ln][0], inertials[ln][2])
+            if bad:
+                defects.append(f"link {ln!r} has {bad}")
 
     specs, params = [], {}
+    physical = True
     for k, j in enumerate(moving, start=1):
         Tp = frame[j.parent]
         if np.array_equal(Tp, np.eye(4)):
@@ -421,6 +539,10 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
             T = Tp @ j.T
             xyz, rpy = tuple(float(v) for v in T[:3, 3]), rpy_of(T[:3, :3])
         m, com, inertia = bodies[k].merged()
+        try:
+            Link(m, tuple(com), inertia.tolist())
+        except ParameterError:  # round-off, or one of the defects above
+            physical = False
         params[f"m{k}"] = m
         specs.append(
             JointSpec(
@@ -439,6 +561,7 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
                 coulomb=j.friction,
                 torque_limit=j.effort,
                 velocity_limit=j.velocity,
+                position_limit=j.position,
             )
         )
     params["g"] = 9.81
@@ -451,13 +574,55 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
             title=f"{robot} (URDF), {base} to {tip}",
             source=path,
             path=path,
+            inertia_check="strict" if physical and not defects else "mass-matrix",
         )
     except ParameterError as e:
         msg = re.sub(rf"^arm {re.escape(name)}: ", "", str(e))
         raise ParameterError(f"{path}: {msg}") from None
-    check_mass_matrix(desc, path, massless={j.name: (j.child, bodies[k + 1].parts == [])
-                                            for k, j in enumerate(moving)})  # fmt: skip
+    if desc.inertia_check != "strict":
+        _check_mass_matrix(desc, path, defects)
+    try:
+        check_mass_matrix(desc, path, massless={j.name: (j.child, bodies[k + 1].parts == [])
+                                                for k, j in enumerate(moving)})  # fmt: skip
+    except ParameterError as e:
+        bad = re.search(r"joint '(.*?)': the mass matrix is singular", str(e))
+        j = joints.get(bad.group(1)) if bad else None
+        raise ParameterError(str(e) + (f"; end the arm above it (--tip {j.parent})" if j else "")
+                             ) from None  # fmt: skip
+    if defects:
+        notes.append(
+            "inertias that are not a real body's, accepted since the arm's mass matrix stays "
+            f"positive definite: {'; '.join(defects[:_LIST])}"
+            + (f"; ... ({len(defects)} links in all)" if len(defects) > _LIST else "")
+        )
+    if notes:
+        warnings.warn(f"{path}: {'; '.join(notes)}", ArmFileWarning, stacklevel=2)
     return desc
 
 
-__all__ = ["MOVING", "TYPES", "read_urdf", "rpy_of"]
+def _check_mass_matrix(desc: ArmDescription, path: str, defects: list[str]) -> None:
+    """Refuse an arm whose ``B`` is not positive definite at ``q = 0`` or at :data:`B_SAMPLES`
+    seeded random configurations (revolute joints in ``[-π, π]``, prismatic ones within their
+    limits or ``[-1, 1]`` m): an eigenvalue below ``-B_RTOL * max|λ|``. Run when some inertia
+    is not that of a real body (otherwise ``B`` is positive semi-definite by construction)."""
+    B_f = desc.casadi_functions()[0]
+    par = [desc.parameters[k] for k in desc.param_names]
+    rng = np.random.default_rng(0)
+    for k in range(B_SAMPLES + 1):
+        q = np.zeros(desc.n) if k == 0 else np.array([
+            rng.uniform(-math.pi, math.pi) if j.kind == "revolute"
+            else rng.uniform(*(j.position_limit or (-1.0, 1.0)))
+            for j in desc.joints
+        ])  # fmt: skip
+        B = B_f(np.concatenate([q, np.zeros(desc.n)]), par).full()
+        ev = np.linalg.eigvalsh(0.5 * (B + B.T))
+        if ev[0] < -B_RTOL * float(np.abs(ev).max()):
+            why = "; ".join(defects[:3]) or "the merged bodies' inertias are not physical"
+            raise ParameterError(
+                f"{path}: the mass matrix is not positive definite at q = "
+                f"({', '.join(f'{v:.3g}' for v in q)}) (eigenvalue {ev[0]:.3g}, largest "
+                f"{ev[-1]:.3g}): {why}"
+            )
+
+
+__all__ = ["INERTIA_RTOL", "MOVING", "TYPES", "inertia_defect", "read_urdf", "rpy_of"]

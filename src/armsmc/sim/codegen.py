@@ -250,15 +250,16 @@ def sensitivity_step_function(step: ca.Function) -> ca.Function:
 def generate_source(key: BuildKey) -> str:
     """The C source of one library, as text: CasADi's generated functions and the driver."""
     fns = build_functions(key)
+    name = key.name  # before the chdir: it may read an arm file by a relative path
     with tempfile.TemporaryDirectory(prefix="armsmc-gen-") as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)
         try:
-            cg = ca.CodeGenerator(f"{key.name}.c", {"with_header": False})
+            cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
             for f in fns.values():
                 cg.add(f)
             cg.generate()
-            text = Path(f"{key.name}.c").read_text(encoding="utf-8")
+            text = Path(f"{name}.c").read_text(encoding="utf-8")
         finally:
             os.chdir(cwd)
     header = (
