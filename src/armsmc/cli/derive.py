@@ -25,6 +25,15 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="write nothing; exit 1 if the files in --out differ from a fresh derivation",
     )
+    p.add_argument(
+        "--sympy-budget",
+        metavar="SECONDS[,MB]",
+        default=None,
+        help="what the SymPy closed form of a described arm (URDF, TOML, ur5, panda) may "
+        "spend, estimated before it is expanded (default 120,2000: 120 s and 2000 MB; 0 skips "
+        "it); past it the closed form is skipped with one line and the two CasADi "
+        "derivations are still compared",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_derive)
 
@@ -99,8 +108,15 @@ def _derive_described(args: argparse.Namespace, key: str) -> int:
     """``derive --arm FILE|NAME`` of a described arm: the derivations compared, and the
     readable SymPy export when the arm is small enough."""
     from ..models import crosscheck
+    from ..models.rigid import SympyBudget
 
-    rep = crosscheck.compare(key)
+    budget = None
+    if args.sympy_budget is not None:
+        try:
+            budget = SympyBudget.parse(args.sympy_budget)
+        except ArmsmcError as exc:
+            raise UsageError(str(exc)) from None
+    rep = crosscheck.compare(key, budget=budget)
     if args.check:
         return report_check(
             args,

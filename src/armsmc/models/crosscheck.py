@@ -7,7 +7,9 @@ For an :class:`~armsmc.models.description.ArmDescription`:
 2. the Lagrangian differentiated by CasADi's AD
    (:meth:`~armsmc.models.description.ArmDescription.lagrangian_functions`), any ``n``;
 3. the SymPy Euler–Lagrange derivation (:mod:`armsmc.models.rigid`), for arms of at most
-   :data:`armsmc.models.rigid.RIGID_SYMPY_MAX` joints; up to
+   :data:`armsmc.models.rigid.RIGID_SYMPY_MAX` joints whose closed form fits its budget
+   (:class:`armsmc.models.rigid.SympyBudget`, ``--sympy-budget``; past it the closed form is
+   skipped, with one line saying why, and paths 1 and 2 are still compared); up to
    :data:`armsmc.models.rigid_export.RIGID_EXPORT_MAX` joints its closed forms are also
    written, readable, to ``symbolic/<arm>.{json,md}``.
 
@@ -42,20 +44,31 @@ def _rel(a, b) -> float:
     return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
 
 
-def _sympy_functions(desc, limit: int):
+def _sympy_functions(desc, limit: int, budget):
+    """``(functions, seconds, why not)``: the SymPy closed form as CasADi functions, or
+    ``None`` with the reason."""
+    from .rigid import SympyBudgetExceeded, derive_rigid
+
     if desc.n > limit:
-        return None, None
-    from .rigid import derive_rigid
-
+        why = (f"{desc.n} joints > {limit}, the limit of the SymPy derivation, "
+               "models.rigid.RIGID_SYMPY_MAX")  # fmt: skip
+        return None, None, why
     t0 = time.perf_counter()
-    model = derive_rigid(desc)
-    return model.casadi_functions(), time.perf_counter() - t0
+    try:
+        model = derive_rigid(desc, budget=budget)
+    except SympyBudgetExceeded as exc:
+        return None, time.perf_counter() - t0, str(exc)
+    return model.casadi_functions(), time.perf_counter() - t0, None
 
 
-def compare(key: str, samples: int = SAMPLES, seed: int = 0) -> dict:
-    """The derivations of the described arm ``key`` side by side (see the module docstring)."""
-    from .rigid import RIGID_SYMPY_MAX
+def compare(key: str, samples: int = SAMPLES, seed: int = 0, budget=None) -> dict:
+    """The derivations of the described arm ``key`` side by side (see the module docstring);
+    ``budget`` (a :class:`~armsmc.models.rigid.SympyBudget`, default
+    :data:`~armsmc.models.rigid.DEFAULT_BUDGET`) bounds the SymPy closed form."""
+    from .rigid import DEFAULT_BUDGET, RIGID_SYMPY_MAX
     from .rigid_export import RIGID_EXPORT_MAX
+
+    budget = DEFAULT_BUDGET if budget is None else budget
 
     desc = describe(key)
     if desc is None:
@@ -66,7 +79,7 @@ def compare(key: str, samples: int = SAMPLES, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     lag = desc.lagrangian_functions()
     lag_s = time.perf_counter() - t0
-    sym, sym_s = _sympy_functions(desc, RIGID_SYMPY_MAX)
+    sym, sym_s, skipped = _sympy_functions(desc, RIGID_SYMPY_MAX, budget)
     rng = np.random.default_rng(seed)
     nominal = np.array(list(desc.parameters.values()), float)
     worst = {"lagrangian": dict.fromkeys(("B", "Cq", "G"), 0.0)}
@@ -93,6 +106,8 @@ def compare(key: str, samples: int = SAMPLES, seed: int = 0) -> dict:
         "sympy_limit": RIGID_SYMPY_MAX,
         "export_limit": RIGID_EXPORT_MAX,
         "sympy": sym is not None,
+        "sympy_skipped": skipped,
+        "sympy_budget": {"seconds": budget.seconds, "megabytes": budget.megabytes},
     }
 
 
@@ -104,10 +119,10 @@ def summary(rep: dict) -> str:
         diffs = ", ".join(f"{t} {v:.1e}" for t, v in d.items())
         lines.append(f"  {names[label]} vs Newton-Euler/CRBA: max rel. diff {diffs}")
     if not rep["sympy"]:
-        lines.append(
-            f"  (no SymPy closed form: {rep['joints']} joints > {rep['sympy_limit']}, the "
-            "limit of the SymPy derivation, models.rigid.RIGID_SYMPY_MAX)"
-        )
+        why = rep["sympy_skipped"]
+        prefix = f"arm {rep['arm']}: "
+        lines.append("  " + (why[len(prefix) :] if why.startswith(prefix)
+                             else f"(no SymPy closed form: {why})"))  # fmt: skip
     if rep["joints"] > rep["export_limit"]:
         lines.append(
             f"  (no symbolic/ files: readable exports are written for at most "

@@ -66,11 +66,23 @@ CasADi derivations to 6e-15 relative at random states. :func:`derive_rigid` refu
 chains with :class:`~armsmc.errors.ParameterError` (use the CasADi functions of the
 description).
 Readable *files* stop earlier: see :data:`armsmc.models.rigid_export.RIGID_EXPORT_MAX`.
+
+Those chains rotate their frames by quarter turns. Arbitrary rotations (``rpy`` of any value
+in every joint and inertial frame, as CAD exports write them) make every product denser: the
+kinetic energy grows ~5× per joint instead of 3–4×, a 6-joint chain like that takes minutes
+and a 7-joint one hours and gigabytes (``tests/data/rotated7.urdf``: 3940 terms at 5
+joints, 18 s; 20607 at 6). So :func:`derive_rigid` works within a :class:`SympyBudget`
+(default :data:`DEFAULT_BUDGET`, 120 s and 2000 MB): it estimates the cost from the size of
+the kinetic energy as it is built, link by link, before anything is expanded, and stops with
+:class:`SympyBudgetExceeded` as soon as the estimate, the clock or the memory passes the
+budget (``armsmc derive`` then says so in one line and compares the CasADi derivations).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
@@ -81,7 +93,7 @@ import sympy as sp
 from sympy.polys.domains import QQ
 from sympy.polys.rings import ring
 
-from ..errors import ParameterError
+from ..errors import ArmsmcError, ParameterError
 from .description import ArmDescription
 from .symcas import matrix_to_casadi
 
@@ -97,6 +109,127 @@ _FAST_MUL = True
 #: The ways :func:`derive_rigid` writes the entries.
 FORMS = ("collect", "none", "sums")
 _SNAP = 1e-15
+
+
+# --------------------------------------------------------------------------- budget
+
+#: Seconds per term of the kinetic energy's normal form, per joint: the closed form's cost
+#: on the development machine (cold ``derive_rigid`` over ``n × terms(T)``: 4.7e-4 for the
+#: UR5, 3.3e-4 for the Panda, 1.1e-3 for a 4-joint chain with rotated frames, 9e-4 for 5),
+#: the largest measured with a margin, so the estimate errs on the slow side.
+SECONDS_PER_TERM = 1.2e-3
+#: Bytes per term and joint (peak memory over the process's own: 130 MB for the Panda's
+#: 6303 terms × 7 joints, 105 MB for 3940 × 5 with rotated frames), with a margin.
+BYTES_PER_TERM = 6.0e3
+
+
+class SympyBudgetExceeded(ArmsmcError, RuntimeError):
+    """The SymPy closed form would take (or took) more than its :class:`SympyBudget`; the
+    message says by how much. The CasADi derivations do not depend on it."""
+
+
+@dataclass(frozen=True)
+class SympyBudget:
+    """What :func:`derive_rigid` may spend on a closed form: wall-clock ``seconds`` and
+    ``megabytes`` of memory above the process's own (``seconds = 0``: never derive).
+
+    Before expanding the equations the derivation estimates their cost from the number of
+    terms of the kinetic energy ``T`` (:data:`SECONDS_PER_TERM`, :data:`BYTES_PER_TERM`),
+    link by link while ``T`` is built, with one more link projected at the last link's
+    factor (each link multiplies the terms by 2 to 10), and stops as soon as an estimate
+    exceeds the budget; while it runs it also stops when the clock or the process's resident
+    memory passes the budget (the estimate was too low). The default keeps the shipped arms'
+    closed forms (the Panda, 7 joints: estimated 73 s, measured 17 s) and skips, e.g., a 6-
+    or 7-joint chain with arbitrary rotations in every frame (``tests/data/rotated7.urdf``).
+    """
+
+    seconds: float = 120.0
+    megabytes: float = 2000.0
+
+    def __post_init__(self) -> None:
+        for what in ("seconds", "megabytes"):
+            v = getattr(self, what)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
+                raise ParameterError(f"SympyBudget: {what} must be a number >= 0; got {v!r}")
+            object.__setattr__(self, what, float(v))
+
+    @classmethod
+    def parse(cls, text: str) -> SympyBudget:
+        """``"SECONDS"`` or ``"SECONDS,MEGABYTES"`` (``--sympy-budget``)."""
+        parts = [p.strip() for p in str(text).split(",")]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            vals = []
+        if len(vals) not in (1, 2) or not all(math.isfinite(v) and v >= 0 for v in vals):
+            raise ParameterError(
+                "--sympy-budget must be SECONDS or SECONDS,MEGABYTES (numbers >= 0, e.g. 120 "
+                f"or 120,2000); got {text!r}"
+            )
+        return cls(*vals)
+
+    def estimate(self, n: int, terms: int) -> tuple[float, float]:
+        """``(seconds, megabytes)`` of a closed form of ``n`` joints whose ``T`` has
+        ``terms`` terms."""
+        return SECONDS_PER_TERM * n * terms, BYTES_PER_TERM * n * terms / 1e6
+
+    def describe(self) -> str:
+        return f"{self.seconds:g} s, {self.megabytes:g} MB"
+
+
+#: The budget ``armsmc derive`` uses unless ``--sympy-budget`` says otherwise.
+DEFAULT_BUDGET = SympyBudget()
+
+
+def _rss_mb() -> float:
+    """The process's resident memory [MB] (Linux ``/proc``; 0 where unknown)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+class _Tracker:
+    """A running derivation against its budget (see :class:`SympyBudget`)."""
+
+    def __init__(self, budget: SympyBudget, desc: ArmDescription) -> None:
+        self.budget, self.desc = budget, desc
+        self.t0 = time.perf_counter()
+        self.rss0 = _rss_mb()
+        self.next_memory = 0.0
+        if budget.seconds == 0:
+            self._stop("the budget is 0 s")
+
+    def _stop(self, why: str) -> None:
+        raise SympyBudgetExceeded(
+            f"arm {self.desc.name}: no SymPy closed form ({why}; budget {self.budget.describe()}"
+            ", --sympy-budget)"
+        )
+
+    def estimate(self, terms: int, done: int, growth: float) -> None:
+        """After ``done`` of ``n`` links, ``T`` has ``terms`` terms, the last link having
+        multiplied them by ``growth``: stop if the closed form is over budget already with
+        one more link like the last (later links only add terms; projecting further would
+        overrate arms whose factor falls, as the Panda's does from 6.5 to 2.9)."""
+        n = self.desc.n
+        projected = terms * max(growth, 1.0) ** min(1, n - done)
+        sec, mb = self.budget.estimate(n, int(projected))
+        what = "its kinetic energy has" if done == n else "its kinetic energy heads for"
+        if sec > self.budget.seconds or mb > self.budget.megabytes:
+            self._stop(f"{what} ~{projected:.3g} terms: estimated {sec:.3g} s and {mb:.3g} MB")
+        self.tick()
+
+    def tick(self) -> None:
+        """Stop when the clock or the memory has passed the budget."""
+        now = time.perf_counter()
+        if now - self.t0 > self.budget.seconds:
+            self._stop(f"stopped after {now - self.t0:.3g} s")
+        if now >= self.next_memory:
+            self.next_memory = now + 0.2
+            used = _rss_mb() - self.rss0
+            if used > self.budget.megabytes:
+                self._stop(f"stopped at {used:.3g} MB")
 
 
 def _rat(x: float) -> Fraction:
@@ -240,6 +373,8 @@ class _Builder:
         self.outer = [name.startswith(("dq", "p_")) for name in names]
         self._powers: dict[tuple, sp.Expr] = {}
         self._coeffs: dict[object, sp.Expr] = {}
+        #: the budget of the running derivation (``None``: none)
+        self.tracker: _Tracker | None = None
 
     # ---------------------------------------------------------------- ring values
 
@@ -264,9 +399,14 @@ class _Builder:
         the same as ``p.rem(basis)`` (:meth:`reduce_rem`), without its quadratic search."""
         if not self.basis or p == 0:
             return p
+        tick = self.tracker.tick if self.tracker is not None else None
         out: dict[tuple, object] = {}
         stack = list(p.items())
+        steps = 0
         while stack:
+            steps += 1
+            if tick is not None and steps % 20000 == 0:
+                tick()
             monom, c = stack.pop()
             for si, ci in self.pair_index:
                 if monom[si] >= 2:
@@ -417,9 +557,15 @@ def _readable(expr: sp.Expr) -> sp.Expr:
     return sp.factor_terms(sp.expand(TR8(expr)))
 
 
-def energies(desc: ArmDescription) -> tuple[object, object, _Builder]:
-    """``(T, V, builder)``: the energies as reduced ring elements (see :func:`derive_rigid`)."""
+def energies(
+    desc: ArmDescription, tracker: _Tracker | None = None
+) -> tuple[object, object, _Builder]:
+    """``(T, V, builder)``: the energies as reduced ring elements (see :func:`derive_rigid`);
+    with a ``tracker``, stopped (:class:`SympyBudgetExceeded`) as soon as the closed form is
+    estimated over its budget."""
     b = _Builder(desc)
+    b.tracker = tracker
+    prev = 1
     R = b.R
     zero = R(0)
     n = desc.n
@@ -455,10 +601,16 @@ def energies(desc: ArmDescription) -> tuple[object, object, _Builder]:
         Rb = [[b.reduce(x) for x in row] for row in _mm(Rb, Ri)]
         pc = [pb[k] + x for k, x in enumerate(_mv(Rb, c))]
         V -= m * _dot(grav, pc)
+        if tracker is not None:
+            terms = len(T)
+            tracker.estimate(terms, i + 1, terms / max(prev, 1))
+            prev = terms
     return b.reduce(T), b.reduce(V), b
 
 
-def derive_rigid(desc: ArmDescription, form: str = "collect") -> RigidModel:
+def derive_rigid(
+    desc: ArmDescription, form: str = "collect", budget: SympyBudget | None = DEFAULT_BUDGET
+) -> RigidModel:
     """The Euler–Lagrange equations of ``desc`` in closed form (see the module docstring),
     reusing a cached derivation.
 
@@ -479,6 +631,9 @@ def derive_rigid(desc: ArmDescription, form: str = "collect") -> RigidModel:
         (``m2*dq1*dq2*(…trigonometric polynomial…)``); ``"none"`` keeps it expanded;
         ``"sums"`` also rewrites each group with sines and cosines of sums of joint angles
         (``TR8``: shorter for planar chains, longer and slow for general 3D ones).
+    budget : SympyBudget or None
+        What a fresh derivation may spend (default :data:`DEFAULT_BUDGET`); ``None``: no
+        limit. A cached derivation is returned whatever the budget.
 
     Returns
     -------
@@ -489,6 +644,8 @@ def derive_rigid(desc: ArmDescription, form: str = "collect") -> RigidModel:
     ParameterError
         More than :data:`RIGID_SYMPY_MAX` joints, a parameter named like a state
         variable (``q1``, ``dq1``), or an unknown ``form``.
+    SympyBudgetExceeded
+        The closed form is estimated (or found) to need more than ``budget``.
     """
     from . import expr_cache
 
@@ -501,7 +658,7 @@ def derive_rigid(desc: ArmDescription, form: str = "collect") -> RigidModel:
     hit = expr_cache.load(path, syms, n, matrices=_MATRICES, vectors=_VECTORS, scalars=_SCALARS)
     if hit is not None:
         return RigidModel(name=desc.name, n=n, syms=syms, param_names=desc.param_names, **hit)
-    m = _derive(desc, form)
+    m = _derive(desc, form, None if budget is None else _Tracker(budget, desc))
     expr_cache.store(
         path,
         matrices={k: getattr(m, k) for k in _MATRICES},
@@ -511,10 +668,12 @@ def derive_rigid(desc: ArmDescription, form: str = "collect") -> RigidModel:
     return m
 
 
-def derive_rigid_uncached(desc: ArmDescription, form: str = "collect") -> RigidModel:
-    """:func:`derive_rigid` without the cache (same checks)."""
+def derive_rigid_uncached(
+    desc: ArmDescription, form: str = "collect", budget: SympyBudget | None = None
+) -> RigidModel:
+    """:func:`derive_rigid` without the cache (same checks; no budget unless given)."""
     _check(desc, form)
-    return _derive(desc, form)
+    return _derive(desc, form, None if budget is None else _Tracker(budget, desc))
 
 
 def _check(desc: ArmDescription, form: str) -> None:
@@ -539,8 +698,9 @@ _VECTORS = ("Cqdot", "G", "F")
 _SCALARS = ("T", "V")
 
 
-def _derive(desc: ArmDescription, form: str = "collect") -> RigidModel:
-    T, V, b = energies(desc)
+def _derive(desc: ArmDescription, form: str = "collect", tracker: _Tracker | None = None
+            ) -> RigidModel:  # fmt: skip
+    T, V, b = energies(desc, tracker)
     n = desc.n
     dq = [b.g[f"dq{i + 1}"] for i in range(n)]
     dT = [T.diff(x) for x in dq]
@@ -559,6 +719,8 @@ def _derive(desc: ArmDescription, form: str = "collect") -> RigidModel:
     Gp = [b.reduce(b.dq_(V, i)) for i in range(n)]
 
     def conv(p):
+        if tracker is not None:
+            tracker.tick()
         return b.expr(p, form)
 
     s = b.syms
@@ -602,4 +764,13 @@ def _sym_num(x: object, syms: Mapping[str, sp.Symbol]) -> sp.Expr:
     return _float(x)
 
 
-__all__ = ["FORMS", "RIGID_SYMPY_MAX", "RigidModel", "derive_rigid", "derive_rigid_uncached"]
+__all__ = [
+    "DEFAULT_BUDGET",
+    "FORMS",
+    "RIGID_SYMPY_MAX",
+    "RigidModel",
+    "SympyBudget",
+    "SympyBudgetExceeded",
+    "derive_rigid",
+    "derive_rigid_uncached",
+]

@@ -8,30 +8,44 @@ never read.
 
 The rules:
 
-* the chain is the path from ``base`` (default: the root link) to ``tip`` (default: the
-  only leaf; several leaves and no ``tip`` is an error listing them); its ``revolute``,
-  ``continuous`` (= revolute without position limits) and ``prismatic`` joints are the
-  arm's joints, named as in the file;
+* the chain is the path from ``base`` (default: the root link) to ``tip``; its
+  ``revolute``, ``continuous`` (= revolute without position limits) and ``prismatic`` joints
+  are the arm's joints, named as in the file. Without ``tip``: if every leaf below ``base``
+  lies on one moving chain (the leaves differ only by fixed joints, as ``ur5_robot.urdf``'s
+  ``base``, ``ee_link`` and ``tool0``), that chain, the tip named by ``tool0`` if it is a
+  leaf, else by the deepest leaf, else the first by name (every such tip is the same arm);
+  leaves on different moving chains are an error listing them;
 * ``fixed`` joints are merged: the bodies they join are one rigid body (mass, centre of
   mass and inertia combined by the parallel-axis theorem, frames composed); joints off
   the chain are locked at zero and their subtrees ride rigidly on the chain body they hang
   from (what ``pinocchio.buildReducedModel`` does); bodies before the first moving joint
   are fixed to the base and play no part;
-* ``<inertial><origin xyz rpy>`` places and rotates the inertia (``R I Rᵀ``);
-* ``<limit effort velocity>`` → torque and velocity limits, ``<dynamics damping
-  friction>`` → viscous and Coulomb friction (Coulomb model ``tanh(q̇/0.01)``);
+* a ``<mimic joint multiplier offset>`` joint on the chain whose source is off the chain
+  (locked at 0) is locked at its offset; one whose source is on the chain (a coupled joint
+  ``q_j = a q_i + b``) is refused, naming the tip above it;
+* ``<inertial><origin xyz rpy>`` places and rotates the inertia (``R I Rᵀ``). An inertia
+  that is not a real body's only by round-off (:data:`INERTIA_RTOL`) is accepted silently;
+  one that is not a real body's (:func:`inertia_defect`) is accepted with one note naming
+  the links, provided ``B`` stays positive definite at ``q = 0`` and at random
+  configurations (:data:`B_RTOL`, :data:`B_SAMPLES`) — the description's
+  ``inertia_check`` is then ``"mass-matrix"``;
+* ``<limit effort velocity>`` → torque and velocity limits (``"0"``: no limit, a note),
+  ``<limit lower upper>`` → position limits (``lower >= upper``: none, a note),
+  ``<dynamics damping friction>`` → viscous and Coulomb friction (Coulomb model
+  ``tanh(q̇/0.01)``);
 * parameters: ``m1 … mn``, the mass of each moving (merged) body — its centre of mass and
   its inertia about it stay fixed, so changing ``m_i`` adds or removes mass at the body's
   centre of mass — and ``g``, gravity ``(0, 0, −g)`` in the base link's frame.
 
-Refused, in one line naming the element (:class:`~armsmc.errors.ConfigError` for the
-file's structure, :class:`~armsmc.errors.ParameterError` for its values): malformed XML or
-numbers, a ``<!DOCTYPE>``, a joint type other than revolute, continuous, prismatic or fixed
-(``floating`` and ``planar`` too), a ``<mimic>`` joint on the chain, a link with two
-parents, a loop, several roots, an unknown ``tip`` or ``base`` (with the closest link), an
-inertia that is not that of a real body, a chain with no moving joint, and a chain whose
-mass matrix at ``q = 0`` is singular (a joint that moves no mass, e.g. a massless last
-link), which names the joint.
+Notes are one :class:`~armsmc.errors.ArmFileWarning` per file. Refused, in one line naming
+the element (:class:`~armsmc.errors.ConfigError` for the file's structure,
+:class:`~armsmc.errors.ParameterError` for its values): malformed XML or numbers, a
+``<!DOCTYPE>``, a joint type other than revolute, continuous, prismatic or fixed
+(``floating`` and ``planar`` too), a coupled ``<mimic>`` joint on the chain, a link with two
+parents, a loop, several roots, an unknown ``tip`` or ``base`` (with the closest link), a
+negative mass or limit, a chain with no moving joint, a mass matrix that is not positive
+definite, and a chain whose mass matrix at ``q = 0`` is singular (a joint that moves no
+mass, e.g. a massless last link), which names the joint and the tip above it.
 """
 
 from __future__ import annotations
