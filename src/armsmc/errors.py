@@ -38,7 +38,12 @@ class BusyError(ArmsmcError, RuntimeError):
     """A file is in use by another armsmc process (its lock is held)."""
 
 
-class ArmFileWarning(UserWarning):
+class ArmsmcNote(UserWarning):
+    """Something armsmc did that a user should know, not an error (the CLI prints it as one
+    line ``armsmc: note: …``)."""
+
+
+class ArmFileWarning(ArmsmcNote):
     """An arm file read with a note: something it says is taken in a stated way (a URDF's
     ``effort="0"`` as no limit, an inertia that is not a real body's but keeps ``B``
     positive definite, a mimic joint locked)."""

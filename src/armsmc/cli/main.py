@@ -14,12 +14,22 @@ import traceback
 import warnings
 
 from .. import __version__
-from ..errors import ArmFileWarning, ArmsmcError
+from ..errors import ArmsmcError, ArmsmcNote
 from .common import EXIT_BAD_INPUT, _Parser
 
 #: One module per command, in the order of ``armsmc --help``: ``register_cli(sub)`` adds
 #: its parser and sets ``func`` (the shared options are :mod:`.scenario`'s).
-COMMANDS = ("derive", "codegen", "simulate", "audit", "tune", "campaign", "reproduce", "bench")
+COMMANDS = (
+    "derive",
+    "codegen",
+    "simulate",
+    "audit",
+    "tune",
+    "campaign",
+    "reproduce",
+    "bench",
+    "cache",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,8 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _show_note(message, category, filename, lineno, file=None, line=None) -> None:
-    """An arm file's notes (:class:`~armsmc.errors.ArmFileWarning`) as one line on stderr."""
-    if issubclass(category, ArmFileWarning):
+    """armsmc's notes (:class:`~armsmc.errors.ArmsmcNote`: an arm file read in a stated way,
+    a derivation not cached) as one line on stderr; other warnings as Python shows them."""
+    if issubclass(category, ArmsmcNote):
         print(f"armsmc: note: {message}", file=sys.stderr if file is None else file)
     else:
         _SHOW_WARNING(message, category, filename, lineno, file, line)

@@ -7,7 +7,10 @@ body, and rebuilt from a whitelist of SymPy classes
 private file of ours, whose hash does not match, whose shapes are wrong or that holds
 anything outside the whitelist is ignored (and rewritten by the caller's fresh derivation).
 Each caller keys its files by what its result depends on (its module's source, the SymPy
-version, the arm).
+version, the arm). The folder's size is capped with least-recently-used eviction
+(:mod:`armsmc.cache`): a hit marks its file as used, a write trims the folder, and a
+derivation larger than :data:`armsmc.cache.MAX_ENTRY_BYTES` is not stored (one
+:class:`~armsmc.errors.ArmsmcNote` says so).
 """
 
 from __future__ import annotations
@@ -49,6 +52,9 @@ def load(
     raw = read_private_bytes(path) if path is not None else None
     if raw is None:
         return None
+    from ..cache import touch
+
+    touch(path)
     try:
         data = json.loads(raw.decode("utf-8"))
         body = json.dumps(data["model"], sort_keys=True)
@@ -80,7 +86,12 @@ def store(
     scalars: Mapping[str, sp.Expr] | None = None,
 ) -> None:
     """Write the parts (as :func:`load` reads them) to ``path``; a node the tree format
-    lacks, or a read-only cache, only costs the next run time."""
+    lacks, or a read-only cache, only costs the next run time; a file larger than
+    :data:`armsmc.cache.MAX_ENTRY_BYTES` is not written (one note says so)."""
+    import warnings
+
+    from ..cache import MAX_ENTRY_BYTES, evict
+    from ..errors import ArmsmcNote
     from ..io import write_private_bytes
 
     if path is None:
@@ -94,10 +105,20 @@ def store(
         return
     body = json.dumps(mdl, sort_keys=True)
     text = json.dumps({"model": mdl, "sha256": hashlib.sha256(body.encode()).hexdigest()})
+    data = text.encode("utf-8")
+    if len(data) > MAX_ENTRY_BYTES:
+        warnings.warn(
+            f"the derivation ({len(data) / 2**20:.0f} MiB) is not cached: one cache entry holds "
+            f"at most {MAX_ENTRY_BYTES / 2**20:.0f} MiB (armsmc.cache.MAX_ENTRY_BYTES)",
+            ArmsmcNote,
+            stacklevel=3,
+        )
+        return
     try:
-        write_private_bytes(path, text.encode("utf-8"))
+        write_private_bytes(path, data)
     except OSError:
-        pass
+        return
+    evict(path.parent, keep=(path,))
 
 
 __all__ = ["cache_file", "load", "store"]

@@ -53,6 +53,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .. import cache
 from ..control.laws import LawSpec, closed_loop
 from ..errors import BuildError, ParameterError, check_choice
 from ..io import (
@@ -344,6 +345,7 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
         raise BuildError(f"cannot create the cache folder: {exc}") from None
     lib = library_path(source, cc, flags)
     if _valid(lib):
+        cache.touch(lib)  # the least recently used entries go first (armsmc.cache)
         return lib
     # Build in a private folder under the final file name, so that the binary does not
     # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
@@ -370,6 +372,7 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
         raise BuildError(f"compiling generated code failed: {exc}") from None
     finally:
         shutil.rmtree(build, ignore_errors=True)
+    cache.evict(lib.parent, keep=(lib,))
     return lib
 
 
