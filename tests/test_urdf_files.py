@@ -264,3 +264,27 @@ def test_ur5_robot_urdf_loads_without_a_tip():
     desc, notes = _read(path)
     assert notes == [] and desc.n == 6 and desc.title.endswith("world to tool0")
     assert pinocchio_error(path, desc) < 1e-9
+
+
+def test_simulate_reports_position_limits_and_notes_in_one_line(tmp_path):
+    """On the command line: the file's note is one line ``armsmc: note: …`` on stderr, and
+    ``simulate`` names each joint whose start, reference or run leaves its range."""
+    import json
+    import subprocess
+
+    env = {**os.environ, "ARMSMC_CACHE": str(tmp_path / "cache")}
+    cmd = [sys.executable, "-c", "import sys; from armsmc.cli.main import main; "
+           "sys.exit(main(sys.argv[1:]))", "simulate", "--arm", str(DATA / "effort0.urdf"),
+           "--q0", "1.5,0,0", "--reference", "1.2*sin(t); 0.1; 0", "--horizon", "2",
+           "--backend", "vm", "--json"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    (note,) = res.stderr.splitlines()
+    assert note.startswith("armsmc: note: ") and 'effort="0"' in note
+    lines = json.loads(res.stdout)["position_limits"]
+    assert lines[:2] == [
+        "joint 'a' (1): the start q0 = 1.5 lies outside its position limits [-1, 1] rad",
+        "joint 'a' (1): the reference leaves its position limits [-1, 1] rad (from 0 to 1.2, "
+        "first at t = 0.986 s)",
+    ]
+    assert any(x.startswith("joint 'a' (1): the run leaves") for x in lines[2:])
