@@ -53,6 +53,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .. import cache
 from ..control.laws import LawSpec, closed_loop
 from ..errors import BuildError, ParameterError, check_choice
 from ..io import (
@@ -342,15 +343,16 @@ def sensitivity_step_function(step: ca.Function) -> ca.Function:
 def generate_source(key: BuildKey) -> str:
     """The C source of one library, as text: CasADi's generated functions and the driver."""
     fns = build_functions(key)
+    name = key.name  # before the chdir: it may read an arm file by a relative path
     with tempfile.TemporaryDirectory(prefix="armsmc-gen-") as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)
         try:
-            cg = ca.CodeGenerator(f"{key.name}.c", {"with_header": False})
+            cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
             for f in fns.values():
                 cg.add(f)
             cg.generate()
-            text = Path(f"{key.name}.c").read_text(encoding="utf-8")
+            text = Path(f"{name}.c").read_text(encoding="utf-8")
         finally:
             os.chdir(cwd)
     # No user text in the C, comments included: the reference is named by a digest of its
@@ -475,6 +477,7 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
         raise BuildError(f"cannot create the cache folder: {exc}") from None
     lib = library_path(source, cc, flags)
     if _valid(lib):
+        cache.touch(lib)  # the least recently used entries go first (armsmc.cache)
         return lib
     # Build in a private folder under the final file name, so that the binary does not
     # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
@@ -501,6 +504,7 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
         raise BuildError(f"compiling generated code failed: {exc}") from None
     finally:
         shutil.rmtree(build, ignore_errors=True)
+    cache.evict(lib.parent, keep=(lib,))
     return lib
 
 
