@@ -7,6 +7,7 @@ Below the controller families (:mod:`.sliding`, :mod:`.pd`, :mod:`.computed_torq
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -96,8 +97,9 @@ class ArmSX:
 class ArmFunctions:
     """The CasADi functions of an arm model, each of ``(x, par)``: ``B``, ``C q̇``, ``G``;
     for a described arm also ``bias`` (``C q̇ + G`` from one Newton–Euler pass),
-    ``inverse_dynamics`` (of ``(x, par, a)``: ``B a + C q̇ + G``) and ``friction`` (``None``
-    without friction); ``None`` each for the planar arms."""
+    ``inverse_dynamics`` (of ``(x, par, a)``: ``B a + C q̇ + G``), ``friction`` (``None``
+    without friction) and ``aba`` (of ``(x, par, τ)``: ``q̈`` by the articulated-body
+    algorithm, friction included); ``None`` each for the planar arms."""
 
     B: ca.Function
     Cq: ca.Function
@@ -105,6 +107,7 @@ class ArmFunctions:
     bias: ca.Function | None = None
     inverse_dynamics: ca.Function | None = None
     friction: ca.Function | None = None
+    aba: ca.Function | None = None
 
 
 def arm_functions(arm: str = "paper") -> ArmFunctions:
@@ -125,7 +128,10 @@ def _arm_functions(arm: str, digest: str | None) -> ArmFunctions:
     if d is None:
         return ArmFunctions(fB, fCq, fG)
     fF = d.friction_function() if d.has_friction else None
-    return ArmFunctions(fB, fCq, fG, d.bias_function(), d.inverse_dynamics_function(), fF)
+    return ArmFunctions(
+        fB, fCq, fG, d.bias_function(), d.inverse_dynamics_function(), fF,
+        d.forward_dynamics_function(),
+    )  # fmt: skip
 
 
 def _model_functions(arm: str = "paper") -> tuple[ca.Function, ca.Function, ca.Function]:
@@ -149,6 +155,61 @@ def arm_sx(x: ca.SX, par: ca.SX, arm: str = "paper") -> ArmSX:
         return ArmSX(B, Cq, G)
     fid = f.inverse_dynamics
     return ArmSX(B, Cq, G, f.bias(x, par), lambda a: fid(x, par, a))
+
+
+#: The plant's forward dynamics: composite rigid bodies and an SPD solve, or the
+#: articulated-body algorithm (:func:`forward_dynamics`).
+FORWARD_METHODS = ("crba", "aba")
+
+
+def _crba_accel(x: ca.SX, tau: ca.SX, par: ca.SX, arm: str) -> ca.SX:
+    """``B⁻¹ (τ − C q̇ − G − F(q̇))`` with ``B`` formed (CRBA) and solved by :func:`solve_spd`."""
+    pl = arm_sx(x, par, arm)
+    rhs = tau - pl.Cq - pl.G if pl.bias is None else tau - pl.bias
+    fr = friction_sx(x, par, arm)
+    if fr is not None:
+        rhs = rhs - fr
+    return solve_spd(pl.B, rhs)
+
+
+def forward_method_counts(arm: str = "paper") -> dict[str, int]:
+    """SX instructions of the plant's forward dynamics ``q̈(x, par, τ)`` of ``arm`` by each
+    method of :data:`FORWARD_METHODS` (only ``crba`` for the planar arms, whose models are
+    SymPy's closed forms)."""
+    from ..models.arm import describe
+
+    d = describe(arm)
+    return _forward_counts(arm, None if d is None else d.digest)
+
+
+@lru_cache(maxsize=8)
+def _forward_counts(arm: str, digest: str | None) -> dict[str, int]:
+    f = arm_functions(arm)
+    n = f.B.size1_out(0)
+    x = ca.SX.sym("x", 2 * n)
+    par = ca.SX.sym("par", f.B.numel_in(1))
+    tau = ca.SX.sym("tau", n)
+    opts = {"cse": True}
+    out = {"crba": ca.Function("fd", [x, par, tau], [_crba_accel(x, tau, par, arm)], opts)}
+    if f.aba is not None:
+        out["aba"] = ca.Function("fd", [x, par, tau], [f.aba(x, par, tau)], opts)
+    return {k: fn.n_instructions() for k, fn in out.items()}
+
+
+def forward_method(arm: str = "paper") -> str:
+    """The method of :data:`FORWARD_METHODS` that the plant of ``arm`` uses: the one whose
+    forward dynamics take fewer SX instructions (:func:`forward_method_counts`; CRBA on a
+    tie, and always for the planar arms)."""
+    counts = forward_method_counts(arm)
+    return "aba" if counts.get("aba", math.inf) < counts["crba"] else "crba"
+
+
+def forward_dynamics(x: ca.SX, tau: ca.SX, par: ca.SX, arm: str = "paper") -> ca.SX:
+    """The plant's ``q̈ = B⁻¹ (τ − C q̇ − G − F(q̇))`` at parameters ``par``, by the cheaper of
+    the two methods (:func:`forward_method`)."""
+    if forward_method(arm) == "aba":
+        return arm_functions(arm).aba(x, par, tau)
+    return _crba_accel(x, tau, par, arm)
 
 
 def solve_spd(B: ca.SX, rhs: ca.SX) -> ca.SX:

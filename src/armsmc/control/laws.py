@@ -48,7 +48,7 @@ from .base import (
     Reference,
     _model_functions,  # noqa: F401  (warmed by the benchmark's cold start)
     arm_sx,
-    friction_sx,
+    forward_dynamics,
     reference,
     solve_spd,
     unpack_gains,
@@ -213,13 +213,9 @@ def limit(tau: ca.SX, cfg: ca.SX) -> ca.SX:
 
 def plant_accel(x: ca.SX, tau: ca.SX, plant: ca.SX, d: ca.SX, arm: str = "paper") -> ca.SX:
     """``q̈ = B_p⁻¹ (τ − C_p q̇ − G_p − F_p(q̇)) + d`` of the model ``arm`` (``F_p``: its
-    joint friction, none for the planar arms)."""
-    pl = arm_sx(x, plant, arm)
-    rhs = tau - pl.Cq - pl.G if pl.bias is None else tau - pl.bias
-    fr = friction_sx(x, plant, arm)
-    if fr is not None:
-        rhs = rhs - fr
-    return solve_spd(pl.B, rhs) + d
+    joint friction, none for the planar arms), by the cheaper of CRBA + solve and the
+    articulated-body algorithm (:func:`armsmc.control.base.forward_dynamics`)."""
+    return forward_dynamics(x, tau, plant, arm) + d
 
 
 def nominal_accel(

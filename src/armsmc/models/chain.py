@@ -17,6 +17,9 @@ Dynamics ``B(q) q̈ + C(q, q̇) q̇ + G(q) = τ``:
   upward acceleration of the base), ``τ`` from ``(q, q̇, q̈)``;
 * :func:`mass_matrix`: composite rigid bodies (CRBA) in 3-vector form, a separate
   computation from :func:`rnea` (the tests check that they agree);
+* :func:`aba`: the articulated-body algorithm (Featherstone), ``q̈ = B⁻¹ (τ − C q̇ − G)``
+  in O(n) without forming ``B`` (joint armature included), the plant's forward dynamics
+  where it is cheaper than :func:`mass_matrix` and an LDLᵀ solve;
 * :func:`bias` ``= rnea(q, q̇, 0) = C q̇ + G`` and :func:`gravity` ``= rnea(q, 0, 0)``;
 * :func:`kinetic_energy`, :func:`potential_energy` (from link velocities and positions);
 * :func:`casadi_functions`: ``(B, Cq, G)`` as ``ca.Function`` of ``x = (q, q̇)``.
@@ -385,6 +388,135 @@ def mass_matrix(chain: Chain, q: object) -> ca.SX:
                 - m[i] * ca.mtimes(px, px)
             )
     return ca.vertcat(*[ca.horzcat(*row) for row in H])
+
+
+def _outer(a: ca.SX, b: ca.SX) -> ca.SX:
+    return ca.mtimes(a, b.T)
+
+
+def _symmetric(rows: Sequence[Sequence]) -> ca.SX:
+    """The symmetric 3×3 matrix whose upper triangle is that of ``rows`` (the lower one is
+    not evaluated: half the operations of a product known to be symmetric)."""
+    return _mat3([[rows[min(i, j)][max(i, j)] for j in range(3)] for i in range(3)])
+
+
+def _sym_outer(a: ca.SX, s: ca.SX) -> ca.SX:
+    """``s a aᵀ`` (symmetric)."""
+    return _symmetric([[s * a[i] * a[j] if j >= i else None for j in range(3)] for i in range(3)])
+
+
+def _sym_rotate(R: ca.SX, X: ca.SX) -> ca.SX:
+    """``R X Rᵀ`` of a symmetric ``X`` (symmetric)."""
+    T = ca.mtimes(X, R.T)
+    return _symmetric(
+        [[ca.dot(R[i, :].T, T[:, j]) if j >= i else None for j in range(3)] for i in range(3)]
+    )
+
+
+def aba(chain: Chain, q: object, dq: object, tau: object, armature: object = None) -> ca.SX:
+    """Joint accelerations ``q̈ = (B(q) + diag(armature))⁻¹ (τ − C(q, q̇) q̇ − G(q))`` by the
+    articulated-body algorithm (Featherstone, *Rigid Body Dynamics Algorithms*, 2008, §7.3).
+
+    Spatial vectors in link frames as pairs of 3-vectors, angular part first: a velocity
+    ``(ω, v)`` of the link frame's origin, a force ``(n, f)`` about it. An articulated inertia
+    is held as its three 3×3 blocks ``[[A, H], [Hᵀ, M]]`` (force ``= (A ω + H v, Hᵀ ω + M v)``;
+    a rigid body's are ``A = I_o``, ``H = [h×]``, ``M = m 1`` with ``h = m c``). Three passes:
+    outward, the link velocities, the velocity-product accelerations ``c = v × S q̇`` and the
+    bias forces ``p = v ×* I v``; inward, each link's articulated inertia and bias force,
+    with ``U = I S``, ``D = Sᵀ U + armature`` and ``u = τ − Sᵀ p``, passed to its parent as
+    ``I − U Uᵀ/D`` and ``p + I c + U u/D``, rotated (``R · Rᵀ`` blockwise) and shifted to the
+    parent's origin; outward again, ``q̈ = (u − Uᵀ a')/D`` with ``a' = X a_parent + c``. The
+    base accelerates at ``−gravity`` (as in :func:`rnea`). ``armature`` (one entry per
+    joint, or None) is the reflected rotor inertia that :class:`~armsmc.models.description.
+    ArmDescription` adds to ``B``'s diagonal; it enters ``D`` (as Pinocchio's ``aba`` does).
+    """
+    n = chain.n
+    q, dq, tau = (_as_col(v, n, w) for v, w in ((q, "q"), (dq, "dq"), (tau, "tau")))
+    arm = ca.SX.zeros(n) if armature is None else _as_col(armature, n, "armature")
+    tf = _transforms(chain, q)
+    rev = [j.kind == "revolute" for j in chain.joints]
+    # outward: velocities, velocity-product accelerations, bias forces, rigid inertias
+    w, v = ca.SX.zeros(3), ca.SX.zeros(3)
+    cs, IA, pA = [], [], []
+    for i, link in enumerate(chain.links):
+        R, p, z = tf[i]
+        Rt = R.T
+        w_in = ca.mtimes(Rt, w)
+        v_in = ca.mtimes(Rt, v + _cross(w, p))
+        sq = z * dq[i]
+        if rev[i]:
+            w, v = w_in + sq, v_in
+            cs.append((_cross(w_in, sq), _cross(v_in, sq)))
+        else:
+            w, v = w_in, v_in + sq
+            cs.append((ca.SX.zeros(3), _cross(w_in, sq)))
+        m, c, Ic = _link_inertia(link)
+        h = m * c
+        cx = _skew(c)
+        A = Ic - m * ca.mtimes(cx, cx)
+        H = _skew(h)
+        M = m * ca.SX.eye(3)
+        IA.append([A, H, M])
+        n_mom = ca.mtimes(A, w) + _cross(h, v)
+        f_mom = m * v + _cross(w, h)
+        pA.append([_cross(w, n_mom) + _cross(v, f_mom), _cross(w, f_mom)])
+    # inward: articulated inertias and bias forces
+    U, Dinv, u = [None] * n, [None] * n, [None] * n
+    for i in reversed(range(n)):
+        A, H, M = IA[i]
+        pn, pf = pA[i]
+        z = tf[i][2]
+        if rev[i]:
+            Un, Uf = ca.mtimes(A, z), ca.mtimes(H.T, z)
+            D = ca.dot(z, Un) + arm[i]
+            u[i] = tau[i] - ca.dot(z, pn)
+        else:
+            Un, Uf = ca.mtimes(H, z), ca.mtimes(M, z)
+            D = ca.dot(z, Uf) + arm[i]
+            u[i] = tau[i] - ca.dot(z, pf)
+        U[i], Dinv[i] = (Un, Uf), 1 / D
+        if i == 0:
+            break
+        Aa = A - _sym_outer(Un, Dinv[i])
+        Ha = H - Dinv[i] * _outer(Un, Uf)
+        Ma = M - _sym_outer(Uf, Dinv[i])
+        cn, cf = cs[i]
+        gain = u[i] * Dinv[i]
+        pan = pn + ca.mtimes(Aa, cn) + ca.mtimes(Ha, cf) + Un * gain
+        paf = pf + ca.mtimes(Ha.T, cn) + ca.mtimes(Ma, cf) + Uf * gain
+        # to the parent's frame: rotate the blocks, then shift from the child's origin p
+        R, p, _ = tf[i]
+        Ar = _sym_rotate(R, Aa)
+        Hr = ca.mtimes(R, ca.mtimes(Ha, R.T))
+        Mr = _sym_rotate(R, Ma)
+        px = _skew(p)
+        pxH = ca.mtimes(px, Hr.T)
+        pMp = ca.mtimes(px, Mr)
+        shift = _symmetric(
+            [[pxH[r, c] + pxH[c, r] - ca.dot(pMp[r, :].T, px[:, c]) if c >= r else None
+              for c in range(3)] for r in range(3)]
+        )  # fmt: skip
+        IA[i - 1][0] = IA[i - 1][0] + Ar + shift
+        IA[i - 1][1] = IA[i - 1][1] + Hr + ca.mtimes(px, Mr)
+        IA[i - 1][2] = IA[i - 1][2] + Mr
+        fp = ca.mtimes(R, paf)
+        pA[i - 1][0] = pA[i - 1][0] + ca.mtimes(R, pan) + _cross(p, fp)
+        pA[i - 1][1] = pA[i - 1][1] + fp
+    # outward: accelerations
+    aw, av = ca.SX.zeros(3), -_col(chain.gravity)
+    ddq = [None] * n
+    for i in range(n):
+        R, p, z = tf[i]
+        Rt = R.T
+        cn, cf = cs[i]
+        aw, av = ca.mtimes(Rt, aw) + cn, ca.mtimes(Rt, av + _cross(aw, p)) + cf
+        Un, Uf = U[i]
+        ddq[i] = (u[i] - ca.dot(Un, aw) - ca.dot(Uf, av)) * Dinv[i]
+        if rev[i]:
+            aw = aw + z * ddq[i]
+        else:
+            av = av + z * ddq[i]
+    return ca.vertcat(*ddq)
 
 
 def bias(chain: Chain, q: object, dq: object) -> ca.SX:

@@ -18,7 +18,9 @@ positive semi-definite, … name the link).
 Two derivations, each from the same description:
 
 * :meth:`ArmDescription.casadi_functions` — recursive Newton–Euler (``C q̇ + G``, ``G``) and
-  composite rigid bodies (``B``) of :mod:`armsmc.models.chain`: what codegen uses;
+  composite rigid bodies (``B``) of :mod:`armsmc.models.chain`: what codegen uses, and
+  :meth:`ArmDescription.forward_dynamics_function`, the articulated-body algorithm, which
+  the plant uses where it takes fewer operations (:func:`armsmc.control.base.forward_dynamics`);
 * :meth:`ArmDescription.lagrangian_functions` — the Lagrangian ``T − V`` from link
   velocities and positions, differentiated by CasADi's AD (``B = ∂²T/∂q̇²``,
   ``C q̇ = (∂²T/∂q̇∂q) q̇ − ∂T/∂q``, ``G = ∂V/∂q``): the cross-check for any ``n``.
@@ -42,7 +44,7 @@ from functools import cached_property
 import casadi as ca
 
 from ..errors import ParameterError, closest, shorten
-from .chain import Chain, Joint, Link, bias, gravity, kinetic_energy, mass_matrix, rnea
+from .chain import Chain, Joint, Link, aba, bias, gravity, kinetic_energy, mass_matrix, rnea
 from .chain import potential_energy as _potential
 
 #: A number of the mechanics: a float, a parameter name, or ``-name``.
@@ -356,6 +358,22 @@ class ArmDescription:
     def inverse_dynamics_function(self) -> ca.Function:
         """``ID(x, par, a) = B a + C q̇ + G`` by one Newton–Euler pass (armature included)."""
         return self._inverse_dynamics
+
+    @cached_property
+    def _forward_dynamics(self) -> ca.Function:
+        x, par, env = self._symbols
+        n = self.n
+        tau = ca.SX.sym("tau", n)
+        ch = self.chain(env)
+        arm = ca.vertcat(*[ca.SX(_resolve(j.armature, env)) for j in self.joints])
+        rhs = tau - self.friction_sx(x[n:], env) if self.has_friction else tau
+        return ca.Function("FD", [x, par, tau], [aba(ch, x[:n], x[n:], rhs, arm)])
+
+    def forward_dynamics_function(self) -> ca.Function:
+        """``FD(x, par, τ) = B⁻¹ (τ − C q̇ − G − F(q̇))`` by the articulated-body algorithm
+        (:func:`armsmc.models.chain.aba`; friction and armature included): the plant's
+        forward dynamics without forming ``B``."""
+        return self._forward_dynamics
 
     def bias_function(self) -> ca.Function:
         """``h(x, par) = C q̇ + G`` from one Newton–Euler pass (what the laws and the plant
