@@ -65,6 +65,9 @@ from ..io import (
 from .driver import driver_source
 
 BACKENDS = ("auto", "c", "vm")
+#: How a population runs in C (:meth:`Library.call`): the lanes of :mod:`armsmc.sim.lanes`
+#: (``exact``: bit-identical to the scalar loop; ``vector``: libmvec) or the scalar loop.
+LANE_MODES = ("exact", "vector", "off")
 #: Compiler flags of every library. ``-fno-semantic-interposition`` lets gcc inline CasADi's
 #: small helpers (``casadi_sq``, ``casadi_fabs``, ``casadi_sign``, ``casadi_copy``), which
 #: are not ``static`` and would otherwise be called through the PLT in a ``-fPIC`` build
@@ -454,7 +457,7 @@ class Library:
             raise ParameterError(f"input {what} must have shape ({rows}, N); got {a.shape}")
         return np.asfortranarray(a)
 
-    def call(self, name: str, *args, threads: int = 1) -> list[np.ndarray]:
+    def call(self, name: str, *args, threads: int = 1, lanes: str = "exact") -> list[np.ndarray]:
         """Evaluate ``name`` (one of :data:`CALLS`) on NumPy inputs.
 
         ``armsmc_rollout`` and ``armsmc_traj`` run ``N`` steps from ``x0`` (``N`` the columns
@@ -463,6 +466,11 @@ class Library:
         C) and returns ``[J, ise, diverged, t_div]`` (one column per candidate);
         ``armsmc_signals`` returns ``[tau, s, qd, dqd]`` at the samples ``Xs, ts``. Safe to
         call from several threads. Arrays come back shaped ``(rows, cols)``.
+
+        ``lanes`` (``armsmc_batch`` in C): ``"exact"`` (default) runs the population in the
+        vector lanes of :mod:`armsmc.sim.lanes`, bit-identical to the scalar loop;
+        ``"vector"`` with libmvec (last-bit differences); ``"off"`` the scalar loop. Where a
+        lanes library cannot be built the scalar loop runs (one warning).
         """
         if name not in CALLS:
             raise ParameterError(f"unknown function {name!r}; allowed: {', '.join(CALLS)}")
@@ -486,7 +494,8 @@ class Library:
         n = U.shape[1]
         if name == "armsmc_batch":
             P = self._cols("P", args[1], sz["p"])
-            return self._batch(n, x0, P, arm, plant, cfg, sc, U, max(1, int(threads)))
+            check_choice("lanes", lanes, LANE_MODES)
+            return self._batch(n, x0, P, arm, plant, cfg, sc, U, max(1, int(threads)), lanes)
         p = self._vec("p", args[1], sz["p"])
         if name == "armsmc_rollout_grad":
             return self._run_sens(n, x0, p, arm, plant, cfg, sc, U)
@@ -528,16 +537,33 @@ class Library:
         return [out[0:1, None], out[1 : 1 + nj, None], out[1 + nj : 2 + nj, None],
                 out[2 + nj : 3 + nj, None], out[3 + nj :, None], grad[:, None]]  # fmt: skip
 
-    def _batch(self, n, x0, P, arm, plant, cfg, sc, U, threads):
+    def lanes(self, mode: str = "exact"):
+        """The :class:`~armsmc.sim.lanes.LaneLibrary` of this library's step in ``mode``
+        (compiled on first use), or ``None`` (the VM, ``"off"``, or no build possible)."""
+        if self._c is None or mode == "off":
+            return None
+        from .lanes import load_lanes
+
+        step = build_functions(self.key)["armsmc_step"]
+        lib = load_lanes(step, mode, nominal=self.key.spec.nominal_plant)
+        # Without AVX2 the lanes' SSE2 step is slower than the scalar loop (measured: UR5
+        # 21 ms against 12 ms per rollout), so the scalar loop runs there.
+        return lib if lib is not None and lib.avx2 else None
+
+    def _batch(self, n, x0, P, arm, plant, cfg, sc, U, threads, lanes="exact"):
         nj, npop = self.n_joints, P.shape[1]
         if self._c is None:
             fn = self.vm_functions(n, "batch", npop)
             return [np.array(o, float) for o in fn.call([x0, P, arm, plant, cfg, sc, U])]
-        out = np.empty((npop, 3 + 3 * nj))
-        flag = self._c.run_batch(n, npop, threads, _ptr(x0), _ptr(P), _ptr(arm), _ptr(plant),
-                                 _ptr(cfg), _ptr(sc), _ptr(U), _ptr(out))  # fmt: skip
-        if flag:
-            raise BuildError(f"armsmc_run_batch failed (return flag {flag})")
+        lane_lib = self.lanes(lanes)
+        if lane_lib is not None:
+            out = lane_lib.batch(n, x0, P, arm, plant, cfg, sc, U, threads)
+        else:
+            out = np.empty((npop, 3 + 3 * nj))
+            ptrs = (_ptr(a) for a in (x0, P, arm, plant, cfg, sc, U, out))
+            flag = self._c.run_batch(n, npop, threads, *ptrs)
+            if flag:
+                raise BuildError(f"armsmc_run_batch failed (return flag {flag})")
         o = out.T
         return [o[0:1], o[1 : 1 + nj], o[1 + nj : 2 + nj], o[2 + nj : 3 + nj]]
 

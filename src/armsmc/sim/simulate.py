@@ -180,14 +180,18 @@ def rollout_batch(
     threads: int = 0,
     disturbance: np.ndarray | None = None,
     specialise: bool = True,
+    lanes: str = "exact",
 ) -> np.ndarray:
     """Objective ``J`` of every row of ``X`` in one call: gain vectors in the order of
     ``scn.gain_names`` (shape ``(rows, 2n + 3)``), or ``controller``'s own tuning vectors
     (:meth:`armsmc.control.registry.Controller.tuning_names`, e.g. ``kp_i, kd_i`` for PD).
 
     Rows are evaluated by the compiled ``armsmc_batch`` map (with ``threads`` workers
-    inside C; 0 means all cores). Rows that the laws would reject (``mu < 1``, non-positive
-    gains) are not simulated and get ``inf``.
+    inside C; 0 means all cores), in groups of candidates that share one pass of the step
+    (``lanes``: ``"exact"``, the default, bit-identical to one rollout at a time; ``"vector"``
+    with vector libm, last-bit differences; ``"off"``; see :mod:`armsmc.sim.lanes`). Rows
+    that the laws would reject (``mu < 1``, non-positive gains) are not simulated and get
+    ``inf``.
     """
     X = np.atleast_2d(np.asarray(X, float))
     width = len(scn.gain_names)
@@ -213,7 +217,8 @@ def rollout_batch(
     if mapped is not None:
         valid &= mapped
     P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
-    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads)[0].ravel()
+    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads, lanes=lanes)
+    J = J[0].ravel()
     J[~valid] = np.inf
     J[~np.isfinite(J)] = np.inf
     return J
