@@ -17,6 +17,15 @@ a URDF arm when Pinocchio is installed, Pinocchio's ``rnea`` and ``aba`` on the 
 own states: four of each per RK4 step, as the compiled step evaluates the law (inverse
 dynamics) and the plant (forward dynamics) four times, less the Python call overhead
 measured by the same loop around a no-op.
+
+And (issue 26): ``batch_rollout_ms``, per rollout in a population of 20 on all cores with
+exact lanes (the default), vector lanes and the scalar loop, timed in turn; ``tune_s`` (the
+20 × 100 tuning above, exact lanes) and ``tune_vector_s``; the SX instructions of the step
+and of the plant's forward dynamics by CRBA + solve and by the articulated-body algorithm
+(``sx_instructions``, and the method the plant uses); and for a URDF arm, when a C++ compiler
+and Pinocchio's headers are installed, the same closed loop in Pinocchio's C++
+(``benchmarks/pinocchio_loop.cpp``: ``rnea`` law, ``aba`` plant, RK4, ``-O3``), timed in turn
+with the rollout.
 """
 
 from __future__ import annotations
@@ -155,6 +164,106 @@ def _pinocchio(scn, rollout_ms: float) -> dict[str, Any] | None:
     }
 
 
+def _population(scn, rows: int, seed: int = 0):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    b = np.array([scn.bounds_dict[n] for n in scn.gain_names])
+    X = b[:, 0] + (b[:, 1] - b[:, 0]) * rng.random((rows, len(scn.gain_names)))
+    X[0] = scn.gains.as_vector()
+    return X
+
+
+def _batches(scn, repeats: int, budget: float, rows: int = 20) -> dict[str, Any]:
+    """A population of ``rows`` on all cores: exact lanes, vector lanes, the scalar loop."""
+    import numpy as np
+
+    from ..sim.simulate import rollout_batch
+    from .bench import _timed_together
+
+    X = _population(scn, rows)
+    modes = ("exact", "vector", "off")
+    stats, outs = _timed_together(
+        {m: (lambda m=m: rollout_batch(scn, "nsmc", X, threads=0, lanes=m)) for m in modes},
+        repeats,
+        budget,
+    )
+    ref = np.asarray(outs["off"], float)
+    ok = np.isfinite(ref)
+    out = {}
+    for m in modes:
+        J = np.asarray(outs[m], float)
+        out[m] = {
+            "ms_per_rollout": stats[m]["median_ms"] / rows,
+            "cpu_parallelism": stats[m]["cpu_parallelism"],
+            "bitwise_equal_to_scalar": bool(np.array_equal(J, ref)),
+            "max_rel_diff_J_to_scalar": float(
+                np.max(np.abs(J[ok] - ref[ok]) / np.abs(ref[ok])) if ok.any() else 0.0
+            ),
+        }
+    return {"n": rows, **out}
+
+
+def _instructions(scn, spec) -> dict[str, Any]:
+    from ..control.base import forward_method, forward_method_counts
+    from ..sim.codegen import step_function
+
+    arm = scn.arm.model
+    return {
+        "step": step_function(spec).n_instructions(),
+        "forward_dynamics": forward_method_counts(arm),
+        "plant_method": forward_method(arm),
+    }
+
+
+def _pinocchio_cpp(scn, repeats: int, budget: float) -> dict[str, Any] | None:
+    """The Pinocchio C++ loop of ``benchmarks/pinocchio_loop.cpp`` on a URDF arm (its own
+    default scenario: the heavy plant), in turn with our rollout; None where it cannot run."""
+    from ..sim.simulate import rollout
+    from .bench import _benchmarks_module, _rel, native_cache
+
+    path = urdf_file(scn.arm.model)
+    nat = _benchmarks_module("native")
+    if path is None or "?" in scn.arm.model or nat is None or not nat.pinocchio_available():
+        return None
+    heavy = heavy_plant(scn)
+    try:
+        rounds = []
+        for _ in range(2):
+            r = nat.pinocchio_loop(path, native_cache(), max(3, repeats // 2))
+            ours, res = _timed(lambda: rollout(heavy, heavy.gains), repeats, budget)
+            rounds.append((r, ours["median_ms"], res.J))
+    except (RuntimeError, OSError) as exc:
+        return {"error": str(exc)[:300]}
+    import statistics
+
+    med = statistics.median(r["median_ms"] for r, _, _ in rounds)
+    ours = statistics.median(o for _, o, _ in rounds)
+    return {
+        "source": "benchmarks/pinocchio_loop.cpp",
+        "flags": rounds[0][0]["flags"],
+        "median_ms": med,
+        "J": rounds[0][0]["J"],
+        "rel_diff_J": _rel(rounds[0][0]["J"], rounds[0][2]),
+        "rollout_in_turn_ms": ours,
+        "rollout_over_pinocchio_cpp": ours / med,
+    }
+
+
+def _vector_tuning(scn, wolves: int, iterations: int) -> dict[str, Any]:
+    """EGWO over the compiled gain vector in the scenario's box with vector lanes."""
+    from ..sim.simulate import rollout_batch
+    from ..tuning import optimize
+
+    box = [tuple(scn.bounds_dict[n]) for n in scn.gain_names]
+    t0 = time.perf_counter()
+    opt = optimize.minimize(
+        lambda P: rollout_batch(scn, "nsmc", P, lanes="vector"),
+        box, method="egwo", n_agents=wolves, max_iter=iterations, seed=0, batch=True,
+    )  # fmt: skip
+    return {"wall_s": time.perf_counter() - t0, "nfev": int(opt.nfev), "J": float(opt.fun)}
+
+
 def _tuning(scn, wolves: int, iterations: int) -> dict[str, Any]:
     from ..tuning.settings import TuneSettings
     from ..tuning.tune import tune
@@ -179,7 +288,7 @@ def measure(arm: str, *, quick: bool = False, repeats: int | None = None) -> dic
     from ..models.arm import describe
     from ..models.planar import derive_planar
     from ..sim import codegen
-    from ..sim.codegen import BuildKey
+    from ..sim.codegen import BuildKey, load
 
     n = arm_joints(arm)
     described = describe(arm) is not None
@@ -202,6 +311,12 @@ def measure(arm: str, *, quick: bool = False, repeats: int | None = None) -> dic
     generate_s = time.perf_counter() - t0
     compile_s = _cold_compile(src)
     wolves, iters = (5, 3) if quick else (20, 100)
+    measured = heavy_plant(scn) if described else scn
+    batches = _batches(measured, rep, 5.0 if quick else 30.0)
+    tuning = _tuning(measured, wolves, iters)
+    vtuning = _vector_tuning(measured, wolves, iters)
+    pin_cpp = _pinocchio_cpp(scn, rep, 5.0 if quick else 30.0) if described else None
+    lane_lib = load(BuildKey(LawSpec.for_rollout(measured, "nsmc")), "c").lanes("exact")
     return {
         "arm": arm,
         "joints": n,
@@ -218,7 +333,20 @@ def measure(arm: str, *, quick: bool = False, repeats: int | None = None) -> dic
         "rollout_ms": ro["c_general"]["ms"] if described else ro["c_nominal"]["ms"],
         "cold_start_s": derive_s + casadi_s + generate_s + compile_s,
         "pinocchio": _pinocchio(scn, ro["c_general"]["ms"]) if described else None,
-        "tuning": _tuning(heavy_plant(scn) if described else scn, wolves, iters),
+        "pinocchio_cpp": pin_cpp,
+        "tuning": tuning,
+        "tuning_vector": vtuning,
+        "batch": batches,
+        "batch_rollout_ms": batches["exact"]["ms_per_rollout"],
+        "lanes": {
+            "used": lane_lib is not None,
+            "mode": "exact",
+            "L": None if lane_lib is None else lane_lib.lanes,
+            "isa": None if lane_lib is None else ("avx2" if lane_lib.avx2 else "sse2"),
+        },
+        "tune_s": tuning["wall_s"],
+        "tune_vector_s": vtuning["wall_s"],
+        "sx_instructions": _instructions(measured, key.spec),
     }
 
 

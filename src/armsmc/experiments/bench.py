@@ -24,6 +24,16 @@ EGWO gains of Table 1, T = 10 s, dt = 1 ms, RK4, no disturbance):
     (``armsmc_batch``) on one core and on all cores; the wall time of a full 20 × 100 EGWO
     tuning (``optimize.minimize(..., batch=True)`` over :func:`~armsmc.sim.simulate.rollout_batch`).
 
+``native``
+    Two references outside armsmc, in ``benchmarks/`` (:mod:`benchmarks.native`): a
+    hand-written scalar C loop of the same closed loop (plain C, ``-O3 -march=native``, the
+    same RK4 and NSMC law; its ``J`` is compared with ours), run in turn with the C rollout;
+    the goals of issue 26 are ratios to it.
+``lanes``
+    Populations in the vector lanes of :mod:`armsmc.sim.lanes`: a batch of 20 on all cores
+    with exact lanes (the default, bit-identical), vector lanes (libmvec) and the scalar
+    loop, in turn; the tuning again with vector lanes.
+
 Also: the same library compiled with ``-march=native`` (and with ``-ffp-contract=off``) to
 show what per-machine flags would buy and what FMA contraction does to the results; the
 floor (operations per RK4 step counted in the generated step function, times what this CPU
@@ -75,8 +85,18 @@ __all__ = [
 
 SCHEMA = "armsmc.bench/1"
 
-#: The targets of issue 9 on the reference machine: (key in ``ratios``/results, bound, kind).
+#: The targets of issues 9 and 26 on the reference machine: (key in ``ratios``, bound, kind).
 TARGETS = (
+    (
+        "batch_over_native_c",
+        0.1,
+        "max",
+        "per rollout in a population of 20, all cores (exact lanes) / hand-written C loop",
+    ),
+    ("rollout_over_native_c", 0.4, "max", "one rollout / hand-written C loop"),
+    ("tune_s", 1.0, "max", "20 × 100 EGWO tuning in-process (exact lanes) [s]"),
+    ("tune_vector_s", 1.0, "max", "20 × 100 EGWO tuning in-process (vector lanes) [s]"),
+    ("rss_mb_2e6_steps", 300.0, "max", "peak RSS of one rollout of 2·10⁶ steps [MB]"),
     ("c_rollout_ms", 5.0, "max", "one rollout on one core [ms]"),
     ("numpy_over_c", 300.0, "min", "NumPy reference time / C rollout time"),
     ("vm_over_c", 5.0, "min", "CasADi VM time / C rollout time"),
@@ -333,17 +353,22 @@ def run(config: BenchConfig | None = None, progress: Callable[[str], None] | Non
     _cold_start(ctx)
     one, lib, gen_lib, ins, J_c = _one_rollout(ctx)
     nr = _numpy(ctx, J_c)
+    _native(ctx, J_c)
     batch, bounds, cores, rng = _batches(ctx)
     tuned = _tuning(ctx)
+    _tuning(ctx, lanes="vector")
+    _memory(ctx)
     if nr is not None:
         _solve_ivps(ctx, nr, tuned)
     _flags(ctx, lib, ins, J_c)
     _floor(ctx, lib, gen_lib, one)
     _scaling(ctx, bounds, rng, cores)
+    _instructions(ctx, lib, gen_lib)
     ratios = _ratios(res, one, batch, scn)
     targets = _targets(ratios)
     return {
         "schema": SCHEMA,
+        **_summary(res, lib),
         "config": asdict(cfg),
         "scenario": {
             "name": scn.name,
@@ -502,34 +527,47 @@ def _batches(ctx: _Context):
     X[0] = g.as_vector()
     say(f"C: batch of {cfg.n_batch} on one core and on all cores")
     cores = {"one_core": 1, "all_cores": 0}
+    variants = {label: (threads, "exact") for label, threads in cores.items()}
+    variants |= {"all_cores_vector": (0, "vector"), "all_cores_scalar": (0, "off")}
     tbs, Jbs = _timed_together(
         {
             label: (
-                lambda t=threads: simulate.rollout_batch(scn, "nsmc", X, threads=t, backend="c")
+                lambda t=threads, m=mode: simulate.rollout_batch(
+                    scn, "nsmc", X, threads=t, backend="c", lanes=m
+                )
             )
-            for label, threads in cores.items()
+            for label, (threads, mode) in variants.items()
         },
         rep,
         2 * budget,
     )
     batch = {}
-    for label, threads in cores.items():
+    for label, (threads, mode) in variants.items():
         tb = tbs[label]
+        J = np.asarray(Jbs[label], float)
+        Jref = np.asarray(Jbs["all_cores_scalar"], float)
+        ok = np.isfinite(Jref)
         batch[label] = {
             **tb,
             "n": cfg.n_batch,
+            "lanes": mode,
             "threads": max(1, min(threads or (os.cpu_count() or 1), cfg.n_batch)),
             "ms_per_rollout": tb["median_ms"] / cfg.n_batch,
             "rollouts_per_s": 1e3 * cfg.n_batch / tb["median_ms"],
-            "J0": float(Jbs[label][0]),
+            "J0": float(J[0]),
+            "bitwise_equal_to_scalar": bool(np.array_equal(J, Jref)),
+            "max_rel_diff_J_to_scalar": float(
+                np.max(np.abs(J[ok] - Jref[ok]) / np.abs(Jref[ok])) if ok.any() else 0.0
+            ),
         }
     res["c_batch"] = batch
 
     return batch, bounds, cores, rng
 
 
-def _tuning(ctx: _Context):
-    """A full EGWO tuning over batched C rollouts; returns the tuned gains."""
+def _tuning(ctx: _Context, lanes: str = "exact"):
+    """A full EGWO tuning over batched C rollouts (``lanes``: see
+    :func:`~armsmc.sim.simulate.rollout_batch`); returns the tuned gains."""
 
     from ..params import GAIN_NAMES, Gains
     from ..sim import simulate
@@ -543,10 +581,12 @@ def _tuning(ctx: _Context):
     # --- tuning
     say(f"C: EGWO tuning {cfg.n_agents} x {cfg.max_iter}")
     lo_hi = [tuple(scn.bounds_dict[n]) for n in GAIN_NAMES]
-    simulate.rollout_batch(scn, "nsmc", np.tile(g.as_vector(), (cfg.n_agents, 1)), backend="c")
+    simulate.rollout_batch(
+        scn, "nsmc", np.tile(g.as_vector(), (cfg.n_agents, 1)), backend="c", lanes=lanes
+    )
     t0, cpu0 = time.perf_counter(), time.process_time()
     opt = optimize.minimize(
-        lambda P: simulate.rollout_batch(scn, "nsmc", P, backend="c"),
+        lambda P: simulate.rollout_batch(scn, "nsmc", P, backend="c", lanes=lanes),
         lo_hi,
         method="egwo",
         n_agents=cfg.n_agents,
@@ -555,8 +595,9 @@ def _tuning(ctx: _Context):
         batch=True,
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-    res["tuning"] = {
+    res["tuning" if lanes == "exact" else f"tuning_{lanes}"] = {
         "method": "egwo",
+        "lanes": lanes,
         "n_agents": cfg.n_agents,
         "max_iter": cfg.max_iter,
         "seed": cfg.seed,
@@ -570,6 +611,113 @@ def _tuning(ctx: _Context):
     tuned = Gains.from_vector("nsmc", opt.x)
 
     return tuned
+
+
+def _benchmarks_module(name: str):
+    """``benchmarks/<name>.py`` of the source tree, or None if not present."""
+    path = Path(__file__).resolve().parents[3] / "benchmarks" / f"{name}.py"
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location(f"armsmc_bench_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def native_cache() -> Path:
+    """Where the native references' executables are cached (beside the libraries)."""
+    from ..io import private_cache_dir
+
+    return private_cache_dir(create=True) / "native"
+
+
+def _native(ctx: _Context, J_c):
+    """The hand-written scalar C loop of ``benchmarks/paper_loop.c``, in turn with the C
+    rollout (two rounds; its own timer, ``repeats`` runs a round)."""
+    from ..sim import simulate
+
+    res, scn, g = ctx.res, ctx.scn, ctx.g
+    nat = _benchmarks_module("native")
+    res["native_c"] = None
+    if nat is None:
+        return
+    ctx.say("native references: the hand-written C loop, in turn with the C rollout")
+    reps = max(3, ctx.rep)
+    try:
+        rounds = []
+        for _ in range(2):
+            r = nat.paper_loop(native_cache(), reps, g.as_vector(), steps=scn.n_steps)
+            ours, _ = _timed(lambda: simulate.rollout(scn, g, backend="c"), reps, ctx.budget)
+            rounds.append((r, ours["median_ms"]))
+    except (RuntimeError, OSError) as exc:
+        res["native_c"] = {"error": str(exc)[:300]}
+        return
+    res["native_c"] = {
+        "source": "benchmarks/paper_loop.c",
+        "flags": rounds[0][0]["flags"],
+        "median_ms": statistics.median(r["median_ms"] for r, _ in rounds),
+        "min_ms": min(r["min_ms"] for r, _ in rounds),
+        "J": rounds[0][0]["J"],
+        "rel_diff_J": _rel(rounds[0][0]["J"], J_c),
+        "c_rollout_in_turn_ms": statistics.median(o for _, o in rounds),
+    }
+
+
+def _memory(ctx: _Context):
+    """Peak RSS of a fresh process running one rollout of 2·10⁶ steps (2000 s at 1 ms)."""
+    import json
+    import subprocess
+    import sys
+
+    steps = 20_000 if ctx.cfg.quick else 2_000_000
+    ctx.say(f"memory: peak RSS of one rollout of {steps} steps (a fresh process)")
+    code = (
+        "import json, resource\n"
+        "from armsmc.params import PAPER, preset\n"
+        "from armsmc.sim.simulate import rollout\n"
+        f"scn = PAPER.replace(horizon={steps} * PAPER.dt)\n"
+        "r = rollout(scn, preset('nsmc-egwo'), backend='c')\n"
+        "print(json.dumps({'J': r.J, 'rss_kb': resource.getrusage(resource.RUSAGE_SELF)"
+        ".ru_maxrss}))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=1800)  # fmt: skip
+    if out.returncode != 0:
+        ctx.res["memory"] = {"error": out.stderr.strip()[-300:]}
+        return
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    ctx.res["memory"] = {"steps": steps, "peak_rss_mb": d["rss_kb"] / 1024, "J": d["J"]}
+
+
+def _instructions(ctx: _Context, lib, gen_lib):
+    """SX instructions of the step functions that ran (specialised and general)."""
+    from ..sim import codegen
+
+    ctx.res["sx_instructions"] = {
+        lib.key.spec.tag: codegen.step_function(lib.key.spec).n_instructions(),
+        gen_lib.key.spec.tag: codegen.step_function(gen_lib.key.spec).n_instructions(),
+    }
+
+
+def _summary(res: dict[str, Any], lib) -> dict[str, Any]:
+    """The headline fields of issue 26 at the top of the result."""
+    b = res["c_batch"]
+    lane_lib = lib.lanes("exact")
+    return {
+        "rollout_ms": res["c_rollout"]["median_ms"],
+        "batch_rollout_ms": b["all_cores"]["ms_per_rollout"],
+        "batch_rollout_vector_ms": b["all_cores_vector"]["ms_per_rollout"],
+        "lanes": {
+            "used": lane_lib is not None,
+            "mode": "exact",
+            "L": None if lane_lib is None else lane_lib.lanes,
+            "isa": None if lane_lib is None else ("avx2" if lane_lib.avx2 else "sse2"),
+        },
+        "tune_s": res["tuning"]["wall_s"],
+        "tune_vector_s": res["tuning_vector"]["wall_s"],
+        "sx_instructions": res["sx_instructions"],
+    }
 
 
 def _solve_ivps(ctx: _Context, nr, tuned):
@@ -759,6 +907,19 @@ def _ratios(res: dict[str, Any], one: dict, batch: dict, scn) -> dict[str, Any]:
         * (res["casadi_vm"]["median_ms"] / 5.0 - max(c_ms - one["raw"]["median_ms"], 0.0))
         / scn.n_steps,
     }
+    ratios["tune_s"] = res["tuning"]["wall_s"]
+    ratios["tune_vector_s"] = res["tuning_vector"]["wall_s"]
+    ratios["rss_mb_2e6_steps"] = res.get("memory", {}).get("peak_rss_mb")
+    nat = res.get("native_c")
+    if nat and "median_ms" in nat:
+        ratios["rollout_over_native_c"] = nat["c_rollout_in_turn_ms"] / nat["median_ms"]
+        ratios["batch_over_native_c"] = batch["all_cores"]["ms_per_rollout"] / nat["median_ms"]
+        ratios["batch_vector_over_native_c"] = (
+            batch["all_cores_vector"]["ms_per_rollout"] / nat["median_ms"]
+        )
+        ratios["batch_scalar_over_native_c"] = (
+            batch["all_cores_scalar"]["ms_per_rollout"] / nat["median_ms"]
+        )
     if res["numpy_reference"] is not None:
         npr = res["numpy_reference"]
         ratios["numpy_over_c"] = npr["median_ms"] / npr["c_in_turn_ms"]

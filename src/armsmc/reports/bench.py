@@ -119,7 +119,7 @@ def render_markdown(result: dict) -> str:
             met = "not measured (quick)"
         add(f"| {t['what']} | {_f(t['value'])} | {sign} {t['target']:g} | {met} |")
 
-    for section in (_md_rollout, _md_batches, _md_solve_ivp, _md_floor, _md_flags,
+    for section in (_md_rollout, _md_batches, _md_native, _md_solve_ivp, _md_floor, _md_flags,
                     _md_scaling):  # fmt: skip
         section(result, add)
     return "\n".join(L) + "\n"
@@ -175,14 +175,22 @@ def _md_batches(result: dict, add: Callable[[str], None]) -> None:
     r, q = result["results"], result["ratios"]
     b = r["c_batch"]
     add("## Batches and tuning (generated C)\n")
-    add("| | threads | median per call [ms] | per rollout [ms] | rollouts/s | CPU parallelism |")
-    add("|---|---|---|---|---|---|")
-    for label in ("one_core", "all_cores"):
+    add(
+        "| | lanes | threads | median per call [ms] | per rollout [ms] | rollouts/s | "
+        "CPU parallelism | J equal to the scalar loop |"
+    )
+    add("|---|---|---|---|---|---|---|---|")
+    names = {"one_core": "one core", "all_cores": "all cores",
+             "all_cores_vector": "all cores", "all_cores_scalar": "all cores"}  # fmt: skip
+    for label in [k for k in names if k in b]:
         d = b[label]
+        eq = d.get("bitwise_equal_to_scalar")
+        same = ("bit for bit" if eq else f"to {_f(d.get('max_rel_diff_J_to_scalar'), '.1e')}"
+                if eq is not None else "—")  # fmt: skip
         add(
-            f"| batch of {d['n']}, {label.replace('_', ' ')} | {d['threads']} | "
+            f"| batch of {d['n']}, {names[label]} | {d.get('lanes', 'off')} | {d['threads']} | "
             f"{_f(d['median_ms'])} | {_f(d['ms_per_rollout'])} | {_f(d['rollouts_per_s'], '.0f')} "
-            f"| {_f(d['cpu_parallelism'], '.2f')} |"
+            f"| {_f(d['cpu_parallelism'], '.2f')} | {same} |"
         )
     t = r["tuning"]
     one_c, all_c = b["one_core"], b["all_cores"]
@@ -212,6 +220,76 @@ def _md_batches(result: dict, add: Callable[[str], None]) -> None:
         + ", ".join(f"{k} = {v:.4g}" for k, v in t["x"].items())
         + ".\n"
     )
+    tv = r.get("tuning_vector")
+    if tv is not None:
+        add(
+            f"The same tuning with vector lanes (libmvec): **{_f(tv['wall_s'], '.2f')} s** wall, "
+            f"best J = {_f(tv['J'], '.6g')} (exact lanes: {_f(t['J'], '.6g')}; `sign` switching "
+            "turns last-bit differences into different trajectories of the optimizer).\n"
+        )
+
+
+def _md_native(result: dict, add: Callable[[str], None]) -> None:
+    """``## Native references and lanes`` (issue 26): the hand-written C loop, the headline
+    fields, the memory of a long rollout, the instruction counts."""
+    r, q = result["results"], result["ratios"]
+    nat = r.get("native_c")
+    if nat is None and "rollout_ms" not in result:
+        return
+    add("## Native reference and lanes\n")
+    if nat and "median_ms" in nat:
+        add(
+            f"The hand-written scalar C loop of the same closed loop (`{nat['source']}`, plain "
+            f"C, `{' '.join(nat['flags'])}`, the same RK4 and NSMC law, timed by itself in turn "
+            f"with our rollout): **{_f(nat['median_ms'])} ms** (our rollout in the same rounds: "
+            f"{_f(nat['c_rollout_in_turn_ms'])} ms); its J = {_f(nat['J'], '.17g')}"
+            + (
+                f", {_f(nat['rel_diff_J'], '.1e')} from ours"
+                if nat.get("rel_diff_J") is not None
+                else ""
+            )
+            + ".\n"
+        )
+        add("| per rollout | ms | / hand-written C |\n|---|---|---|")
+        b = r["c_batch"]
+        rows = [
+            ("one rollout (scalar, `simulate.rollout`)", nat["c_rollout_in_turn_ms"],
+             q.get("rollout_over_native_c")),
+            ("population of 20, all cores, exact lanes (default)",
+             b["all_cores"]["ms_per_rollout"], q.get("batch_over_native_c")),
+            ("population of 20, all cores, vector lanes", b["all_cores_vector"]["ms_per_rollout"],
+             q.get("batch_vector_over_native_c")),
+            ("population of 20, all cores, scalar loop", b["all_cores_scalar"]["ms_per_rollout"],
+             q.get("batch_scalar_over_native_c")),
+        ]  # fmt: skip
+        for name, ms, ratio in rows:
+            add(f"| {name} | {_f(ms)} | {_f(ratio, '.3f')} |")
+        add("")
+    elif nat:
+        add(f"The hand-written C loop could not run: {nat.get('error')}.\n")
+    lanes = result.get("lanes", {})
+    add(
+        f"Lanes: {'used' if lanes.get('used') else 'not available'}"
+        + (f", {lanes['L']} candidates per pass, {lanes['isa']} step" if lanes.get("used") else "")
+        + "; exact lanes call the scalar libm per lane and give the scalar loop's J bit for bit, "
+        "vector lanes call libmvec. Tuning 20 × 100: "
+        f"{_f(result.get('tune_s'), '.3g')} s (exact), "
+        f"{_f(result.get('tune_vector_s'), '.3g')} s (vector).\n"
+    )
+    mem = r.get("memory")
+    if mem and "peak_rss_mb" in mem:
+        add(
+            f"Memory: peak RSS of a fresh process running one rollout of {mem['steps']:,} steps: "
+            f"**{_f(mem['peak_rss_mb'], '.0f')} MB** (the interpreter, NumPy, CasADi and the "
+            "input array of the disturbance and time, 8 (1 + n) bytes a step).\n"
+        )
+    sx = result.get("sx_instructions") or {}
+    if sx:
+        add(
+            "SX instructions of one RK4 step: "
+            + ", ".join(f"`{k}` {v}" for k, v in sx.items())
+            + ".\n"
+        )
 
 
 def _md_solve_ivp(result: dict, add: Callable[[str], None]) -> None:
@@ -487,9 +565,63 @@ def render_arms(result: dict) -> str:
             )
         if targets:
             lines += ["", "Targets (arms of 6 or more joints):", "", *targets]
+    lines += _arms_lanes(result)
     lines += ["", "Wall times of one run on a shared machine; ratios within a row are the "
               "comparable numbers.", ""]  # fmt: skip
     return "\n".join(lines)
+
+
+def _arms_lanes(result: dict) -> list[str]:
+    """Lanes, tunings, instruction counts and Pinocchio's C++ per arm (issue 26)."""
+    rows = [r for r in result["arms"] if "batch" in r]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "## Lanes, forward dynamics and Pinocchio's C++ (issue 26)",
+        "",
+        "Per rollout in a population of 20 on all cores (the rollout's own plant: the general "
+        "loop for described arms), timed in turn: exact lanes (the default; J equal to the "
+        "scalar loop bit for bit), vector lanes (libmvec) and the scalar loop. Tunings 20 × "
+        "100: `armsmc tune`'s path (exact lanes) and EGWO over the compiled gain vector with "
+        "vector lanes. SX instructions: one RK4 step, and the plant's forward dynamics by "
+        "CRBA + LDLᵀ solve and by the articulated-body algorithm (the plant uses the smaller).",
+        "",
+        "| arm | exact [ms] | vector [ms] | scalar [ms] | vector: max rel. diff. of J | "
+        "tune exact [s] | tune vector [s] | step | CRBA | ABA | plant |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in rows:
+        b, sx = r["batch"], r["sx_instructions"]
+        fd = sx["forward_dynamics"]
+        lines.append(
+            f"| {r['arm']} | {num(b['exact']['ms_per_rollout'], 3)} | "
+            f"{num(b['vector']['ms_per_rollout'], 3)} | {num(b['off']['ms_per_rollout'], 3)} | "
+            f"{num(b['vector']['max_rel_diff_J_to_scalar'], 2)} | {num(r['tune_s'], 3)} | "
+            f"{num(r['tune_vector_s'], 3)} | {sx['step']} | {fd.get('crba', '—')} | "
+            f"{fd.get('aba', '—')} | {sx['plant_method']} |"
+        )
+    cpp = [r for r in rows if r.get("pinocchio_cpp") and "median_ms" in r["pinocchio_cpp"]]
+    if cpp:
+        lines += [
+            "",
+            "Pinocchio's C++ on the same loop (`benchmarks/pinocchio_loop.cpp`: `rnea` for the "
+            "law, `aba` for the plant, RK4, `-O3`), timed by itself in turn with our rollout:",
+            "",
+            "| arm | Pinocchio C++ [ms] | our rollout [ms] | / Pinocchio | population, exact lanes "
+            "/ Pinocchio | vector lanes / Pinocchio | rel. diff. of J |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in cpp:
+            pc, b = r["pinocchio_cpp"], r["batch"]
+            lines.append(
+                f"| {r['arm']} | {num(pc['median_ms'], 3)} | {num(pc['rollout_in_turn_ms'], 3)} "
+                f"| {num(pc['rollout_over_pinocchio_cpp'], 3)} | "
+                f"{num(b['exact']['ms_per_rollout'] / pc['median_ms'], 3)} | "
+                f"{num(b['vector']['ms_per_rollout'] / pc['median_ms'], 3)} | "
+                f"{num(pc['rel_diff_J'], 2)} |"
+            )
+    return lines
 
 
 def write_arms(result: dict, out_dir: Path) -> list[Path]:
