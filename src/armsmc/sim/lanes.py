@@ -28,9 +28,13 @@ Two modes (:data:`MODES`):
 Each library holds the step twice, once for SSE2 (the x86-64 baseline; vectors of ``L``
 doubles split into pairs) and once with ``__attribute__((target("avx2")))``; the driver
 picks the AVX2 one when ``__builtin_cpu_supports("avx2")`` says so (never ``-march=native``:
-one portable library, the same bits on every x86-64 machine in exact mode). Threads take
-groups of ``L`` candidates from a shared counter; a population whose size is not a multiple
-of ``L`` pads its last group with copies of its last candidate (computed, then dropped).
+one portable library, the same bits on every x86-64 machine in exact mode). A population
+whose size is not a multiple
+of ``L`` pads its last group with copies of its last candidate (dropped; in exact mode
+their libm calls are skipped). The population is cut into one share per thread, each into
+groups of ``L`` and one partial group, taken by the threads from a shared counter (full
+groups first): 20 candidates on 2 threads run as 4 + 4 + 2 each rather than 3 groups
+against 2.
 
 The entry point ``armsmc_lanes_batch`` has the arguments and output of the scalar
 ``armsmc_run_batch`` (:mod:`armsmc.sim.driver`), so :meth:`armsmc.sim.codegen.Library.call`
@@ -49,7 +53,9 @@ import numpy as np
 from ..errors import BuildError, ParameterError, check_choice
 from .driver import sizes
 
-__all__ = ["LANES", "LANE_FLAGS", "MODES", "LaneLibrary", "lanes_source", "load_lanes"]
+__all__ = [
+    "LANES", "LANE_FLAGS", "MODES", "LaneLibrary", "lane_flags", "lanes_source", "load_lanes",
+]  # fmt: skip
 
 #: Lane modes: ``exact`` (bit-identical to the scalar step) and ``vector`` (libmvec).
 MODES = ("exact", "vector")
@@ -60,6 +66,19 @@ LANES = 4
 #: x86-64 baseline, has none either). No ``-ffast-math``, no ``-march=native``.
 LANE_FLAGS = ("-O3", "-fPIC", "-shared", "-pthread", "-fno-semantic-interposition",
               "-ffp-contract=off")  # fmt: skip
+#: Added for steps of more than :data:`SCHED_ABOVE` instructions: gcc's scheduler before
+#: register allocation, with register pressure (no change to any result; measured: the UR5
+#: step 17 against 20 ms per rollout, the paper's small step 3.3 against 2.8 ms, so not there).
+SCHED_FLAGS = ("-fschedule-insns", "-fsched-pressure")
+SCHED_ABOVE = 2000
+
+
+def lane_flags(step: ca.Function, mode: str) -> tuple[str, ...]:
+    """The compiler flags of the lanes library of ``step`` in ``mode`` (part of its cache
+    key, with the source)."""
+    flags = LANE_FLAGS + (SCHED_FLAGS if step.n_instructions() > SCHED_ABOVE else ())
+    return flags + (("-Wl,--no-as-needed", "-lmvec") if mode == "vector" else ())
+
 
 _OP = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
 
@@ -161,7 +180,13 @@ def _libm_call(fn: str, args: list[str], lanes: int, mode: str, isa: str, mvec: 
             lanes_expr = ", ".join(f"t{c}[{k}]" for c in range(len(parts)) for k in range(width))
             decl = " ".join(f"{vt} t{c} = {p};" for c, p in enumerate(parts))
             return f"({{ {decl} (as_vd){{{lanes_expr}}}; }})"
-    items = ", ".join(f"{fn}({', '.join(f'{a}[{k}]' for a in args)})" for k in range(lanes))
+    # Lane 0 is always active; the others only when the group has them (``act``): a
+    # partial group at the end of a thread's share calls libm for its own candidates only.
+    items = ", ".join(
+        (f"{fn}({', '.join(f'{a}[{k}]' for a in args)})" if k == 0
+         else f"({k} < act ? {fn}({', '.join(f'{a}[{k}]' for a in args)}) : 0.)")
+        for k in range(lanes)
+    )  # fmt: skip
     return f"((as_vd){{{items}}})"
 
 
@@ -209,55 +234,72 @@ def _op_expr(op: str, a: str, b: str | None, args: list[str], lanes, mode, isa, 
     raise ParameterError(f"lanes: CasADi operation {op!r} has no lane rule")
 
 
+def _program(step: ca.Function):
+    """The instruction list as a DAG: ``nodes[i] = (op, args, extra)`` (``args``: node
+    indices; ``extra``: a constant's value or an input's ``(input, nz)``), and the outputs
+    ``(output, nz, node)``. CasADi's work registers are reused; here every value has its own
+    node."""
+    nodes: list[tuple[str, tuple[int, ...], object]] = []
+    reg: dict[int, int] = {}
+    outputs = []
+    for k in range(step.n_instructions()):
+        op = _OP.get(step.instruction_id(k), f"#{step.instruction_id(k)}")
+        ins = list(step.instruction_input(k))
+        outs = list(step.instruction_output(k))
+        if op == "output":
+            outputs.append((outs[0], outs[1], reg[ins[0]]))
+            continue
+        if op == "assign":
+            reg[outs[0]] = reg[ins[0]]
+            continue
+        if op == "const":
+            nodes.append((op, (), float(step.instruction_constant(k))))
+        elif op == "input":
+            nodes.append((op, (), (ins[0], ins[1])))
+        else:
+            nodes.append((op, tuple(reg[r] for r in ins), None))
+        reg[outs[0]] = len(nodes) - 1
+    return nodes, outputs
+
+
 def _body(step: ca.Function, lane_inputs: tuple[int, ...], lanes: int, mode: str, isa: str):
     """The statements of one step over the lanes.
 
     Each value is either *uniform* (it depends only on shared inputs and constants: the
     reference at ``t_k``, the step size, the arm's parameters) and then computed once, as a
     double ``s<i>``, or *varying* and computed over the lanes, as a vector ``w<i>``; a
-    uniform value read by a varying operation is broadcast. The instruction list's work
-    registers are reused by CasADi, so which of the two a register holds is tracked as the
-    list is walked.
+    uniform value read by a varying operation is broadcast. Values are emitted in CasADi's
+    order (a depth-first order from the outputs was measured slower: UR5 20 against 17 ms).
     """
-    n_w = step.sz_w()
-    lines = [f"  double {', '.join(f's{i}' for i in range(n_w))};",
-             f"  as_vd {', '.join(f'w{i}' for i in range(n_w))};"]  # fmt: skip
+    nodes, outputs = _program(step)
+    uniform = [True] * len(nodes)
+    for i, (op, args, extra) in enumerate(nodes):
+        if op == "input":
+            uniform[i] = extra[0] not in lane_inputs
+        elif op != "const":
+            uniform[i] = all(uniform[a] for a in args)
+    lines = []
     add = lines.append
-    kind: dict[int, str] = {}  # register -> "s" (uniform) or "w" (varying)
 
-    def read(r: int, want: str) -> str:
-        if kind.get(r) == "w" or want == "s":
-            return f"{kind.get(r, 's')}{r}"
-        return f"as_splat(s{r})"
+    def read(a: int, want_uniform: bool) -> str:
+        if not uniform[a]:
+            return f"w{a}"
+        return f"s{a}" if want_uniform else f"as_splat(s{a})"
 
-    for k in range(step.n_instructions()):
-        op = _OP.get(step.instruction_id(k), f"#{step.instruction_id(k)}")
-        ins = list(step.instruction_input(k))
-        outs = list(step.instruction_output(k))
+    for i, (op, args, extra) in enumerate(nodes):
         if op == "const":
-            add(f"  s{outs[0]} = {_c_double(float(step.instruction_constant(k)))};")
-            kind[outs[0]] = "s"
+            add(f"  const double s{i} = {_c_double(extra)};")
         elif op == "input":
-            i, nz = ins
-            if i in lane_inputs:
-                add(f"  w{outs[0]} = in{i}[{nz}];")
-                kind[outs[0]] = "w"
-            else:
-                add(f"  s{outs[0]} = in{i}[{nz}];")
-                kind[outs[0]] = "s"
-        elif op == "output":
-            add(f"  out{outs[0]}[{outs[1]}] = {read(ins[0], 'w')};")
+            src, nz = extra
+            add(f"  const as_vd w{i} = in{src}[{nz}];" if not uniform[i]
+                else f"  const double s{i} = in{src}[{nz}];")  # fmt: skip
         else:
-            uniform = all(kind.get(r) == "s" for r in ins)
-            want = "s" if uniform else "w"
-            args = [read(r, want) for r in ins]
-            if op == "assign":
-                expr = args[0]
-            else:
-                b = args[1] if len(args) > 1 else None
-                expr = _op_expr(op, args[0], b, args, lanes, mode, isa, uniform)
-            add(f"  {want}{outs[0]} = {expr};")
-            kind[outs[0]] = want
+            u = uniform[i]
+            a = [read(x, u) for x in args]
+            expr = _op_expr(op, a[0], a[1] if len(a) > 1 else None, a, lanes, mode, isa, u)
+            add(f"  const double s{i} = {expr};" if u else f"  const as_vd w{i} = {expr};")
+    for o, nz, node in outputs:
+        add(f"  out{o}[{nz}] = {read(node, False)};")
     return "\n".join(lines)
 
 
@@ -318,6 +360,7 @@ def lanes_source(
         t = "const as_vd *restrict" if i in lane_inputs else "const double *restrict"
         args.append(f"{t} in{i}")
     args.append("as_vd *restrict out0")
+    args.append("int act")
     sig = ", ".join(args)
     fns = []
     for isa, attr in (("avx2", ' __attribute__((target("avx2")))'), ("base", "")):
@@ -334,7 +377,7 @@ _DRIVER = r"""
 typedef void (*as_lstep_t)(const as_vd *restrict, const as_vd *restrict,
                            const double *restrict, const double *restrict,
                            const double *restrict, const double *restrict,
-                           const double *restrict, as_vd *restrict);
+                           const double *restrict, as_vd *restrict, int);
 
 static int as_inputs_ok(const double *arm, const double *plant, const double *cfg) {
   if (!AS_NOMINAL) return 1;
@@ -359,30 +402,34 @@ static void as_outputs(const double *x, double *out) {
 
 typedef struct {
   as_lstep_t step;
-  long long n, npop, ngroups;
+  long long n, nitems;
+  const long long *first; /* item i: candidates first[i] … first[i] + act[i] - 1 */
+  const int *act;
   const double *x0, *P, *arm, *plant, *cfg, *sc, *U;
   double *out;
   long long *next;
 } as_ljob;
 
-static void as_lgroup(const as_ljob *job, long long g) {
+/* Candidates first … first + act - 1 (act <= AS_L) in one group of lanes; the unused lanes
+ * copy the last candidate and skip its libm calls (exact mode); their results are dropped. */
+static void as_lgroup(const as_ljob *job, long long first, int act) {
   as_vd buf[2][AS_NX], P[AS_NP];
-  long long first = g * AS_L, k;
+  long long k;
   int i, l, a = 0;
   for (l = 0; l < AS_L; ++l) {
-    long long j = first + l < job->npop ? first + l : job->npop - 1;
+    long long j = first + (l < act ? l : act - 1);
     for (i = 0; i < AS_NP; ++i) P[i][l] = job->P[AS_NP * j + i];
     for (i = 0; i < AS_NX; ++i) buf[0][i][l] = i < AS_NQ ? job->x0[i] : 0.0;
   }
   for (k = 0; k < job->n; ++k) {
     job->step(buf[a], P, job->arm, job->plant, job->cfg, job->sc, job->U + AS_NU * k,
-              buf[1 - a]);
+              buf[1 - a], act);
     a = 1 - a;
     int all = 1;
-    for (l = 0; l < AS_L; ++l) all &= buf[a][AS_FLAG][l] > 0;
-    if (all) break; /* every lane diverged: their states no longer change */
+    for (l = 0; l < act; ++l) all &= buf[a][AS_FLAG][l] > 0;
+    if (all) break; /* every candidate diverged: their states no longer change */
   }
-  for (l = 0; l < AS_L && first + l < job->npop; ++l) {
+  for (l = 0; l < act; ++l) {
     double x[AS_NX];
     for (i = 0; i < AS_NX; ++i) x[i] = buf[a][i][l];
     as_outputs(x, job->out + AS_NOUT * (first + l));
@@ -390,11 +437,11 @@ static void as_lgroup(const as_ljob *job, long long g) {
 }
 
 static void *as_lworker(void *arg) {
-  as_ljob *job = arg;
+  const as_ljob *job = arg;
   for (;;) {
-    long long g = __atomic_fetch_add(job->next, 1, __ATOMIC_RELAXED);
-    if (g >= job->ngroups) break;
-    as_lgroup(job, g);
+    long long i = __atomic_fetch_add(job->next, 1, __ATOMIC_RELAXED);
+    if (i >= job->nitems) break;
+    as_lgroup(job, job->first[i], job->act[i]);
   }
   return NULL;
 }
@@ -407,29 +454,46 @@ int armsmc_lanes_avx2(void) {
 
 int armsmc_lanes_size(void) { return AS_L; }
 
-/* armsmc_run_batch's arguments and output; isa: 1 AVX2, 0 SSE2, < 0 the best this CPU has */
+/* armsmc_run_batch's arguments and output; isa: 1 AVX2, 0 SSE2, < 0 the best this CPU has.
+ * The population is cut into one contiguous share per thread (sizes differing by at most
+ * one), each share into groups of AS_L and one partial group; the threads take the groups
+ * from a shared counter, full groups first, so that they finish together on idle cores and
+ * a thread slowed by other work takes fewer. */
 int armsmc_lanes_batch(long long n, long long npop, long long nthreads, const double *x0,
                        const double *P, const double *arm, const double *plant,
                        const double *cfg, const double *sc, const double *U, double *out,
                        long long isa) {
-  long long next = 0, t, started = 0;
+  long long t, started = 0, next = 0, nitems = 0, start = 0;
   if (npop < 1) return 0;
   if (!as_inputs_ok(arm, plant, cfg)) {
     for (long long k = 0; k < npop * AS_NOUT; ++k) out[k] = NAN;
     return 0;
   }
   if (isa < 0) isa = armsmc_lanes_avx2();
-  as_ljob job = {isa ? as_lstep_avx2 : as_lstep_base, n, npop, (npop + AS_L - 1) / AS_L,
-                 x0, P, arm, plant, cfg, sc, U, out, &next};
-  if (nthreads > job.ngroups) nthreads = job.ngroups;
+  if (nthreads > npop) nthreads = npop;
   if (nthreads < 1) nthreads = 1;
+  long long cap = npop / AS_L + nthreads + 1;
+  long long *first = calloc((size_t)cap, sizeof(*first));
+  int *act = calloc((size_t)cap, sizeof(*act));
   pthread_t *th = calloc((size_t)nthreads, sizeof(*th));
-  if (!th) return 2;
+  if (!first || !act || !th) { free(first); free(act); free(th); return 2; }
+  for (int pass = 0; pass < 2; ++pass) { /* full groups, then the partial ones */
+    start = 0;
+    for (t = 0; t < nthreads; ++t) {
+      long long count = npop / nthreads + (t < npop % nthreads ? 1 : 0), g;
+      for (g = 0; g + AS_L <= count; g += AS_L)
+        if (pass == 0) { first[nitems] = start + g; act[nitems++] = AS_L; }
+      if (pass == 1 && g < count) { first[nitems] = start + g; act[nitems++] = (int)(count - g); }
+      start += count;
+    }
+  }
+  as_ljob job = {isa ? as_lstep_avx2 : as_lstep_base, n, nitems, first, act,
+                 x0, P, arm, plant, cfg, sc, U, out, &next};
   for (t = 1; t < nthreads; ++t, ++started)
     if (pthread_create(&th[t], NULL, as_lworker, &job)) break;
   as_lworker(&job);
   for (t = 1; t <= started; ++t) pthread_join(th[t], NULL);
-  free(th);
+  free(first); free(act); free(th);
   return 0;
 }
 """
@@ -473,8 +537,7 @@ def _load(step: ca.Function, mode: str, lanes: int, nominal: bool) -> LaneLibrar
 
     try:
         source = lanes_source(step, lanes=lanes, mode=mode, nominal=nominal)
-        flags = LANE_FLAGS + (("-Wl,--no-as-needed", "-lmvec") if mode == "vector" else ())
-        return LaneLibrary(compile_library(source, flags=flags), mode, lanes)
+        return LaneLibrary(compile_library(source, flags=lane_flags(step, mode)), mode, lanes)
     except (BuildError, OSError, ParameterError) as exc:
         if not _WARNED:
             warnings.warn(
