@@ -22,19 +22,20 @@ Two modes (:data:`MODES`):
 ``vector``
     The libm calls go to glibc's libmvec (``_ZGVdN4v_sin`` … on AVX2, ``_ZGVbN2v_sin`` …
     otherwise), which are within 4 ulp of the scalar functions and not equal to them:
-    results differ in the last bits (smooth laws: ~1e-15 relative in ``J``; with ``sign``
-    switching a flipped decision can move ``J`` further, see the bench).
+    results differ in the last bits (smooth laws: ~1e-14 relative in ``J``, tested to
+    1e-12; with ``sign`` switching a flipped decision can move ``J`` further: 4 % on one
+    Panda candidate of the committed bench).
 
 Each library holds the step twice, once for SSE2 (the x86-64 baseline; vectors of ``L``
 doubles split into pairs) and once with ``__attribute__((target("avx2")))``; the driver
 picks the AVX2 one when ``__builtin_cpu_supports("avx2")`` says so (never ``-march=native``:
-one portable library, the same bits on every x86-64 machine in exact mode). A population
-whose size is not a multiple
-of ``L`` pads its last group with copies of its last candidate (dropped; in exact mode
-their libm calls are skipped). The population is cut into one share per thread, each into
-groups of ``L`` and one partial group, taken by the threads from a shared counter (full
-groups first): 20 candidates on 2 threads run as 4 + 4 + 2 each rather than 3 groups
-against 2.
+one portable library, the same bits on every x86-64 machine in exact mode); where the CPU
+has no AVX2, :meth:`armsmc.sim.codegen.Library.lanes` runs the scalar loop instead (the SSE2
+step was measured slower than it). A group short of ``L`` candidates fills its other lanes
+with copies of its last candidate (dropped; in exact mode their libm calls are skipped).
+The population is cut into one share per thread, each into groups of ``L`` and one
+partial group, taken by the threads from a shared counter (full groups first): 20
+candidates on 2 threads run as 4 + 4 + 2 each rather than 3 groups against 2.
 
 The entry point ``armsmc_lanes_batch`` has the arguments and output of the scalar
 ``armsmc_run_batch`` (:mod:`armsmc.sim.driver`), so :meth:`armsmc.sim.codegen.Library.call`
