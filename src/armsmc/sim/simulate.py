@@ -213,7 +213,7 @@ def rollout_batch(
     threads = max(1, min(int(threads), n))
     base = Gains.from_vector(controller, X[0]) if _valid_row(controller, X[0]) else None
     x0, _, arm, plant, cfg, sc, U = _inputs(scn, base or scn.gains, disturbance)
-    valid = np.array([_valid_row(controller, r) for r in X])
+    valid = _valid_rows(controller, X)
     if mapped is not None:
         valid &= mapped
     P = np.where(valid[:, None], X, np.asarray(scn.gains.as_vector())[None, :]).T
@@ -222,6 +222,16 @@ def rollout_batch(
     J[~valid] = np.inf
     J[~np.isfinite(J)] = np.inf
     return J
+
+
+def _valid_rows(controller: str, X: np.ndarray) -> np.ndarray:
+    """:func:`_valid_row` of every row of ``X`` at once (one NumPy pass, not a loop)."""
+    m = X.shape[1] - 3  # the per-joint kp, kd
+    with np.errstate(invalid="ignore"):
+        ok = np.all(np.isfinite(X), axis=1) & np.all(X[:, :m] > 0, axis=1)
+        if controller in SLIDING:
+            ok &= (X[:, m] > 0) & (X[:, m + 1] >= 0) & (X[:, m + 2] >= 1)
+    return ok
 
 
 def _valid_row(controller: str, row: np.ndarray) -> bool:
