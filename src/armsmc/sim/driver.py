@@ -20,7 +20,7 @@ def sizes(fns: dict[str, ca.Function]) -> dict[str, int]:
     nu = step.numel_in(6)
     return {
         "NX": step.numel_in(0),
-        "NS": fns["armsmc_signals1"].numel_in(0),
+        "NS": fns["armsmc_signals1"].numel_in(0) if "armsmc_signals1" in fns else 2 * (nu - 1),
         "NJ": nu - 1,
         "NP": step.numel_in(1),
         "NARM": step.numel_in(2),

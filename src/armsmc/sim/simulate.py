@@ -168,14 +168,18 @@ def rollout_batch(
     threads: int = 0,
     disturbance: np.ndarray | None = None,
     specialise: bool = True,
+    lanes: str = "exact",
 ) -> np.ndarray:
     """Objective ``J`` of every row of ``X`` in one call: ``controller``'s own tuning
     vectors (:meth:`armsmc.control.family.Family.tuning_names`, e.g. ``kp_i, kd_i`` for
     PD, ``kp1, kd1, …, Ks, gamma, mu`` for NSMC).
 
     Rows are evaluated by the compiled ``armsmc_batch`` map (with ``threads`` workers
-    inside C; 0 means all cores). Rows the family rejects (``mu < 1``, non-positive
-    gains, non-finite entries) are not simulated and get ``inf``.
+    inside C; 0 means all cores), in groups of candidates that share one pass of the step
+    (``lanes``: ``"exact"``, the default, bit-identical to one rollout at a time; ``"vector"``
+    with vector libm, last-bit differences; ``"off"``; see :mod:`armsmc.sim.lanes`). Rows
+    the family rejects (``mu < 1``, non-positive gains, non-finite entries) are not
+    simulated and get ``inf``.
     """
     fam = family(controller)
     X = np.atleast_2d(np.asarray(X, float))
@@ -194,7 +198,8 @@ def rollout_batch(
     base = fam.default_gains(scn.n)
     x0, _, arm, plant, cfg, sc, U = _inputs(scn, base, disturbance)
     P = np.where(valid[:, None], P, np.asarray(base.law_vector())[None, :]).T
-    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads)[0].ravel()
+    J = lib.call("armsmc_batch", x0, P, arm, plant, cfg, sc, U, threads=threads, lanes=lanes)
+    J = J[0].ravel()
     J[~valid] = np.inf
     J[~np.isfinite(J)] = np.inf
     return J
