@@ -79,6 +79,7 @@ print("wrote", ", ".join(p.name for p in written))
 
 # %%
 from armsmc.control.scenario import PAPER, preset
+from armsmc.reports.figures import plot_simulation
 from armsmc.sim.simulate import simulate
 
 scn = PAPER.replace(horizon=2.0)
@@ -87,7 +88,7 @@ res = simulate(scn, table1)
 print(f"Table 1 NSMC-EGWO: J = {res.J:.4f}, ISE = {res.ise.round(3)}, backend {res.backend}")
 print("peak |tau| per joint [N m]:", np.nanmax(np.abs(res.tau), axis=0).round(1))
 res.to_csv(OUT / "table1.csv")
-res.plot(OUT / "table1.png", title="NSMC-EGWO, Table 1 gains")
+plot_simulation(res, OUT / "table1.png", title="NSMC-EGWO, Table 1 gains")
 
 # %% [markdown]
 # Table 1's NSMC row (γ = 800, μ = 5) is stiff at `e = π`: RK4 at 1 ms diverges, and the
@@ -114,12 +115,13 @@ print(f"CVODES J = {ref.J:.6f}; RK4 at dt = 0.1 ms J = {fine.J:.6f}")
 
 # %%
 from armsmc.analysis.audit import audit, verdict_line
+from armsmc.reports.audit import write_report
 
 rep = audit(scn, table1, symbolic=False)
 print(verdict_line(rep))
 for reason in rep.reasons:
     print(" -", reason)
-rep.write(OUT / "audit")
+write_report(rep, OUT / "audit")
 printed = audit(scn.replace(reaching="paper"), table1, symbolic=False)
 print("eq. 22 as printed:", verdict_line(printed))
 

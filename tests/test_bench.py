@@ -75,6 +75,9 @@ def test_quick_run_reports_machine_ratios_and_targets(quick):
     names = [t["name"] for t in res["targets"]]
     assert names == [t[0] for t in bench.TARGETS]
     for t in res["targets"]:
+        if t["value"] is None:  # not measured in this run (e.g. no native reference)
+            assert t["met"] is None
+            continue
         bound_ok = t["value"] <= t["target"] if t["kind"] == "max" else t["value"] >= t["target"]
         assert t["met"] == bound_ok
     tuning = res["results"]["tuning"]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from armsmc.cli.main import main
-from armsmc.sim.codegen import check_generated
+from armsmc.sim.generated import check_generated
 from armsmc.sim.simulate import CSV_COLUMNS
 
 

@@ -20,6 +20,7 @@ from armsmc.experiments import bench
 from armsmc.experiments import reproduce as R
 from armsmc.reports import bench as bench_report
 from armsmc.reports import paper as P
+from armsmc.reports.audit import report_markdown
 from armsmc.sim.cvodes import simulate_cvodes
 from armsmc.sim.simulate import diagnose, rollout, simulate
 
@@ -160,7 +161,7 @@ def test_audit_verdict_line_says_the_surface_is_not_reached(tmp_path, capsys):
     assert f"{est:.3g} s" in line and 700 < est < 760
     assert au.summary(rep)["verdict_line"] == line
     assert au.summary(rep)["verdict"] == "pass"  # the machine-readable verdict stays
-    md = rep.to_markdown().splitlines()[2]
+    md = report_markdown(rep).splitlines()[2]
     assert md.startswith("**Verdict: PASS** — surface not reached within T = 1 s")
     assert main(["audit", "--preset", "nsmc-egwo", "--horizon", "1", "--out-dir",
                  str(tmp_path)]) == 0  # fmt: skip
@@ -172,7 +173,7 @@ def test_audit_verdict_line_is_bare_when_the_surface_is_reached():
     rep = au.audit(SHORT, preset("smc"), symbolic=False)
     assert rep.verdict == au.PASS and rep.figures["reached"]
     assert au.verdict_line(rep) == "pass" and au.verdict_note(rep) == ""
-    assert rep.to_markdown().splitlines()[2] == "**Verdict: PASS**"
+    assert report_markdown(rep).splitlines()[2] == "**Verdict: PASS**"
     fail = au.audit(SHORT.replace(reaching="paper"), preset("nsmc-egwo"), symbolic=False)
     assert au.verdict_line(fail) == "fail"
 

@@ -12,7 +12,7 @@ import pytest
 
 from armsmc.control.laws import LawSpec
 from armsmc.control.scenario import PAPER, preset
-from armsmc.sim import codegen
+from armsmc.sim import build, codegen
 from armsmc.sim.codegen import BuildKey, compile_library, generate_source, library_path
 from armsmc.sim.simulate import rollout
 
@@ -143,7 +143,7 @@ def test_two_processes_building_the_same_library_both_succeed(small_source, tmp_
 
 
 def test_no_compiler_falls_back_to_vm_with_one_warning(monkeypatch):
-    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    monkeypatch.setattr(build, "compiler", lambda: None)
     monkeypatch.setattr(codegen, "_WARNED", False)
     monkeypatch.setattr(codegen, "_LIBS", {})
     scn = PAPER.replace(horizon=0.05)

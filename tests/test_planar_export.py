@@ -8,7 +8,7 @@ import sympy as sp
 
 from armsmc.cli import main
 from armsmc.models.planar import derive_planar, symbols
-from armsmc.reports.format import finite_or_none, num
+from armsmc.text import finite_or_none, num
 
 ROOT = Path(__file__).resolve().parents[1]
 

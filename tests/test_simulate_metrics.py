@@ -1,4 +1,4 @@
-"""What ``armsmc simulate`` reports beyond J (armsmc.analysis.metrics), its plots, ``--compare``,
+"""What ``armsmc simulate`` reports beyond J (armsmc.sim.metrics), its plots, ``--compare``,
 and
 the readability of the report figures (scales, ticks, units, legends)."""
 
@@ -11,10 +11,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from armsmc.analysis import metrics
 from armsmc.cli.main import main
 from armsmc.control.scenario import PAPER, preset
 from armsmc.params import ArmParams
+from armsmc.sim import metrics
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -147,3 +147,14 @@ def test_tune_and_replay_a_super_twisting_controller(tmp_path, capsys):
     assert main(["simulate", "--controller", "stsmc", "--gains", "k1=5,k2=9", "--horizon",
                  "0.5", "--json"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["gains"]["k1"] == 5.0
+
+
+def test_a_campaign_of_held_controllers_runs_and_checks(tmp_path, capsys):
+    args = ["campaign", "--runs", "2", "--optimizers", "gwo", "--wolves", "4", "--iterations",
+            "2", "--horizon", "0.5", "--control-period", "0.002", "--name", "held",
+            "--out-dir", str(tmp_path)]  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads((tmp_path / "held" / "summary.json").read_text())
+    assert summary["inputs"]["spec"]["scenario"]["control_period"] == 0.002
+    capsys.readouterr()
+    assert main(["campaign", "--check", "--name", "held", "--out-dir", str(tmp_path)]) == 0

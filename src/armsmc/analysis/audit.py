@@ -57,7 +57,6 @@ import math
 import re
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -100,9 +99,9 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 
 def fmt(x: object, digits: int = 4) -> str:
     """The audit's number spelling (its reasons, notes and Markdown pages):
-    :func:`armsmc.reports.format.num` with an ASCII minus before ∞, and the JSON string
+    :func:`armsmc.text.num` with an ASCII minus before ∞, and the JSON string
     ``"inf"`` read as ∞."""
-    from ..reports.format import num
+    from ..text import num
 
     return num("∞" if isinstance(x, str) and x == "inf" else x, digits, neg_inf="-∞")
 
@@ -386,28 +385,8 @@ class AuditReport:
             "η_c = min −sign(s_i)ṡ_i over off-band components",
         }
 
-    # ----------------------------------------------------------------- output
-    # rendered by armsmc.reports.audit (imported here, when called: analysis sits below it)
-    def write(self, out_dir: str | Path = "runs/audit", *, plots: bool = True) -> list[Path]:
-        """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically);
-        see :func:`armsmc.reports.audit.write_report`."""
-        from ..reports.audit import write_report
-
-        return write_report(self, out_dir, plots=plots)
-
-    def plot(self, out_dir: str | Path) -> list[Path]:
-        """``<name>-lyapunov.png`` and ``<name>-phase.png``; see
-        :func:`armsmc.reports.audit.plot_report`."""
-        from ..reports.audit import plot_report
-
-        return plot_report(self, out_dir)
-
-    def to_markdown(self) -> str:
-        """The Markdown report; see :func:`armsmc.reports.audit.report_markdown`."""
-        from ..reports.audit import report_markdown
-
-        return report_markdown(self)
-
+    # Rendered by armsmc.reports.audit (report_markdown, plot_report, write_report): a
+    # report is data; the renderer sits above it and takes it.
     def summary(self) -> dict:
         """One row of the index."""
         f = self.figures
@@ -490,6 +469,23 @@ def _interval_rows(
     return rows
 
 
+def _condition(res: SimResult, band: float | None) -> tuple[dict, conditions.Condition]:
+    """The trajectory's exact signals at the audited samples (the control instants of a
+    sampled-data controller, else every sample) and the condition its family is held to."""
+    raw = trajectory_signals(res)
+    kind = conditions.kind_of(res.scenario, res.gains)
+    if kind == "stsmc":
+        cond = conditions.stsmc(raw, res, band)
+    elif kind == "sampled":
+        cond = conditions.sampled(raw, res, band)
+    else:
+        cond = conditions.reaching(raw, res.scenario, res.gains, band)
+    at = np.searchsorted(raw["t"], cond.t)  # the audited samples among the recorded ones
+    raw = {k: (v[at] if k in ("t", "d", "e", "de", "sdot_switch", "sdot_nominal") else v)
+           for k, v in raw.items()}  # fmt: skip
+    return raw, cond
+
+
 def audit_trajectory(
     res: SimResult,
     *,
@@ -525,28 +521,17 @@ def audit_trajectory(
     >>> rep.verdict, rep.figures["fraction_vdot_negative"]
     ('pass', 1.0)
     """
-    from ..reports.format import finite_or_none
+    from ..text import finite_or_none
 
     t0 = time.perf_counter()
     scn, gains = res.scenario, res.gains
-    sliding = gains.family.condition == "reaching"
     if band is not None:
         band = float(band)
         if not math.isfinite(band) or band <= 0:
             raise ParameterError(f"--band must be a positive number; got {band!r}")
     name = check_name(name) if name is not None else default_name(scn, gains)
-    raw = trajectory_signals(res)
-    kind = conditions.kind_of(scn, gains)
-    if kind == "stsmc":
-        cond = conditions.stsmc(raw, res, band)
-    elif kind == "sampled":
-        cond = conditions.sampled(raw, res, band)
-    else:
-        cond = conditions.reaching(raw, scn, gains, band)
-    sliding = sliding or kind in ("stsmc", "sampled")
-    at = np.searchsorted(raw["t"], cond.t)  # the audited samples among the recorded ones
-    raw = {k: (v[at] if k in ("t", "d", "e", "de", "sdot_switch", "sdot_nominal") else v)
-           for k, v in raw.items()}  # fmt: skip
+    raw, cond = _condition(res, band)
+    kind = cond.kind
     m = len(cond.t)
     s, sdot, sw = cond.s, cond.sdot, raw["sdot_switch"]
     V, Vdot = cond.V, cond.Vdot

@@ -156,7 +156,7 @@ def compare(egwo: Sequence[float], gwo: Sequence[float], what: str) -> dict[str,
 
 
 def _f(x: Any, digits: int = 5) -> str:
-    """A number in a verdict or a progress line: ``armsmc.reports.format.num(x, digits)``,
+    """A number in a verdict or a progress line: ``armsmc.text.num(x, digits)``,
     written here because computation does not import the reports."""
     if x is None:
         return "—"

@@ -54,7 +54,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -789,19 +788,7 @@ class RegionReport:
             "seconds": self.seconds,
         }
 
-    # rendered by armsmc.reports.region (imported here, when called: analysis sits below it)
-    def to_markdown(self) -> str:
-        """The Markdown report; see :func:`armsmc.reports.region.region_markdown`."""
-        from ..reports.region import region_markdown
-
-        return region_markdown(self)
-
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """``<name>.json``, ``<name>.md`` and the slice PNGs; see
-        :func:`armsmc.reports.region.write_region`."""
-        from ..reports.region import write_region
-
-        return write_region(self, out_dir)
+    # Rendered by armsmc.reports.region (region_markdown, write_region): a report is data.
 
 
 def run(

@@ -31,8 +31,8 @@ from ..io import output_folder
 from ..reports import campaign as campaign_pages
 from ..reports import tuners as tuner_pages
 from ..reports.campaign import write_pages
-from ..reports.format import num
 from ..sim.executors import DASK_TIMEOUT, DaskError
+from ..text import num
 from ..tuning.optimize import METHODS
 from .common import EXIT_CHECK_FAILED, EXIT_OK, UsageError, emit_json
 from .scenario import add_scenario_args, scenario_from_args

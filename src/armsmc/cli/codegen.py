@@ -47,7 +47,7 @@ def _arm_options(args: argparse.Namespace) -> str:
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from ..control.scenario import default_scenario
-    from ..sim import codegen
+    from ..sim import codegen, generated
 
     arm = arm_from_args(args) or "paper"
     try:
@@ -60,14 +60,14 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
         again = "" if arm == "paper" else " " + _arm_options(args)
         return report_check(
             args,
-            codegen.check_generated(args.out, scn),
+            generated.check_generated(args.out, scn),
             fresh=f"fresh: {args.out} matches fresh code generation",
             hint=f"fresh code generation; run 'armsmc codegen{again}' and commit the result",
         )
-    written = codegen.write_generated(args.out, scn)
+    written = generated.write_generated(args.out, scn)
     libs = []
     if args.compile:
-        for key in codegen.paper_keys(scn):
+        for key in generated.paper_keys(scn):
             lib = codegen.load(key, "c")
             libs.append(str(lib.path))
     if args.json:

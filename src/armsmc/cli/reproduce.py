@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import ParameterError
-from ..experiments.reproduce import Settings, check_inputs, reproduce
+from ..experiments.reproduce import Settings, check_inputs
 from ..io import output_folder
+from ..reports.paper import write_reproduction
 
 __all__ = ["register_cli"]
 
@@ -82,7 +83,9 @@ def register_cli(sub) -> None:
             else:
                 print(f"fresh: {args.out}/results.json records this version's inputs")
             return EXIT_CHECK_FAILED if stale else EXIT_OK
-        results = reproduce(args.out, settings, progress=not args.quiet and not args.json)
+        progress = not args.quiet and not args.json
+        results = write_reproduction(args.out, run(settings, progress=progress),
+                                     progress=progress)  # fmt: skip
         if args.json:
             emit_json({"claims": results["claims"], "out": str(args.out)})
         else:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..errors import ArmsmcError
 from ..io import is_stream, output_file, output_stream_file
+from ..reports.figures import plot_simulation
 from .common import EXIT_OK, UsageError, emit_json
 from .scenario import add_scenario_args, scenario_from_args
 
@@ -114,7 +115,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                          tr["t"], tr["e"].T))  # fmt: skip
         plot_comparison(runs, args.plot)
     elif args.plot:
-        res.plot(args.plot)
+        plot_simulation(res, args.plot)
     if to_stdout:  # standard output carries the CSV alone
         return EXIT_OK
     summary = res.summary()

@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..analysis.metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
-from ..analysis.metrics import overshoot as overshoot  # re-exported
-from ..analysis.metrics import settling_time as settling_time  # re-exported
 from ..control.scenario import DEFAULT_BOUNDS, PAPER, Gains, Scenario, preset
 from ..errors import ParameterError
-from ..io import atomic_write_json, atomic_write_text, jsonable
+from ..io import jsonable
+from ..sim.metrics import SETTLE_BAND, SETTLE_BAND_V, run_metrics
+from ..sim.metrics import overshoot as overshoot  # re-exported
+from ..sim.metrics import settling_time as settling_time  # re-exported
 
 #: A noisy run "suppresses" the noise when its J is within this factor of the clean J.
 NOISE_TOLERANCE = 1.10
@@ -159,7 +159,7 @@ def campaign_digest(path: str | None) -> str | None:
 
 
 # --------------------------------------------------------------------------- metrics
-# settling_time, overshoot and run_metrics live in armsmc.analysis.metrics (shared with simulate).
+# settling_time, overshoot and run_metrics live in armsmc.sim.metrics (shared with simulate).
 
 
 def iterations_to_optimum(history: list[float], rtol: float = OPTIMUM_RTOL) -> int:
@@ -437,14 +437,22 @@ def _audit(sim) -> dict:
     return audit.summary(rep)
 
 
-def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = True) -> dict:
-    """Run the whole reproduction and write ``out`` (README.md, results.json, figures).
+@dataclass
+class Reproduction:
+    """The whole reproduction as data: ``results`` (``results.json`` without its
+    ``figures``), the simulations the figures are drawn from, the tuning runs and the wall
+    times (``timings.json``). :func:`armsmc.reports.paper.write_reproduction` writes it."""
 
-    Returns
-    -------
-    dict
-        The content of ``results.json``.
-    """
+    results: dict
+    sims: dict
+    noisy: dict
+    tuning: dict
+    timings: dict
+
+
+def run(settings: Settings | None = None, *, progress: bool = True) -> Reproduction:
+    """Run the whole reproduction (derive, code generation, tuning, simulations, audits, the
+    claims' verdicts) and return it as data."""
     from ..models.paper import compare_appendix_a
     from ..sim.simulate import simulate
 
@@ -452,8 +460,6 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
     say = _progress(progress)
     timings: dict[str, float] = {}
     scn = settings.scenario()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
 
     t0 = time.perf_counter()
     say("derive: Euler–Lagrange model and the Appendix A comparison")
@@ -515,30 +521,16 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
         "region": load_region(settings.region),
     }
     results["claims"] = check_claims(results)
-
-    t0 = time.perf_counter()
-    say("report: figures and README.md")
-    from ..reports.paper import render_readme, write_figures
-
-    figures = write_figures(out, sims, noisy, tuning)
-    results["figures"] = figures
-    timings["report"] = time.perf_counter() - t0
-    # The wall-clock times differ on every run: they go to timings.json (not committed), so
-    # that results.json changes only when the results do.
-    atomic_write_json(out / "results.json", _clean(results))
-    atomic_write_text(out / "README.md", render_readme(_clean(results)))
-    atomic_write_json(out / "timings.json", _clean(timings))
-    say(f"wrote {out}/README.md, results.json, timings.json and {len(figures)} figures")
-    return results
+    return Reproduction(results, sims, noisy, tuning, timings)
 
 
-def _clean(obj):
+def clean(obj):
     """JSON-safe copy: non-finite floats as the strings 'inf', '-inf', 'nan'."""
     return jsonable(obj, nan="nan")
 
 
 def _unclean(obj):
-    """Inverse of :func:`_clean`: the strings 'inf', '-inf', 'nan' back to floats."""
+    """Inverse of :func:`clean`: the strings 'inf', '-inf', 'nan' back to floats."""
     if isinstance(obj, dict):
         return {k: _unclean(v) for k, v in obj.items()}
     if isinstance(obj, list):
@@ -565,8 +557,8 @@ def check_inputs(out: Path, settings: Settings) -> list[str]:
         recorded = json.loads(path.read_text(encoding="utf-8"))["inputs"]
     except (json.JSONDecodeError, KeyError):
         return ["results.json is unreadable"]
-    now = _clean(settings.inputs())
+    now = clean(settings.inputs())
     return [k for k in now if recorded.get(k) != now[k]]
 
 
-__all__ = ["reproduce", "check_claims", "Settings", "DEFAULT_BOUNDS"]
+__all__ = ["Reproduction", "run", "check_claims", "clean", "Settings", "DEFAULT_BOUNDS"]

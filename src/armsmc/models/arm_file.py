@@ -241,12 +241,10 @@ def _resolve(x: Num, values: Mapping[str, float]) -> float:
     return float(x)
 
 
-def read_arm_toml(path: str | os.PathLike) -> ArmDescription:
-    """The :class:`ArmDescription` of a TOML arm file (see the module's format)."""
-    path = os.fspath(path)
+def _load(path: str) -> dict:
     try:
         with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+            return tomllib.load(fh)
     except OSError as e:
         raise ConfigError(f"{path}: cannot read: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
@@ -254,9 +252,8 @@ def read_arm_toml(path: str | os.PathLike) -> ArmDescription:
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not valid TOML: not UTF-8 text") from None
 
-    raw = doc.get("joint")
-    if not isinstance(raw, list) or not raw or not all(isinstance(t, dict) for t in raw):
-        raise ConfigError(f"{path}: an arm file needs at least one [[joint]] table")
+
+def _parameters(path: str, doc: dict) -> dict[str, float]:
     params_raw = doc.get("parameters", {})
     if not isinstance(params_raw, dict):
         raise ConfigError(f"{path}: [parameters] must be a table of name = number")
@@ -272,14 +269,10 @@ def read_arm_toml(path: str | os.PathLike) -> ArmDescription:
                 f"{path}: [parameters]: {k} must be a finite number; got {shorten(v)}"
             )
         params[k] = float(v)
-    r = _Reader(path, params)
-    r.keys("", doc, TOP_KEYS)
+    return params
 
-    name = safe_arm_name(f"{path}: name", doc.get("name", Path(path).stem))
-    title = r.string("", "title", doc.get("title", ""))
-    source = r.string("", "source", doc.get("source", ""))
-    gravity = r.vec3("", "gravity", doc.get("gravity", [0.0, 0.0, -9.81]))
 
+def _friction(r: _Reader, doc: dict) -> tuple[str, float]:
     fr = doc.get("friction", {})
     if not isinstance(fr, dict):
         r.fail("", "[friction] must be a table")
@@ -294,72 +287,88 @@ def read_arm_toml(path: str | os.PathLike) -> ArmDescription:
     eps = r.number("[friction]", "epsilon", fr.get("epsilon", DEFAULT_EPS))
     if not eps > 0:
         r.fail("[friction]", f"epsilon must be > 0; got {eps}", ParameterError)
+    return model, eps
 
-    specs, link_names = [], {}
-    for i, t in enumerate(raw, start=1):
-        jname = t.get("name", f"joint{i}")
-        if not isinstance(jname, str) or not ELEMENT_NAME.fullmatch(jname):
-            r.fail(f"[[joint]] {i}", f"name must be a name (no white space, 1-100 characters); "
-                                     f"got {shorten(jname)}")  # fmt: skip
-        w = f"joint {jname!r}"
-        if any(s.name == jname for s in specs):
-            r.fail(w, "two joints have this name")
-        r.keys(w, t, JOINT_KEYS)
-        kind = t.get("type", "revolute")
-        if kind not in JOINT_TYPES:
-            r.fail(
-                w,
-                f"type must be revolute or prismatic; got {shorten(kind)}"
-                + (closest(kind, JOINT_TYPES) if isinstance(kind, str) else ""),
-            )
-        axis = r.vec3(w, "axis", t.get("axis", [0.0, 0.0, 1.0]), numbers=True)
-        if math.sqrt(sum(a * a for a in axis)) < 1e-12:
-            r.fail(w, f"axis must be non-zero; got {list(axis)}", ParameterError)
-        xyz = r.vec3(w, "xyz", t.get("xyz", [0.0, 0.0, 0.0]))
-        rpy = r.vec3(w, "rpy", t.get("rpy", [0.0, 0.0, 0.0]))
-        fv, fc, arm = (r.num(w, k, t.get(k, 0.0), nonneg=True)
-                       for k in ("viscous", "coulomb", "armature"))  # fmt: skip
-        tl = r.limit(w, "torque_limit", t.get("torque_limit"))
-        vl = r.limit(w, "velocity_limit", t.get("velocity_limit"))
-        lt = t.get("link", {})
-        if not isinstance(lt, dict):
-            r.fail(w, f"link must be a table [joint.link]; got {shorten(lt)}")
-        r.keys(w, lt, LINK_KEYS, prefix="link.")
-        lname = lt.get("name", f"link{i}")
-        if not isinstance(lname, str) or not ELEMENT_NAME.fullmatch(lname):
-            r.fail(w, f"link.name must be a name (no white space, 1-100 characters); "
-                      f"got {shorten(lname)}")  # fmt: skip
-        if lname in link_names:
-            r.fail(w, f"link.name {lname!r} is already the link of joint {link_names[lname]!r}")
-        link_names[lname] = jname
-        mass = r.num(w, "link.mass", lt.get("mass", 0.0), nonneg=True)
-        com = r.vec3(w, "link.com", lt.get("com", [0.0, 0.0, 0.0]))
-        inertia = r.inertia(w, lt.get("inertia", [[0.0] * 3] * 3))
-        try:  # a real body's inertia, at the nominal values (named like the file)
-            Link(
-                _resolve(mass, params),
-                tuple(_resolve(c, params) for c in com),
-                tuple(tuple(_resolve(c, params) for c in row) for row in inertia),
-                name=f"{path}: {w}: link {lname!r}",
-            )
-        except ParameterError as e:
-            raise ParameterError(str(e)) from None
-        link = LinkSpec(name=lname, mass=mass, com=com, inertia=inertia)
-        specs.append(
-            JointSpec(
-                name=jname,
-                link=link,
-                kind=kind,
-                axis=axis,
-                xyz=xyz,
-                rpy=rpy,
-                viscous=fv,
-                coulomb=fc,
-                armature=arm,
-                torque_limit=tl,
-                velocity_limit=vl,
-            )  # fmt: skip
+
+def _link(r: _Reader, w: str, i: int, t: dict, link_names: dict, jname: str) -> LinkSpec:
+    path, params = r.path, r.params
+    lt = t.get("link", {})
+    if not isinstance(lt, dict):
+        r.fail(w, f"link must be a table [joint.link]; got {shorten(lt)}")
+    r.keys(w, lt, LINK_KEYS, prefix="link.")
+    lname = lt.get("name", f"link{i}")
+    if not isinstance(lname, str) or not ELEMENT_NAME.fullmatch(lname):
+        r.fail(w, f"link.name must be a name (no white space, 1-100 characters); "
+                  f"got {shorten(lname)}")  # fmt: skip
+    if lname in link_names:
+        r.fail(w, f"link.name {lname!r} is already the link of joint {link_names[lname]!r}")
+    link_names[lname] = jname
+    mass = r.num(w, "link.mass", lt.get("mass", 0.0), nonneg=True)
+    com = r.vec3(w, "link.com", lt.get("com", [0.0, 0.0, 0.0]))
+    inertia = r.inertia(w, lt.get("inertia", [[0.0] * 3] * 3))
+    try:  # a real body's inertia, at the nominal values (named like the file)
+        Link(
+            _resolve(mass, params),
+            tuple(_resolve(c, params) for c in com),
+            tuple(tuple(_resolve(c, params) for c in row) for row in inertia),
+            name=f"{path}: {w}: link {lname!r}",
         )
+    except ParameterError as e:
+        raise ParameterError(str(e)) from None
+    return LinkSpec(name=lname, mass=mass, com=com, inertia=inertia)
+
+
+def _joint(r: _Reader, i: int, t: dict, specs: list, link_names: dict) -> JointSpec:
+    jname = t.get("name", f"joint{i}")
+    if not isinstance(jname, str) or not ELEMENT_NAME.fullmatch(jname):
+        r.fail(f"[[joint]] {i}", f"name must be a name (no white space, 1-100 characters); "
+                                 f"got {shorten(jname)}")  # fmt: skip
+    w = f"joint {jname!r}"
+    if any(s.name == jname for s in specs):
+        r.fail(w, "two joints have this name")
+    r.keys(w, t, JOINT_KEYS)
+    kind = t.get("type", "revolute")
+    if kind not in JOINT_TYPES:
+        r.fail(
+            w,
+            f"type must be revolute or prismatic; got {shorten(kind)}"
+            + (closest(kind, JOINT_TYPES) if isinstance(kind, str) else ""),
+        )
+    axis = r.vec3(w, "axis", t.get("axis", [0.0, 0.0, 1.0]), numbers=True)
+    if math.sqrt(sum(a * a for a in axis)) < 1e-12:
+        r.fail(w, f"axis must be non-zero; got {list(axis)}", ParameterError)
+    xyz = r.vec3(w, "xyz", t.get("xyz", [0.0, 0.0, 0.0]))
+    rpy = r.vec3(w, "rpy", t.get("rpy", [0.0, 0.0, 0.0]))
+    fv, fc, arm = (r.num(w, k, t.get(k, 0.0), nonneg=True)
+                   for k in ("viscous", "coulomb", "armature"))  # fmt: skip
+    tl = r.limit(w, "torque_limit", t.get("torque_limit"))
+    vl = r.limit(w, "velocity_limit", t.get("velocity_limit"))
+    link = _link(r, w, i, t, link_names, jname)
+    return JointSpec(
+        name=jname, link=link, kind=kind, axis=axis, xyz=xyz, rpy=rpy, viscous=fv, coulomb=fc,
+        armature=arm, torque_limit=tl, velocity_limit=vl,
+    )  # fmt: skip
+
+
+def read_arm_toml(path: str | os.PathLike) -> ArmDescription:
+    """The :class:`ArmDescription` of a TOML arm file (see the module's format)."""
+    path = os.fspath(path)
+    doc = _load(path)
+    raw = doc.get("joint")
+    if not isinstance(raw, list) or not raw or not all(isinstance(t, dict) for t in raw):
+        raise ConfigError(f"{path}: an arm file needs at least one [[joint]] table")
+    params = _parameters(path, doc)
+    r = _Reader(path, params)
+    r.keys("", doc, TOP_KEYS)
+    name = safe_arm_name(f"{path}: name", doc.get("name", Path(path).stem))
+    title = r.string("", "title", doc.get("title", ""))
+    source = r.string("", "source", doc.get("source", ""))
+    gravity = r.vec3("", "gravity", doc.get("gravity", [0.0, 0.0, -9.81]))
+    model, eps = _friction(r, doc)
+    specs: list[JointSpec] = []
+    link_names: dict[str, str] = {}
+    for i, t in enumerate(raw, start=1):
+        specs.append(_joint(r, i, t, specs, link_names))
     unused = [k for k in params if k not in r.used]
     if unused:
         r.fail("[parameters]", f"{unused[0]} is defined but not used", ParameterError)

@@ -489,28 +489,38 @@ def aba(chain: Chain, q: object, dq: object, tau: object, armature: object = Non
         gain = u[i] * Dinv[i]
         pan = pn + ca.mtimes(Aa, cn) + ca.mtimes(Ha, cf) + Un * gain
         paf = pf + ca.mtimes(Ha.T, cn) + ca.mtimes(Ma, cf) + Uf * gain
-        # to the parent's frame: rotate the blocks, then shift from the child's origin p
-        R, p, _ = tf[i]
-        Ar = _sym_rotate(R, Aa)
-        Hr = ca.mtimes(R, ca.mtimes(Ha, R.T))
-        Mr = _sym_rotate(R, Ma)
-        px = _skew(p)
-        pxH = ca.mtimes(px, Hr.T)
-        pMp = ca.mtimes(px, Mr)
-        shift = _symmetric(
-            [[pxH[r, c] + pxH[c, r] - ca.dot(pMp[r, :].T, px[:, c]) if c >= r else None
-              for c in range(3)] for r in range(3)]
-        )  # fmt: skip
-        IA[i - 1][0] = IA[i - 1][0] + Ar + shift
-        IA[i - 1][1] = IA[i - 1][1] + Hr + ca.mtimes(px, Mr)
-        IA[i - 1][2] = IA[i - 1][2] + Mr
-        fp = ca.mtimes(R, paf)
-        pA[i - 1][0] = pA[i - 1][0] + ca.mtimes(R, pan) + _cross(p, fp)
-        pA[i - 1][1] = pA[i - 1][1] + fp
-    # outward: accelerations
+        _to_parent(tf[i][0], tf[i][1], (Aa, Ha, Ma), (pan, paf), IA[i - 1], pA[i - 1])
+    return _aba_accelerations(chain, tf, rev, cs, U, Dinv, u)
+
+
+def _to_parent(R, p, inertia, force, IA_parent: list, pA_parent: list) -> None:
+    """Add a child's articulated inertia and bias force to its parent's (ABA's inward pass):
+    rotate the blocks into the parent's frame, then shift them from the child's origin p."""
+    Aa, Ha, Ma = inertia
+    pan, paf = force
+    Ar = _sym_rotate(R, Aa)
+    Hr = ca.mtimes(R, ca.mtimes(Ha, R.T))
+    Mr = _sym_rotate(R, Ma)
+    px = _skew(p)
+    pxH = ca.mtimes(px, Hr.T)
+    pMp = ca.mtimes(px, Mr)
+    shift = _symmetric(
+        [[pxH[r, c] + pxH[c, r] - ca.dot(pMp[r, :].T, px[:, c]) if c >= r else None
+          for c in range(3)] for r in range(3)]
+    )  # fmt: skip
+    IA_parent[0] = IA_parent[0] + Ar + shift
+    IA_parent[1] = IA_parent[1] + Hr + ca.mtimes(px, Mr)
+    IA_parent[2] = IA_parent[2] + Mr
+    fp = ca.mtimes(R, paf)
+    pA_parent[0] = pA_parent[0] + ca.mtimes(R, pan) + _cross(p, fp)
+    pA_parent[1] = pA_parent[1] + fp
+
+
+def _aba_accelerations(chain: Chain, tf, rev, cs, U, Dinv, u) -> ca.SX:
+    """ABA's last, outward pass: the joint accelerations."""
     aw, av = ca.SX.zeros(3), -_col(chain.gravity)
-    ddq = [None] * n
-    for i in range(n):
+    ddq = [None] * chain.n
+    for i in range(chain.n):
         R, p, z = tf[i]
         Rt = R.T
         cn, cf = cs[i]

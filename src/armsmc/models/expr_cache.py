@@ -1,9 +1,9 @@
 """The one cache of SymPy derivations (the paper's arm, ``planar-N``, described rigid arms).
 
 A derivation is stored in the private cache folder (:func:`armsmc.io.private_cache_dir`) as
-JSON expression trees (:func:`armsmc.models.paper.expr_to_tree`) with the SHA-256 of its
+JSON expression trees (:func:`armsmc.models.sympy_tree.expr_to_tree`) with the SHA-256 of its
 body, and rebuilt from a whitelist of SymPy classes
-(:func:`armsmc.models.paper.expr_from_tree`) without parsing any text. A file that is not a
+(:func:`armsmc.models.sympy_tree.expr_from_tree`) without parsing any text. A file that is not a
 private file of ours, whose hash does not match, whose shapes are wrong or that holds
 anything outside the whitelist is ignored (and rewritten by the caller's fresh derivation).
 Each caller keys its files by what its result depends on (its module's source, the SymPy
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import sympy as sp
 
-from .paper import expr_from_tree, expr_to_tree
+from .sympy_tree import expr_from_tree, expr_to_tree
 
 
 def cache_file(prefix: str, key: bytes, digits: int = 24) -> Path | None:

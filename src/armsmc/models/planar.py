@@ -166,6 +166,45 @@ def _check_christoffel(n, C, cq_el, ddq, syms) -> None:
                 raise AssertionError(f"Christoffel C q̇ disagrees with Euler–Lagrange (row {i})")
 
 
+def _energies(n: int, M, Ls, g, t, th) -> tuple[sp.Expr, sp.Expr]:
+    """Kinetic and potential energy of the point masses at the tips (x to the right, y up,
+    angles from the upward vertical), in the time functions ``th``."""
+    xs, ys = [], []
+    for k in range(n):
+        phi = th[0]
+        for i in range(1, k + 1):
+            phi = phi + th[i]
+        if k == 0:
+            xs.append(Ls[0] * sp.sin(phi))
+            ys.append(Ls[0] * sp.cos(phi))
+        else:
+            xs.append(xs[-1] + Ls[k] * sp.sin(phi))
+            ys.append(ys[-1] + Ls[k] * sp.cos(phi))
+    vsq = [sp.diff(xs[k], t) ** 2 + sp.diff(ys[k], t) ** 2 for k in range(n)]
+    T = sp.Rational(1, 2) * M[0] * vsq[0]
+    P = M[0] * g * ys[0]
+    for k in range(1, n):
+        T = T + sp.Rational(1, 2) * M[k] * vsq[k]
+        P = P + M[k] * g * ys[k]
+    return T, P
+
+
+def _christoffel(n: int, B, q, dq, simp) -> sp.Matrix:
+    """Christoffel symbols of the first kind: ``C_kj = Σ_i c_ijk q̇_i``."""
+    C = sp.zeros(n, n)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = simp(
+                sum(
+                    sp.Rational(1, 2)
+                    * (sp.diff(B[k, j], q[i]) + sp.diff(B[k, i], q[j]) - sp.diff(B[i, j], q[k]))
+                    * dq[i]
+                    for i in range(n)
+                )
+            )
+    return C
+
+
 def derive_planar_uncached(n: int) -> PlanarModel:
     """Derive ``B``, ``C``, ``G`` of the n-link arm from ``L = T − P`` (Euler–Lagrange).
 
@@ -198,24 +237,7 @@ def derive_planar_uncached(n: int) -> PlanarModel:
     th = [sp.Function(f"theta{k}")(t) for k in range(1, n + 1)]
     dth = [sp.diff(x, t) for x in th]
 
-    # Tip positions: x to the right, y up; angles from the upward vertical.
-    xs, ys = [], []
-    for k in range(n):
-        phi = th[0]
-        for i in range(1, k + 1):
-            phi = phi + th[i]
-        if k == 0:
-            xs.append(Ls[0] * sp.sin(phi))
-            ys.append(Ls[0] * sp.cos(phi))
-        else:
-            xs.append(xs[-1] + Ls[k] * sp.sin(phi))
-            ys.append(ys[-1] + Ls[k] * sp.cos(phi))
-    vsq = [sp.diff(xs[k], t) ** 2 + sp.diff(ys[k], t) ** 2 for k in range(n)]
-    T = sp.Rational(1, 2) * M[0] * vsq[0]
-    P = M[0] * g * ys[0]
-    for k in range(1, n):
-        T = T + sp.Rational(1, 2) * M[k] * vsq[k]
-        P = P + M[k] * g * ys[k]
+    T, P = _energies(n, M, Ls, g, t, th)
     L = T - P
 
     el = [sp.diff(sp.diff(L, dth[k]), t) - sp.diff(L, th[k]) for k in range(n)]
@@ -240,18 +262,7 @@ def derive_planar_uncached(n: int) -> PlanarModel:
     G = sp.Matrix([simp(r.subs(at_rest)) for r in rest])
     cq_el = [sp.expand(rest[i] - G[i]) for i in range(n)]
 
-    # Christoffel symbols of the first kind: C_kj = Σ_i c_ijk q̇_i.
-    C = sp.zeros(n, n)
-    for k in range(n):
-        for j in range(n):
-            C[k, j] = simp(
-                sum(
-                    sp.Rational(1, 2)
-                    * (sp.diff(B[k, j], q[i]) + sp.diff(B[k, i], q[j]) - sp.diff(B[i, j], q[k]))
-                    * dq[i]
-                    for i in range(n)
-                )
-            )
+    C = _christoffel(n, B, q, dq, simp)
     if n <= 2:
         for i in range(n):
             diff = sp.simplify(sp.expand(sum(C[i, j] * dq[j] for j in range(n))) - cq_el[i])

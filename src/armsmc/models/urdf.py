@@ -55,6 +55,7 @@ import os
 import re
 import warnings
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 from xml.parsers import expat
 
@@ -388,21 +389,39 @@ def _names(names: list[str]) -> str:
     return shown + (f", ... ({len(names)} in all)" if len(names) > _LIST else "")
 
 
-def read_urdf(path: str | os.PathLike, tip: str | None = None,
-              base: str | None = None) -> ArmDescription:  # fmt: skip
-    """The serial arm from ``base`` (default: the root link) to ``tip`` (default: the only
-    leaf) of a URDF file (see the module's rules)."""
-    path = os.fspath(path)
-    root = _parse_xml(path)
-    if root.tag != "robot":
-        raise ConfigError(f"{path}: the root element is <{root.tag}>, not <robot>")
-    robot = root.get("name") or Path(path).stem
-    name = safe_arm_name(f"{path}: <robot name>", robot)
+@dataclass
+class _Tree:
+    """The links and joints of a URDF, checked to form one tree."""
 
-    if any(el.tag.startswith("xacro:") for el in root.iter()):
-        raise ConfigError(
-            f"{path}: an unexpanded xacro file; expand it first (xacro FILE > FILE.urdf)"
-        )
+    path: str
+    robot: str
+    name: str
+    links: dict
+    inertials: dict
+    joints: dict
+    parent_of: dict
+    children: dict
+    root: str
+
+    def below(self, ln: str) -> list[str]:
+        out, stack = [], [ln]
+        while stack:
+            cur = stack.pop()
+            out.append(cur)
+            stack.extend(j.child for j in reversed(self.children[cur]))
+        return out
+
+    def path_to(self, ln: str, base: str, tip: str | None) -> list[_Joint]:
+        out, cur = [], ln
+        while cur != base:
+            if cur not in self.parent_of:
+                raise ConfigError(f"{self.path}: tip {tip!r} is not below base {base!r}")
+            out.append(self.parent_of[cur])
+            cur = self.parent_of[cur].parent
+        return out[::-1]
+
+
+def _links(path: str, root: ET.Element, robot: str) -> dict[str, ET.Element]:
     links: dict[str, ET.Element] = {}
     for el in root.findall("link"):
         ln = el.get("name")
@@ -413,9 +432,25 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
         if len(el.findall("inertial")) > 1:
             raise ConfigError(f"{path}: link {ln!r} has more than one <inertial>")
         links[ln] = el
-    inertials = {ln: _inertial(path, ln, el) for ln, el in links.items()}
     if not links:
         raise ConfigError(f"{path}: robot {robot!r} has no <link>")
+    return links
+
+
+def _read_tree(path: str) -> _Tree:
+    """The URDF's links and joints as one tree (one line for a loop, a second parent, several
+    roots, an unexpanded xacro file)."""
+    root = _parse_xml(path)
+    if root.tag != "robot":
+        raise ConfigError(f"{path}: the root element is <{root.tag}>, not <robot>")
+    robot = root.get("name") or Path(path).stem
+    name = safe_arm_name(f"{path}: <robot name>", robot)
+    if any(el.tag.startswith("xacro:") for el in root.iter()):
+        raise ConfigError(
+            f"{path}: an unexpanded xacro file; expand it first (xacro FILE > FILE.urdf)"
+        )
+    links = _links(path, root, robot)
+    inertials = {ln: _inertial(path, ln, el) for ln, el in links.items()}
     joints: dict[str, _Joint] = {}
     parent_of: dict[str, _Joint] = {}
     children: dict[str, list[_Joint]] = {ln: [] for ln in links}
@@ -453,35 +488,24 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
             f"{path}: several root links ({_names(roots)}); the joints must join all links "
             "into one tree"
         )
-    known = sorted(links)
+    return _Tree(path, robot, name, links, inertials, joints, parent_of, children, roots[0])
+
+
+def _chain(tree: _Tree, tip: str | None, base: str | None) -> tuple[str, str, list[_Joint]]:
+    """``(base, tip, the joints from base to tip)``: with no tip, the only moving chain's
+    leaf by :func:`_tip_rule` (several moving chains: one line listing the leaves)."""
+    path, robot = tree.path, tree.robot
+    known = sorted(tree.links)
     for what, ln in (("base", base), ("tip", tip)):
-        if ln is not None and ln not in links:
+        if ln is not None and ln not in tree.links:
             raise ConfigError(
                 f"{path}: {what} {ln!r} is not a link of robot {robot!r}{closest(ln, known)}; "
                 f"links: {_names(known)}"
             )
-    base = roots[0] if base is None else base
-
-    def below(ln: str) -> list[str]:
-        out, stack = [], [ln]
-        while stack:
-            cur = stack.pop()
-            out.append(cur)
-            stack.extend(j.child for j in reversed(children[cur]))
-        return out
-
-    def path_to(ln: str) -> list[_Joint]:
-        out, cur = [], ln
-        while cur != base:
-            if cur not in parent_of:
-                raise ConfigError(f"{path}: tip {tip!r} is not below base {base!r}")
-            out.append(parent_of[cur])
-            cur = parent_of[cur].parent
-        return out[::-1]
-
+    base = tree.root if base is None else base
     if tip is None:
-        leaves = sorted(ln for ln in below(base) if not children[ln])
-        paths = {ln: path_to(ln) for ln in leaves}
+        leaves = sorted(ln for ln in tree.below(base) if not tree.children[ln])
+        paths = {ln: tree.path_to(ln, base, tip) for ln in leaves}
         moves = {ln: [j.name for j in p if j.kind in MOVING] for ln, p in paths.items()}
         deepest = max(moves.values(), key=len)
         if any(m != deepest[: len(m)] for m in moves.values()):
@@ -493,7 +517,11 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
         # leaves that differ only by fixed joints (ur5: base, ee_link, tool0): one chain
         tip = _tip_rule([ln for ln in leaves if len(moves[ln]) == len(deepest)],
                         {ln: len(p) for ln, p in paths.items()})  # fmt: skip
-    chain = path_to(tip)
+    return base, tip, tree.path_to(tip, base, tip)
+
+
+def _moving(path: str, chain: list[_Joint], base: str, tip: str):
+    """``(the moving joints, mimic joints locked at their offsets, notes)`` of the chain."""
     notes: list[str] = []
     on_chain = {j.name for j in chain if j.kind in MOVING}
     locked_at: dict[str, float] = {}  # mimic joints of the chain whose source is locked
@@ -519,15 +547,19 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
         for x in j.notes:
             joint_notes.setdefault(x, []).append(j.name)
     notes += [f"{x} (joint{'s' * (len(js) > 1)} {_names(js)})" for x, js in joint_notes.items()]
-    index = {j.name: k + 1 for k, j in enumerate(moving)}
+    return moving, locked_at, notes
 
-    # every link below the base: its body (0 = the base) and its frame in that body's frame
+
+def _bodies(tree: _Tree, base: str, moving: list[_Joint], locked_at: dict):
+    """Every link below the base merged into its moving body (0: the base): ``(bodies,
+    the link frames in their body's frame, the inertia defects of the moving bodies)``."""
+    index = {j.name: k + 1 for k, j in enumerate(moving)}
     body_of: dict[str, int] = {base: 0}
     frame: dict[str, np.ndarray] = {base: np.eye(4)}
     stack = [base]
     while stack:
         ln = stack.pop()
-        for j in children[ln]:
+        for j in tree.children[ln]:
             if j.name in index:
                 body_of[j.child], frame[j.child] = index[j.name], np.eye(4)
             else:  # fixed, or a locked joint: at q = 0 (a locked mimic: at its offset)
@@ -537,12 +569,17 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
     bodies = [_Body() for _ in range(len(moving) + 1)]
     defects = []
     for ln, k in body_of.items():
-        bodies[k].add(frame[ln], inertials[ln])
-        if k and inertials[ln] is not None:  # the base's links play no part
-            bad = inertia_defect(inertials[ln][0], inertials[ln][2])
+        bodies[k].add(frame[ln], tree.inertials[ln])
+        if k and tree.inertials[ln] is not None:  # the base's links play no part
+            bad = inertia_defect(tree.inertials[ln][0], tree.inertials[ln][2])
             if bad:
                 defects.append(f"link {ln!r} has {bad}")
+    return bodies, frame, defects
 
+
+def _specs(moving: list[_Joint], bodies: list, frame: dict) -> tuple[list, dict, bool]:
+    """The joints as :class:`JointSpec` (masses named ``m1 … mn``), the parameters, and
+    whether every merged body is physical."""
     specs, params = [], {}
     physical = True
     for k, j in enumerate(moving, start=1):
@@ -555,43 +592,49 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
         m, com, inertia = bodies[k].merged()
         try:
             Link(m, tuple(com), inertia.tolist())
-        except ParameterError:  # round-off, or one of the defects above
+        except ParameterError:  # round-off, or an inertia defect
             physical = False
         params[f"m{k}"] = m
+        link = LinkSpec(
+            name=j.child,
+            mass=f"m{k}",
+            com=tuple(float(v) for v in com),
+            inertia=tuple(tuple(float(v) for v in row) for row in inertia),
+        )
         specs.append(
             JointSpec(
-                name=j.name,
-                link=LinkSpec(
-                    name=j.child,
-                    mass=f"m{k}",
-                    com=tuple(float(v) for v in com),
-                    inertia=tuple(tuple(float(v) for v in row) for row in inertia),
-                ),
-                kind="prismatic" if j.kind == "prismatic" else "revolute",
-                axis=j.axis,
-                xyz=xyz,
-                rpy=rpy,
-                viscous=j.damping,
-                coulomb=j.friction,
-                torque_limit=j.effort,
-                velocity_limit=j.velocity,
-                position_limit=j.position,
+                name=j.name, link=link, kind="prismatic" if j.kind == "prismatic" else "revolute",
+                axis=j.axis, xyz=xyz, rpy=rpy, viscous=j.damping, coulomb=j.friction,
+                torque_limit=j.effort, velocity_limit=j.velocity, position_limit=j.position,
             )
-        )
+        )  # fmt: skip
     params["g"] = 9.81
+    return specs, params, physical
+
+
+def read_urdf(path: str | os.PathLike, tip: str | None = None,
+              base: str | None = None) -> ArmDescription:  # fmt: skip
+    """The serial arm from ``base`` (default: the root link) to ``tip`` (default: the only
+    leaf) of a URDF file (see the module's rules)."""
+    path = os.fspath(path)
+    tree = _read_tree(path)
+    base, tip, chain = _chain(tree, tip, base)
+    moving, locked_at, notes = _moving(path, chain, base, tip)
+    bodies, frame, defects = _bodies(tree, base, moving, locked_at)
+    specs, params, physical = _specs(moving, bodies, frame)
     try:
         desc = ArmDescription(
-            name=name,
+            name=tree.name,
             joints=tuple(specs),
             gravity=(0.0, 0.0, "-g"),
             parameters=params,
-            title=f"{robot} (URDF), {base} to {tip}",
+            title=f"{tree.robot} (URDF), {base} to {tip}",
             source=path,
             path=path,
             inertia_check="strict" if physical and not defects else "mass-matrix",
         )
     except ParameterError as e:
-        msg = re.sub(rf"^arm {re.escape(name)}: ", "", str(e))
+        msg = re.sub(rf"^arm {re.escape(tree.name)}: ", "", str(e))
         raise ParameterError(f"{path}: {msg}") from None
     if desc.inertia_check != "strict":
         _check_mass_matrix(desc, path, defects)
@@ -600,7 +643,7 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
                                                 for k, j in enumerate(moving)})  # fmt: skip
     except ParameterError as e:
         bad = re.search(r"joint '(.*?)': the mass matrix is singular", str(e))
-        j = joints.get(bad.group(1)) if bad else None
+        j = tree.joints.get(bad.group(1)) if bad else None
         raise ParameterError(str(e) + (f"; end the arm above it (--tip {j.parent})" if j else "")
                              ) from None  # fmt: skip
     if defects:

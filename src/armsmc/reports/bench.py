@@ -10,7 +10,7 @@ import numpy as np
 
 from ..experiments.bench import _opts
 from ..io import atomic_write_json, atomic_write_text, jsonable
-from .format import num
+from ..text import num
 
 __all__ = ["plot_scaling", "render_markdown", "write"]
 

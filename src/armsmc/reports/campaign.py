@@ -29,7 +29,7 @@ from ..experiments.campaign import (
 from ..experiments.campaign_spec import CampaignSpec
 from ..experiments.records import CampaignError, _inf
 from ..io import atomic_write_text
-from .format import num
+from ..text import num
 
 __all__ = ["check_folder", "command_line", "page_differs", "render_readme", "scenario_flags",
            "write_figures", "write_pages"]  # fmt: skip

@@ -1,6 +1,7 @@
 """The report of ``armsmc reproduce``: ``README.md`` and the figures of ``reports/paper``
 (answering the paper's Figs. 4–8, and a torque figure), rendered from the results of
-:func:`armsmc.experiments.reproduce.reproduce` and its simulations."""
+:func:`armsmc.experiments.reproduce.run` (a
+:class:`~armsmc.experiments.reproduce.Reproduction`) and its simulations."""
 
 from __future__ import annotations
 
@@ -9,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.metrics import SETTLE_BAND, SETTLE_BAND_V
 from ..control.scenario import GAIN_NAMES
 from ..experiments.reproduce import LABELS, NOISE_TOLERANCE, _sum, _unclean, _worst
-from .format import num
+from ..sim.metrics import SETTLE_BAND, SETTLE_BAND_V
+from ..text import num
 
 __all__ = ["render_readme", "write_figures"]
 
@@ -434,3 +435,32 @@ def _figures_and_assumptions(res: dict, lines: list[str]) -> None:
         f"{inp['seeds']['noise']}. Every number here is in `results.json`.",
         "",
     ]
+
+
+def write_reproduction(out: Path, rep, *, progress: bool = True) -> dict:
+    """Write a :class:`armsmc.experiments.reproduce.Reproduction` into ``out``: the figures,
+    ``results.json`` (with the figures named), ``README.md`` and ``timings.json`` (the wall
+    times, not committed: they differ on every run, so ``results.json`` changes only when a
+    result does). Returns the ``results.json`` content."""
+    import sys
+    import time
+
+    from ..experiments.reproduce import clean
+    from ..io import atomic_write_json, atomic_write_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if progress:
+        print("report: figures and README.md", file=sys.stderr, flush=True)
+    results = dict(rep.results)
+    figures = write_figures(out, rep.sims, rep.noisy, rep.tuning)
+    results["figures"] = figures
+    timings = {**rep.timings, "report": time.perf_counter() - t0}
+    atomic_write_json(out / "results.json", clean(results))
+    atomic_write_text(out / "README.md", render_readme(clean(results)))
+    atomic_write_json(out / "timings.json", clean(timings))
+    if progress:
+        print(f"wrote {out}/README.md, results.json, timings.json and {len(figures)} figures",
+              file=sys.stderr, flush=True)  # fmt: skip
+    return results

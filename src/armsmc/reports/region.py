@@ -13,8 +13,8 @@ from .. import __version__
 from ..analysis.region import RegionReport
 from ..io import atomic_write_text
 from ..io import jsonable as _jsonable
+from ..text import num
 from .audit import json_differences, text_differences
-from .format import num
 
 
 def num5(x) -> str:

@@ -14,8 +14,8 @@ from typing import Any
 from ..experiments.records import CampaignError
 from ..experiments.tuners import RTOL, check_tuners, read_summary
 from ..io import atomic_write_text
+from ..text import num
 from .campaign import page_differs
-from .format import num
 
 __all__ = ["check_folder", "render_readme", "write_figure", "write_pages"]
 

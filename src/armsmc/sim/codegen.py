@@ -37,12 +37,8 @@ warning.
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import json
 import math
 import os
-import shutil
-import subprocess
 import sys
 import tempfile
 import warnings
@@ -53,15 +49,17 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import cache
 from ..control.laws import LawSpec, closed_loop
 from ..errors import BuildError, ParameterError, check_choice
-from ..io import (
-    private_cache_dir,
-    read_private_bytes,
-    stale_files,
-    write_files,
-    write_private_bytes,
+from .build import (  # noqa: F401  (re-exported: the compiler and the cache are build's)
+    CFLAGS,
+    _compiler_id,
+    _ptr,
+    _sha256,
+    _valid,
+    compile_library,
+    compiler,
+    library_path,
 )
 from .driver import driver_source
 from .integrators import FIXED_STEP
@@ -71,12 +69,6 @@ BACKENDS = ("auto", "c", "vm")
 #: How a population runs in C (:meth:`Library.call`): the lanes of :mod:`armsmc.sim.lanes`
 #: (``exact``: bit-identical to the scalar loop; ``vector``: libmvec) or the scalar loop.
 LANE_MODES = ("exact", "vector", "off")
-#: Compiler flags of every library. ``-fno-semantic-interposition`` lets gcc inline CasADi's
-#: small helpers (``casadi_sq``, ``casadi_fabs``, ``casadi_sign``, ``casadi_copy``), which
-#: are not ``static`` and would otherwise be called through the PLT in a ``-fPIC`` build
-#: (about 15 % of a rollout). No ``-ffast-math`` (it removes the NaN/inf tests of the
-#: divergence latch) and no ``-march=native`` (portable, bit-reproducible builds).
-CFLAGS = ("-O3", "-fPIC", "-shared", "-pthread", "-fno-semantic-interposition")
 
 
 @dataclass(frozen=True)
@@ -418,99 +410,6 @@ def _version() -> str:
     return __version__
 
 
-# --------------------------------------------------------------------------- cache
-
-
-def compiler() -> str | None:
-    """The system C compiler (``$CC``, ``cc``, ``gcc`` or ``clang``), or None."""
-    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if cand and shutil.which(cand):
-            return cand
-    return None
-
-
-@lru_cache(maxsize=8)
-def _compiler_id(cc: str) -> str:
-    try:
-        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
-        return out.stdout.splitlines()[0] if out.stdout else cc
-    except (OSError, subprocess.SubprocessError):
-        return cc
-
-
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def library_path(source: str, cc: str, flags=CFLAGS) -> Path:
-    """Cache path of the library built from ``source`` with ``cc`` and ``flags``."""
-    h = _sha256("\0".join([source, cc, _compiler_id(cc), *flags]).encode())[:24]
-    return private_cache_dir(create=False) / f"armsmc-{h}.so"
-
-
-def _valid(lib: Path) -> bool:
-    """A library and its sidecar are private files of ours and the hash matches."""
-    side = read_private_bytes(lib.with_suffix(".sha256"))
-    data = read_private_bytes(lib)
-    if side is None or data is None:
-        return False
-    return side.decode("ascii", "replace").strip() == _sha256(data)
-
-
-def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path:
-    """Compile ``source`` into the cache (or reuse a valid cached build); return its path.
-
-    Safe under concurrency: each process compiles to its own temporary name and renames
-    the result into place; a library whose sidecar hash does not match, or that is not a
-    private file of ours, is rebuilt.
-
-    Raises
-    ------
-    CacheError
-        The cache folder is not private (:func:`armsmc.io.private_cache_dir`).
-    BuildError
-        No compiler, a failed build, or a cache folder that cannot be created or written.
-    """
-    cc = cc or compiler()
-    if cc is None:
-        raise BuildError("no C compiler found (tried $CC, cc, gcc, clang)")
-    try:
-        private_cache_dir(create=True)  # a CacheError (not private) is not caught
-    except OSError as exc:
-        raise BuildError(f"cannot create the cache folder: {exc}") from None
-    lib = library_path(source, cc, flags)
-    if _valid(lib):
-        cache.touch(lib)  # the least recently used entries go first (armsmc.cache)
-        return lib
-    # Build in a private folder under the final file name, so that the binary does not
-    # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
-    try:
-        build = Path(tempfile.mkdtemp(prefix=f".build-{os.getpid()}-", dir=lib.parent))
-    except OSError as exc:  # a read-only cache
-        raise BuildError(f"cannot write to the cache folder {lib.parent}: {exc}") from None
-    try:
-        src = build / f"{lib.stem}.c"
-        tmp = build / lib.name
-        src.write_text(source, encoding="utf-8")
-        cmd = [cc, *flags, src.name, "-o", tmp.name, "-lm"]
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=build)
-        if res.returncode != 0:
-            raise BuildError(f"compiling generated code failed: {res.stderr.strip()[:2000]}")
-        digest = _sha256(tmp.read_bytes())
-        write_private_bytes(lib.with_suffix(".sha256"), (digest + "\n").encode())
-        os.chmod(tmp, 0o700)
-        os.replace(tmp, lib)
-        if not _valid(lib):  # another process replaced it between our two writes
-            digest = _sha256(lib.read_bytes())
-            write_private_bytes(lib.with_suffix(".sha256"), (digest + "\n").encode())
-    except (OSError, subprocess.SubprocessError) as exc:
-        raise BuildError(f"compiling generated code failed: {exc}") from None
-    finally:
-        shutil.rmtree(build, ignore_errors=True)
-    cache.evict(lib.parent, keep=(lib,))
-    return lib
-
-
 def _load_compiled(source: str, names: tuple[str, ...] = ()) -> tuple[Path, dict[str, ca.Function]]:
     """Compile (or reuse) ``source`` and load its functions. A cached library that does
     not load (a valid file without our functions) is a bad cache entry: it is removed and
@@ -780,10 +679,6 @@ def _vm_function(key: BuildKey, fns: dict, n: int, what: str, npop: int) -> ca.F
     return ca.Function("armsmc_batch", [x0, P, arm, plant, cfg, sc, U], [Jb, iseb, divb, tdb])
 
 
-def _ptr(a: np.ndarray | None):
-    return None if a is None else a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-
-
 class _Driver:
     """ctypes entry points of a compiled library's driver."""
 
@@ -856,66 +751,6 @@ def load(key: BuildKey, backend: str = "auto") -> Library:
 _FUNCTION_NAMES = ("armsmc_step", "armsmc_signals1")
 #: The driver's C entry points.
 DRIVER_FUNCTIONS = ("armsmc_run", "armsmc_run_batch", "armsmc_signals_n", "armsmc_sizes")
-
-
-# --------------------------------------------------------------------------- generated/
-
-
-def paper_keys(scn=None) -> list[BuildKey]:
-    """The libraries of a scenario (default the paper's, committed under ``generated/``):
-    its three laws, each in its general form (any plant, torque limits) and, where it
-    exists, in the specialised form the scenario's rollouts run (plant = nominal model, no
-    limit; see :meth:`LawSpec.for_rollout`)."""
-    from ..control.scenario import PAPER
-
-    scn = PAPER if scn is None else scn
-    keys = []
-    for c in ("nsmc", "pd", "ctlqr"):
-        general = LawSpec.for_scenario(scn, c)
-        fast = LawSpec.for_rollout(scn, c)
-        keys += [BuildKey(s) for s in dict.fromkeys([general, fast])]
-    return keys
-
-
-def render_generated(scn=None) -> dict[str, str]:
-    """File name → text of everything ``armsmc codegen`` writes for ``scn`` (default the
-    paper scenario, into ``generated/``; another arm's files are named by its tag)."""
-    files: dict[str, str] = {}
-    manifest = {"generator": f"armsmc codegen {_version()} (casadi {ca.__version__})",
-                "libraries": []}  # fmt: skip
-    paper = scn is None or scn.arm.model == "paper"
-    for key in paper_keys(scn):
-        src = generate_source(key)
-        fname = f"paper_{key.spec.tag}.c" if paper else f"{key.spec.tag}.c"
-        files[fname] = src
-        manifest["libraries"].append(
-            {
-                "file": fname,
-                "law": key.spec.law,
-                "reaching": key.spec.reaching,
-                "switching": key.spec.switching,
-                "nominal_plant": key.spec.nominal_plant,
-                "reference": list(key.spec.reference),
-                "functions": list(_FUNCTION_NAMES) + list(DRIVER_FUNCTIONS),
-                "sha256": _sha256(src.encode()),
-            }
-        )
-    files["MANIFEST.json"] = json.dumps(manifest, indent=2) + "\n"
-    return files
-
-
-def write_generated(outdir: Path, scn=None) -> list[Path]:
-    """Write :func:`render_generated` of ``scn`` under ``outdir`` (atomically)."""
-    return write_files(outdir, render_generated(scn))
-
-
-def check_generated(outdir: Path, scn=None) -> list[str]:
-    """Names of files under ``outdir`` that differ from fresh code generation."""
-    fresh = render_generated(scn)
-    stale = stale_files(outdir, fresh)
-    if outdir.is_dir():
-        stale += sorted(p.name for p in outdir.glob("*.c") if p.name not in fresh)
-    return stale
 
 
 if __name__ == "__main__":  # pragma: no cover

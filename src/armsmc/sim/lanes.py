@@ -516,7 +516,7 @@ class LaneLibrary:
     def batch(self, n, x0, P, arm, plant, cfg, sc, U, threads: int, isa: int = -1) -> np.ndarray:
         """Rollouts of the columns of ``P`` (Fortran order, ``n_p x npop``): ``(npop, 3 + 3
         n_j)`` as the scalar batch; ``isa`` 1 forces the AVX2 step, 0 the SSE2 one."""
-        from .codegen import _ptr
+        from .build import _ptr
 
         npop = P.shape[1]
         nout = 3 + 3 * (x0.size // 2)
@@ -534,7 +534,7 @@ _WARNED = False
 @lru_cache(maxsize=32)
 def _load(step: ca.Function, mode: str, lanes: int, nominal: bool) -> LaneLibrary | None:
     global _WARNED
-    from .codegen import compile_library
+    from .build import compile_library
 
     try:
         source = lanes_source(step, lanes=lanes, mode=mode, nominal=nominal)

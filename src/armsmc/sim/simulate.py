@@ -268,8 +268,8 @@ class SimResult:
 
     def summary(self) -> dict:
         """The headline numbers (for ``--json``), with
-        :func:`armsmc.analysis.metrics.simulation_metrics`."""
-        from ..analysis.metrics import simulation_metrics
+        :func:`armsmc.sim.metrics.simulation_metrics`."""
+        from .metrics import simulation_metrics
 
         return {
             "controller": self.gains.controller,
@@ -315,12 +315,6 @@ class SimResult:
         lines = [",".join(csv_columns(self.scenario.n))]
         lines += [",".join(f"{v:.17g}" for v in row) for row in cols]
         write_output_text(path, "\n".join(lines) + "\n")
-
-    def plot(self, path, title: str | None = None) -> None:
-        """Tracking, error and torque per joint in one PNG (atomically)."""
-        from ..reports.figures import plot_simulation
-
-        plot_simulation(self, path, title=title)
 
 
 def simulate(

@@ -184,7 +184,7 @@ def saturation_fraction(sim) -> float:
 def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto") -> dict:
     """J, effort, chattering, peak torque and saturation of the gains ``x`` (one simulated
     trajectory), and the objective ``tune`` minimises with ``settings``' weights."""
-    from ..analysis.metrics import chattering, control_effort, peak_torque
+    from ..sim.metrics import chattering, control_effort, peak_torque
     from ..sim.simulate import simulate
 
     x = np.asarray(x, float)
@@ -213,7 +213,7 @@ def cost_terms(scn: Scenario, x, settings: TuneSettings, *, backend: str = "auto
 
 
 def _clean_costs(c: dict) -> dict:
-    from ..reports.format import finite_or_none
+    from ..text import finite_or_none
 
     return {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in c.items()}
 
@@ -319,7 +319,7 @@ class TuneResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``result.json`` (non-finite numbers as ``None``)."""
-        from ..reports.format import finite_or_none
+        from ..text import finite_or_none
 
         s = self.settings
         return {
@@ -466,7 +466,7 @@ def _checkpoint_dict(
     settings: TuneSettings, scn: Scenario, state: dict[str, Any], initial_J: float,
     elapsed: float, sessions: int,
 ) -> dict[str, Any]:  # fmt: skip
-    from ..reports.format import finite_or_none
+    from ..text import finite_or_none
 
     return {
         "format": CHECKPOINT_FORMAT,

@@ -1,4 +1,6 @@
-"""Number formatting shared by every Markdown page (one place, so reports agree).
+"""Number formatting shared by every page and every sentence armsmc writes (one place, so
+reports, verdicts and progress lines agree); below every stage, so results can word their
+own reasons without importing the renderers.
 
 :func:`num` is the one formatter; the reports differ only in the digits they show and in
 how they spell a missing or infinite value, which are its arguments.
