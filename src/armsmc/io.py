@@ -86,10 +86,19 @@ def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
     return removed
 
 
-def _write_target(path: Path) -> Path:
+#: Why a symbolic link at a path armsmc names itself is refused (it is never followed).
+_NO_FOLLOW = (
+    "is a symbolic link; armsmc never follows a link at a path it names itself (remove the "
+    "link, or choose another output name)"
+)
+
+
+def _write_target(path: Path, follow_links: bool = True) -> Path:
     """The file an atomic write of ``path`` replaces: ``path``, or the target of a symbolic
-    link (the link is kept); raises :class:`OutputError` when that exists and is not a
-    regular file."""
+    link (the link is kept; with ``follow_links=False`` a link is refused); raises
+    :class:`OutputError` when that exists and is not a regular file."""
+    if os.path.islink(path) and not follow_links:
+        raise OutputError(f"{path} {_NO_FOLLOW}")
     target = Path(os.path.realpath(path)) if os.path.islink(path) else path
     try:
         st = os.lstat(target)
@@ -105,8 +114,13 @@ def _write_target(path: Path) -> Path:
     return target
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, *, follow_links: bool = True) -> Path:
     """Write ``data`` to ``path`` atomically (same-directory temporary file + rename).
+
+    ``follow_links``: a symbolic link at ``path`` is followed (its target must be a regular
+    file; the link is kept) — for the paths a user named. Paths armsmc derives itself
+    (:func:`derived_output`) are written with ``follow_links=False``: a link there is
+    refused, and a link put there during the write is replaced, never followed.
 
     Raises
     ------
@@ -115,7 +129,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         (the message names ``path``; the old file is left as it was).
     """
     path = Path(path)
-    target = _write_target(path)
+    target = _write_target(path, follow_links)
     tmp = None
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -126,7 +140,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        _write_target(path)  # still not something else (narrows the window of a race)
+        _write_target(path, follow_links)  # still not something else (narrows a race)
         os.replace(tmp, target)
     except OutputError:
         raise
@@ -140,14 +154,113 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return path
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
+def atomic_write_text(path: str | os.PathLike, text: str, *, follow_links: bool = True) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write_bytes`)."""
+    return atomic_write_bytes(path, text.encode("utf-8"), follow_links=follow_links)
 
 
-def atomic_write_json(path: str | os.PathLike, obj: object) -> Path:
-    """Write ``obj`` as indented JSON to ``path`` atomically."""
-    return atomic_write_text(path, json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
+def atomic_write_json(path: str | os.PathLike, obj: object, *, follow_links: bool = True) -> Path:
+    """Write ``obj`` as indented JSON to ``path`` atomically (see :func:`atomic_write_bytes`)."""
+    text = json.dumps(obj, indent=2, ensure_ascii=False) + "\n"
+    return atomic_write_text(path, text, follow_links=follow_links)
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def derived_output(folder: str | os.PathLike, name: str, *, what: str = "output") -> Path:
+    """The path ``folder/name`` of an output a command names itself (a report or figure in
+    ``--out-dir``, the plot beside ``--out``, a default checkpoint), checked before it is
+    written. Write it with ``follow_links=False`` (:func:`atomic_write_bytes`).
+
+    - ``name`` is one plain file name: not empty, no ``/`` (nor NUL), not ``.`` or ``..``,
+      so the path stays inside ``folder``;
+    - the path is not a symbolic link (refused, never followed) and, if it exists, is a
+      regular file.
+
+    Raises
+    ------
+    OutputError
+        One line naming ``what``, the path and the reason.
+
+    Examples
+    --------
+    >>> derived_output("runs/audit", "pd.md")
+    PosixPath('runs/audit/pd.md')
+    """
+    if (
+        not isinstance(name, str)
+        or not name
+        or name in (".", "..")
+        or "/" in name
+        or "\0" in name
+        or (os.altsep and os.altsep in name)
+    ):
+        from .errors import shorten
+
+        raise OutputError(
+            f"{what}: {shorten(name)} is not a plain file name; the file must stay inside "
+            f"{os.fspath(folder)} (no '/', not '.' or '..')"
+        )
+    path = Path(folder) / name
+    try:
+        st = os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return path
+    except OSError as exc:
+        raise OutputError(f"{what}: cannot examine {path} ({exc.strerror or exc})") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise OutputError(f"{what}: {path} {_NO_FOLLOW}")
+    if not stat.S_ISREG(st.st_mode):
+        raise OutputError(
+            f"{what}: {path} is {_kind(st.st_mode)}, not a regular file; armsmc does not replace it"
+        )
+    return path
+
+
+def _same_file_key(path: str | os.PathLike) -> tuple:
+    """What identifies the file a path writes: the inode of an existing file (hard links and
+    symbolic links included), else the absolute path with links resolved."""
+    try:
+        st = os.stat(path)
+        if stat.S_ISREG(st.st_mode):
+            return ("inode", st.st_dev, st.st_ino)
+    except OSError:
+        pass
+    return ("path", os.path.realpath(os.path.abspath(path)))
+
+
+def distinct_outputs(outputs: dict[str, str | os.PathLike | None]) -> None:
+    """Refuse two outputs of one command that would be the same file (``label → path``;
+    ``None`` and standard output are skipped): the same name, a symbolic or hard link to the
+    other, or a path that resolves to it. Call it before any work is done.
+
+    Raises
+    ------
+    OutputError
+        One line naming both outputs and the file.
+
+    Examples
+    --------
+    >>> distinct_outputs({"--out": "a.csv", "--plot": "a.png"})
+    >>> try:
+    ...     distinct_outputs({"--out": "a.png", "--plot": "./a.png"})
+    ... except OutputError as exc:
+    ...     print(exc)
+    --out and --plot are the same file (a.png = ./a.png); give each output its own name
+    """
+    seen: dict[tuple, tuple[str, str]] = {}
+    for label, path in outputs.items():
+        if path is None or is_stream(path):
+            continue
+        key, shown = _same_file_key(path), os.fspath(path)
+        if key in seen:
+            first, first_shown = seen[key]
+            both = first_shown if first_shown == shown else f"{first_shown} = {shown}"
+            raise OutputError(
+                f"{first} and {label} are the same file ({both}); give each output its own name"
+            )
+        seen[key] = (label, shown)
 
 
 def write_files(outdir: str | os.PathLike, files: dict[str, str]) -> list[Path]:

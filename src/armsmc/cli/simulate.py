@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import ArmsmcError
-from ..io import is_stream, output_file, output_stream_file
+from ..io import distinct_outputs, is_stream, output_file, output_stream_file
 from .common import EXIT_OK, UsageError, emit_json
 from .scenario import add_scenario_args, scenario_from_args
 
@@ -74,6 +74,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     to_stdout = args.out is not None and is_stream(args.out)
     if to_stdout and args.json:
         raise UsageError(f"--out {args.out} and --json both write to standard output; drop one")
+    distinct_outputs({"--out": args.out, "--plot": args.plot, "--save-run": args.save_run})
     if args.compare and not args.plot:
         raise UsageError("--compare needs --plot FILE.png (the overlay is a figure)")
     compared = []

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ParameterError, check_choice, shorten
-from ..io import lock_beside, output_file, output_problem
+from ..io import derived_output, distinct_outputs, lock_beside, output_file, output_problem
 from ..params import CONTROLLERS
 from ..sim.executors import EXECUTORS
 from ..tuning.peers import PEER_METHODS
@@ -23,6 +23,7 @@ from ..tuning.tune import (
     TuneSettings,
     default_checkpoint,
     parse_bounds,
+    plot_path,
     read_checkpoint,
     tune,
     write_result,
@@ -234,10 +235,19 @@ def _checkpoint_for(args: argparse.Namespace, out: Path) -> Path:
     from .common import UsageError
 
     ckpt = Path(args.checkpoint) if args.checkpoint else default_checkpoint(out)
-    if ckpt.resolve() == out.resolve():
-        raise UsageError(f"--checkpoint must differ from --out; both are {out}")
-    derived = [out.with_suffix(".png")] + ([ckpt] if args.checkpoint is None else [])
-    for path in derived:  # the files written beside --out (--out itself is checked by argparse)
+    # the files armsmc names beside --out: plain names in its folder, never a symbolic link,
+    # never one of the other outputs (--out r.png would be overwritten by its own plot)
+    derived = [plot_path(out)]
+    if args.checkpoint is None:
+        derived.append(derived_output(ckpt.parent, ckpt.name, what="the checkpoint beside --out"))
+    distinct_outputs(
+        {
+            "--out": out,
+            "the convergence plot (<stem of --out>.png)": derived[0],
+            "--checkpoint" if args.checkpoint else "the checkpoint beside --out": ckpt,
+        }
+    )
+    for path in derived:  # writable (--out itself is checked by argparse)
         problem = output_problem(path, folder=False)
         if problem:
             raise UsageError(problem)

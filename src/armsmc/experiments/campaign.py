@@ -502,7 +502,11 @@ def _check_manifest(folder: Path, spec: CampaignSpec) -> None:
                 f"({', '.join(diff)} differ); use another --name, or delete the folder"
             )
         return
-    atomic_write_json(path, {"format": MANIFEST_FORMAT, "name": spec.name, "settings": now})
+    atomic_write_json(
+        path,
+        {"format": MANIFEST_FORMAT, "name": spec.name, "settings": now},
+        follow_links=False,
+    )
 
 
 def run_campaign(
@@ -612,7 +616,7 @@ def run_campaign(
         )
         summary = _summary(folder, spec, results, session)
         session["wall_time"] = time.perf_counter() - t0
-        files = [atomic_write_json(folder / "summary.json", summary)]
+        files = [atomic_write_json(folder / "summary.json", summary, follow_links=False)]
         return {**summary, "session": session, "files": [str(f) for f in files]}
     finally:
         runs_store.close()

@@ -525,9 +525,9 @@ def reproduce(out: Path, settings: Settings | None = None, *, progress: bool = T
     timings["report"] = time.perf_counter() - t0
     # The wall-clock times differ on every run: they go to timings.json (not committed), so
     # that results.json changes only when the results do.
-    atomic_write_json(out / "results.json", _clean(results))
-    atomic_write_text(out / "README.md", render_readme(_clean(results)))
-    atomic_write_json(out / "timings.json", _clean(timings))
+    atomic_write_json(out / "results.json", _clean(results), follow_links=False)
+    atomic_write_text(out / "README.md", render_readme(_clean(results)), follow_links=False)
+    atomic_write_json(out / "timings.json", _clean(timings), follow_links=False)
     say(f"wrote {out}/README.md, results.json, timings.json and {len(figures)} figures")
     return results
 

@@ -227,7 +227,7 @@ def run_tuners(
                 "--name or delete the folder"
             )
     else:
-        atomic_write_json(manifest, spec.to_dict())
+        atomic_write_json(manifest, spec.to_dict(), follow_links=False)
     store = _Store(folder / "runs.jsonl", TUNER_FORMAT)
     t0 = time.perf_counter()
     try:
@@ -254,7 +254,7 @@ def run_tuners(
         "results": summarize(spec, _records(folder)),
         "wall_time_s": time.perf_counter() - t0,
     }
-    atomic_write_json(folder / "summary.json", summary)
+    atomic_write_json(folder / "summary.json", summary, follow_links=False)
     return summary
 
 

@@ -28,7 +28,7 @@ from ..analysis.audit import (
     verdict_note,
 )
 from ..analysis.symbolic import SYMBOLIC_TOL
-from ..io import atomic_write_text
+from ..io import atomic_write_text, derived_output
 from ..params import SLIDING
 
 #: At most this many intervals are listed in the Markdown (all are in the JSON).
@@ -40,21 +40,38 @@ MD_MAX_INTERVALS = 20
 
 def write_report(rep: AuditReport, out_dir: str | Path = "runs/audit", *,
                  plots: bool = True) -> list[Path]:  # fmt: skip
-    """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically)."""
+    """Write ``<name>.md``, ``<name>.json`` and the PNGs into ``out_dir`` (atomically;
+    every path is checked first, :func:`armsmc.io.derived_output`: inside ``out_dir``, never
+    a symbolic link, so nothing is written when one of them cannot be)."""
     out_dir = Path(out_dir)
+    md, js = (
+        derived_output(out_dir, f"{rep.name}{x}", what="the report") for x in (".md", ".json")
+    )
+    if plots:
+        _figure_paths(rep, out_dir)
     paths = []
     if plots:
         paths += plot_report(rep, out_dir)
-    paths.append(atomic_write_text(out_dir / f"{rep.name}.md", report_markdown(rep)))
+    paths.append(atomic_write_text(md, report_markdown(rep), follow_links=False))
     text = json.dumps(rep.to_dict(), indent=2, ensure_ascii=False, allow_nan=False)
-    paths.append(atomic_write_text(out_dir / f"{rep.name}.json", text + "\n"))
+    paths.append(atomic_write_text(js, text + "\n", follow_links=False))
     return paths
 
 
+def _figure_paths(rep: AuditReport, out_dir: str | Path) -> tuple[Path, Path]:
+    """``<name>-lyapunov.png`` and ``<name>-phase.png`` in ``out_dir``, checked."""
+    return tuple(
+        derived_output(out_dir, f"{rep.name}-{k}.png", what="the report's figure")
+        for k in ("lyapunov", "phase")
+    )
+
+
 def plot_report(rep: AuditReport, out_dir: str | Path) -> list[Path]:
-    """``<name>-lyapunov.png`` (s, V, V̇ with violations shaded) and ``<name>-phase.png``."""
-    return [plot_lyapunov(rep, Path(out_dir) / f"{rep.name}-lyapunov.png"),
-            plot_phase(rep, Path(out_dir) / f"{rep.name}-phase.png")]  # fmt: skip
+    """``<name>-lyapunov.png`` (s, V, V̇ with violations shaded) and ``<name>-phase.png``
+    (paths armsmc names: never a symbolic link)."""
+    lyap, phase = _figure_paths(rep, out_dir)
+    return [plot_lyapunov(rep, lyap, follow_links=False),
+            plot_phase(rep, phase, follow_links=False)]  # fmt: skip
 
 
 # =========================================================================== figures
@@ -72,11 +89,11 @@ def _shade(ax, t, mask, color, label, alpha=0.25):
                         transform=ax.get_xaxis_transform(), label=label)  # fmt: skip
 
 
-def plot_lyapunov(rep: AuditReport, path: Path) -> Path:
+def plot_lyapunov(rep: AuditReport, path: Path, *, follow_links: bool = True) -> Path:
     """Write :func:`lyapunov_figure` of ``rep`` as PNG; returns the path."""
     from .figures import save_figure
 
-    return save_figure(lyapunov_figure(rep), path)
+    return save_figure(lyapunov_figure(rep), path, follow_links=follow_links)
 
 
 def lyapunov_figure(rep: AuditReport):
@@ -129,11 +146,11 @@ def lyapunov_figure(rep: AuditReport):
     return fig
 
 
-def plot_phase(rep: AuditReport, path: Path) -> Path:
+def plot_phase(rep: AuditReport, path: Path, *, follow_links: bool = True) -> Path:
     """Write :func:`phase_figure` of ``rep`` as PNG; returns the path."""
     from .figures import save_figure
 
-    return save_figure(phase_figure(rep), path)
+    return save_figure(phase_figure(rep), path, follow_links=follow_links)
 
 
 def phase_figure(rep: AuditReport):
@@ -513,11 +530,14 @@ def write_table1(out_dir: str | Path = "reports/audit", *, backend: str = "auto"
     """Regenerate the committed reports (text files and PNGs) into ``out_dir``."""
     out_dir = Path(out_dir)
     reports, files = render_table1(backend=backend)
+    targets = {f: derived_output(out_dir, f, what="the report") for f in files}
+    for r in reports:
+        _figure_paths(r, out_dir)
     paths = []
     for r in reports:
         paths += plot_report(r, out_dir)
     for fname, text in files.items():
-        paths.append(atomic_write_text(out_dir / fname, text))
+        paths.append(atomic_write_text(targets[fname], text, follow_links=False))
     return reports, paths
 
 

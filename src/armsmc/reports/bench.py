@@ -59,7 +59,7 @@ def plot_scaling(result: dict, path: Path) -> Path:
         a.set_xlim(left=0)
         a.set_ylim(bottom=0)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, follow_links=False)
 
 
 def _f(x, fmt: str = ".3g") -> str:
@@ -407,8 +407,8 @@ def write(result: dict, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     return [
-        atomic_write_json(out_dir / "bench.json", jsonable(result)),
-        atomic_write_text(out_dir / "README.md", render_markdown(result)),
+        atomic_write_json(out_dir / "bench.json", jsonable(result), follow_links=False),
+        atomic_write_text(out_dir / "README.md", render_markdown(result), follow_links=False),
         plot_scaling(result, out_dir / "scaling.png"),
     ]
 
@@ -498,6 +498,7 @@ def write_arms(result: dict, out_dir: Path) -> list[Path]:
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "arms.json", out_dir / "README.md"]
-    atomic_write_text(paths[0], json.dumps(jsonable(result), indent=2, allow_nan=False) + "\n")
-    atomic_write_text(paths[1], render_arms(result))
+    text = json.dumps(jsonable(result), indent=2, allow_nan=False) + "\n"
+    atomic_write_text(paths[0], text, follow_links=False)
+    atomic_write_text(paths[1], render_arms(result), follow_links=False)
     return paths

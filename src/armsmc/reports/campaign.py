@@ -46,7 +46,9 @@ def write_pages(
     else:
         spec = CampaignSpec.from_dict(summary["inputs"]["spec"])
     files = write_figures(folder, summary, pooled_J(folder, spec)) if plots else []
-    files.append(atomic_write_text(folder / "README.md", render_readme(summary)))
+    files.append(
+        atomic_write_text(folder / "README.md", render_readme(summary), follow_links=False)
+    )
     return files
 
 
@@ -118,10 +120,16 @@ def write_figures(
     from .figures import save_figure
 
     groups = summary["results"]["groups"]
-    files = [save_figure(_convergence_figure(summary), folder / "convergence.png")]
+    files = [
+        save_figure(_convergence_figure(summary), folder / "convergence.png", follow_links=False)
+    ]
     if not pooled or not all(g["robustness"] for g in groups):
         return files
-    files.append(save_figure(_robustness_figure(summary, pooled), folder / "robustness.png"))
+    files.append(
+        save_figure(
+            _robustness_figure(summary, pooled), folder / "robustness.png", follow_links=False
+        )
+    )
     return files
 
 

@@ -20,13 +20,14 @@ def _plt():
     return plt
 
 
-def save_figure(fig, path, dpi: int = 110) -> Path:
-    """Save a matplotlib figure as PNG atomically and close it."""
+def save_figure(fig, path, dpi: int = 110, *, follow_links: bool = True) -> Path:
+    """Save a matplotlib figure as PNG atomically and close it (``follow_links=False`` for
+    a path armsmc derived itself: :func:`armsmc.io.atomic_write_bytes`)."""
     plt = _plt()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue())
+    return atomic_write_bytes(path, buf.getvalue(), follow_links=follow_links)
 
 
 #: Units of the sliding variable and of V = ½ sᵀs, V̇ = sᵀṡ, taking k_d as dimensionless

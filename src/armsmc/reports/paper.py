@@ -56,7 +56,7 @@ def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False)
     from .figures import save_figure
 
     save_figure(_signal_axes(sims, names, signal, ylabel, title, reference=reference),
-                path, dpi=FIG_DPI)  # fmt: skip
+                path, dpi=FIG_DPI, follow_links=False)  # fmt: skip
 
 
 def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
@@ -174,7 +174,7 @@ def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]
     files.append("fig_torque.png")
 
     fig = _convergence_axes(tuning)
-    save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI)
+    save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI, follow_links=False)
     files.append("fig7_convergence.png")
 
     plt = _plt()
@@ -191,7 +191,7 @@ def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]
     ax[0].legend(fontsize=7)
     fig.suptitle("Fig. 8: tracking error under the random disturbance of eq. 29")
     fig.tight_layout()
-    save_figure(fig, out / "fig8_noise.png", dpi=FIG_DPI)
+    save_figure(fig, out / "fig8_noise.png", dpi=FIG_DPI, follow_links=False)
     files.append("fig8_noise.png")
     return files
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..analysis.region import RegionReport
-from ..io import atomic_write_text
+from ..io import atomic_write_text, derived_output
 from ..io import jsonable as _jsonable
 from .audit import json_differences, text_differences
 from .format import num
@@ -181,16 +181,29 @@ def _sampled_lines(rep: RegionReport) -> list[str]:
 def write_region(rep: RegionReport, out_dir: str | Path) -> list[Path]:
     """Write ``<name>.json``, ``<name>.md`` and (when certification ran) the slice PNGs."""
     out = Path(out_dir)
+    # every path first (inside out_dir, never a symbolic link): nothing is written if one fails
+    js, md = (
+        derived_output(out, f"{rep.name}{x}", what="the region report") for x in (".json", ".md")
+    )
+    if rep.cert:
+        _slice_paths(rep, out)
     out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(_jsonable(rep.to_dict()), indent=2) + "\n"
     paths = [
-        atomic_write_text(
-            out / f"{rep.name}.json", json.dumps(_jsonable(rep.to_dict()), indent=2) + "\n"
-        ),
-        atomic_write_text(out / f"{rep.name}.md", region_markdown(rep)),
+        atomic_write_text(js, text, follow_links=False),
+        atomic_write_text(md, region_markdown(rep), follow_links=False),
     ]
     if rep.cert:
         paths += plot_slices(rep, out)
     return paths
+
+
+def _slice_paths(rep: RegionReport, out: str | Path) -> list[Path]:
+    """``<name>-slice<i>.png`` per joint in ``out``, checked (:func:`derived_output`)."""
+    return [
+        derived_output(out, f"{rep.name}-slice{i + 1}.png", what="the region report's figure")
+        for i in range(rep.problem.n)
+    ]
 
 
 def plot_slices(rep: RegionReport, out: Path) -> list[Path]:
@@ -202,7 +215,10 @@ def plot_slices(rep: RegionReport, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
+    from .figures import save_figure
+
     pr = rep.problem
+    targets = _slice_paths(rep, out)
     centre = 0.5 * (pr.lo + pr.hi)
     colours = {"certified": "#4caf50", "refuted": "#e53935", "unknown": "#bdbdbd"}
     paths = []
@@ -230,10 +246,7 @@ def plot_slices(rep: RegionReport, out: Path) -> list[Path]:
         for st, c in colours.items():
             ax.plot([], [], "s", color=c, label=st)
         ax.legend(fontsize=7, loc="upper right")
-        path = out / f"{rep.name}-slice{i + 1}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(save_figure(fig, targets[i], dpi=100, follow_links=False))
     return paths
 
 

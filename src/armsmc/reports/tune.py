@@ -13,9 +13,10 @@ from .figures import plain_log_axis, save_figure
 __all__ = ["convergence_figure", "plot_convergence"]
 
 
-def plot_convergence(result: TuneResult, path: str | Path) -> Path:
-    """Write :func:`convergence_figure` of ``result`` as PNG; returns the path."""
-    return save_figure(convergence_figure(result), path)
+def plot_convergence(result: TuneResult, path: str | Path, *, follow_links: bool = True) -> Path:
+    """Write :func:`convergence_figure` of ``result`` as PNG; returns the path
+    (``follow_links``: :func:`armsmc.io.atomic_write_bytes`)."""
+    return save_figure(convergence_figure(result), path, follow_links=follow_links)
 
 
 def convergence_figure(result: TuneResult):

@@ -23,8 +23,9 @@ __all__ = ["check_folder", "render_readme", "write_figure", "write_pages"]
 def write_pages(folder: str | Path, summary: dict[str, Any]) -> list[Path]:
     """Write ``convergence.png`` and ``README.md`` of the comparison in ``folder``."""
     folder = Path(folder)
+    readme = render_readme(summary)
     return [write_figure(summary, folder / "convergence.png"),
-            atomic_write_text(folder / "README.md", render_readme(summary))]  # fmt: skip
+            atomic_write_text(folder / "README.md", readme, follow_links=False)]  # fmt: skip
 
 
 def check_folder(folder: str | Path) -> list[str]:
@@ -67,7 +68,7 @@ def write_figure(summary: dict[str, Any], path: Path) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title(f"{summary['inputs']['spec']['name']}: convergence at equal budget")
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, follow_links=False)
 
 
 def render_readme(summary: dict[str, Any]) -> str:

@@ -43,7 +43,7 @@ import numpy as np
 from .. import __version__
 from ..control.registry import controller as controller_entry
 from ..errors import ArmsmcError, ParameterError
-from ..io import atomic_write_json
+from ..io import atomic_write_json, derived_output, distinct_outputs
 from ..params import Gains, Scenario
 from ..sim.executors import EXECUTORS, Executor, make_executor
 from .optimize import GreyWolfSolver
@@ -357,14 +357,32 @@ class TuneResult:
         }
 
 
+def plot_path(out: str | Path) -> Path:
+    """The convergence plot beside the result file ``out``: ``<stem>.png`` in its folder (a
+    path armsmc derives: :func:`armsmc.io.derived_output`, never a symbolic link)."""
+    out = Path(out)
+    return derived_output(out.parent, f"{out.stem}.png", what="the convergence plot")
+
+
 def write_result(result: TuneResult, path: str | Path, plot: bool = True) -> list[Path]:
-    """Write ``result.json`` (atomically) and, with ``plot``, ``<stem>.png`` beside it."""
+    """Write ``result.json`` (atomically) and, with ``plot``, ``<stem>.png`` beside it.
+
+    Raises
+    ------
+    OutputError
+        The plot would be the result file itself (``--out r.png``), or its path is a
+        symbolic link or not a regular file; checked before anything is written.
+    """
     path = Path(path)
-    written = [atomic_write_json(path, result.to_dict())]
+    png = None
     if plot:
+        png = plot_path(path)
+        distinct_outputs({"the result file": path, "the convergence plot beside it": png})
+    written = [atomic_write_json(path, result.to_dict())]
+    if png is not None:
         from ..reports.tune import plot_convergence
 
-        written.append(plot_convergence(result, path.with_suffix(".png")))
+        written.append(plot_convergence(result, png, follow_links=False))
     return written
 
 
