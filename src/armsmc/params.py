@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import limits as _limits
 from .errors import ParameterError, shorten
 
 
@@ -187,6 +188,8 @@ class ArmParams(_Named):
             for nm in names:
                 v = values.get(nm, ARM_DEFAULTS[nm[0]])
                 vals[nm] = nonnegative("arm", nm, v) if nm == "g" else positive("arm", nm, v)
+                kind = "gravity" if nm == "g" else ("mass" if nm[0] == "M" else "length")
+                _limits.check_physical(kind, f"arm.{nm}", vals[nm])
         else:
             from .models.arm import check_values, default_values
 
@@ -581,9 +584,9 @@ def validate_bounds(bounds: dict, n: int = 2) -> dict[str, tuple[float, float]]:
 
 # --------------------------------------------------------------------------- scenario
 
-#: Most integration steps one rollout may take (a recorded trajectory, its signals and the
-#: disturbance input take about 130 bytes per step: 2·10⁶ steps ≈ 260 MB).
-MAX_STEPS = 2_000_000
+#: Most integration steps one rollout may take (:data:`armsmc.limits.MAX_STEPS`; a recorded
+#: trajectory of the paper's arm takes about 180 bytes per step: 2·10⁶ steps ≈ 360 MB).
+MAX_STEPS = _limits.MAX_STEPS
 
 
 @dataclass(frozen=True)
@@ -690,6 +693,11 @@ class Scenario:
             raise ParameterError(
                 f"scenario.horizon/dt must be a whole number of steps; got "
                 f"{self.horizon:g}/{self.dt:g} = {steps:g}"
+            )
+        if round(steps) < 1:
+            raise ParameterError(
+                f"scenario.horizon must be at least one step dt; got horizon {self.horizon:g} s "
+                f"with dt {self.dt:g} s ({steps:.3g} steps)"
             )
         if round(steps) > MAX_STEPS:
             raise ParameterError(

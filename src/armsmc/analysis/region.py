@@ -806,6 +806,32 @@ class RegionReport:
         return write_region(self, out_dir)
 
 
+def check_memory(problem: Problem, settings: Settings, *, sampled: bool = False) -> float:
+    """Refuse (one line, :class:`armsmc.limits.LimitError`) a check whose samples, boxes
+    and batches would need more memory than is available
+    (:func:`armsmc.limits.region_bytes`), before any of them is allocated; returns the
+    estimate in bytes."""
+    from .. import limits
+
+    work = max(problem.F.sz_w(), problem.Fs.sz_w(), problem.IJ.f.sz_w() if problem.smooth else 0)
+    need = limits.region_bytes(
+        problem.nz,
+        problem.n,
+        samples=settings.samples,
+        budget=settings.budget,
+        batch=settings.batch,
+        work=work,
+        sampled=sampled,
+    )
+    what = (
+        f"the region check (samples = {settings.samples}, budget = {settings.budget}, "
+        f"batch = {settings.batch}, {problem.nz} variables)"
+    )
+    return limits.check_memory(
+        what, need, reduce="smaller [region.search] samples, budget or batch"
+    )
+
+
 def run(
     scn: Scenario,
     gains: Gains,
@@ -821,6 +847,7 @@ def run(
     (``max_d``) the largest certified disturbance bound D for the given gains."""
     spec = laws.LawSpec.for_scenario(scn, gains.controller)
     problem = build_problem(region, scn, spec)
+    check_memory(problem, settings, sampled=sampled)
     p = np.array(gains.as_vector(), float)
     sec = {}
     t0 = time.perf_counter()

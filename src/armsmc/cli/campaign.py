@@ -28,6 +28,7 @@ from ..experiments.records import CampaignError, _inf, read_jsonl
 from ..experiments.runners import EXECUTOR_NAMES
 from ..experiments.tuners import TunerSpec, run_tuners
 from ..io import output_folder
+from ..limits import check_memory, runs_bytes
 from ..reports import campaign as campaign_pages
 from ..reports import tuners as tuner_pages
 from ..reports.campaign import write_pages
@@ -53,21 +54,27 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     >>> parse_seeds("0-2, 7")
     (0, 1, 2, 7)
     """
-    out: list[int] = []
+    ranges: list[range] = []
     for item in str(text).split(","):
         item = item.strip()
         if not item:
             continue
         lo, dash, hi = item.partition("-")
         try:
+            if len(item) > 40:  # no seed or range that long is usable
+                raise ValueError
             rng = range(int(lo), int(hi) + 1) if dash else range(int(lo), int(lo) + 1)
         except ValueError:
             raise ParameterError(
-                f"--seeds: expected integers and ranges such as 0-29,40; got {item!r}"
+                f"--seeds: expected integers and ranges such as 0-29,40; got {shorten(item)}"
             ) from None
         if dash and int(hi) < int(lo):
             raise ParameterError(f"--seeds: range {item} is empty")
-        out += list(rng)
+        ranges.append(rng)
+    count = sum(len(r) for r in ranges)  # before any list is made
+    check_memory(f"--seeds {shorten(text, quote=False)} ({count} seeds)", runs_bytes(count),
+                 reduce="fewer seeds")  # fmt: skip
+    out = [s for r in ranges for s in r]
     if not out:
         raise ParameterError(f"--seeds: expected integers and ranges such as 0-29; got {text!r}")
     if any(s < 0 for s in out):
@@ -196,6 +203,7 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     if args.runs is not None:
         if args.runs < 1:
             raise UsageError(f"--runs must be an integer >= 1; got {args.runs}")
+        check_memory(f"--runs {args.runs}", runs_bytes(args.runs), reduce="a smaller --runs")
         seeds = tuple(range(args.runs))
     elif args.seeds is not None:
         seeds = parse_seeds(args.seeds)

@@ -14,7 +14,8 @@ import traceback
 
 from .. import __version__
 from ..errors import ArmsmcError
-from .common import EXIT_BAD_INPUT, _Parser
+from ..limits import MEMORY_ENV, set_memory_limit
+from .common import EXIT_BAD_INPUT, UsageError, _Parser
 
 #: One module per command, in the order of ``armsmc --help``: ``register_cli(sub)`` adds
 #: its parser and sets ``func`` (the shared options are :mod:`.scenario`'s).
@@ -29,6 +30,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"armsmc {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument(
+        "--memory-limit",
+        metavar="GB",
+        help="refuse requests whose estimated memory exceeds this many GB (default: the "
+        f"memory available; also {MEMORY_ENV}=GB); accepted anywhere on the line",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     import importlib
 
@@ -44,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     if debug:  # accepted anywhere on the line, before or after the subcommand
         argv = [a for a in argv if a != "--debug"]
     try:
+        argv = _memory_limit(argv)
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):
@@ -64,6 +72,43 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("armsmc: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:  # last resort: a request the estimates (armsmc.limits) did not foresee
+        if debug:
+            traceback.print_exc()
+        print(
+            "armsmc: error: out of memory; ask for less (fewer steps, wolves, runs, samples or "
+            "boxes) or run on a machine with more memory",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    except RecursionError:  # last resort: an input nested deeper than any reader expected
+        if debug:
+            traceback.print_exc()
+        print(
+            "armsmc: error: an input is nested too deeply to be read (a JSON or TOML file, or "
+            "an expression); give a flatter one",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+
+
+def _memory_limit(argv: list[str]) -> list[str]:
+    """Take ``--memory-limit GB`` (or ``--memory-limit=GB``) out of ``argv``, wherever it
+    is, and set it (:func:`armsmc.limits.set_memory_limit`, inherited by the processes a
+    command starts)."""
+    out, value, it = [], None, iter(argv)
+    for a in it:
+        if a == "--memory-limit":
+            value = next(it, None)
+            if value is None:
+                raise UsageError("--memory-limit needs a number of GB (e.g. --memory-limit 64)")
+        elif a.startswith("--memory-limit="):
+            value = a.partition("=")[2]
+        else:
+            out.append(a)
+    if value is not None:
+        set_memory_limit(value)
+    return out
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..errors import ArmsmcError
 from ..io import distinct_outputs, is_stream, output_file, output_stream_file
+from ..limits import check_memory, trajectory_bytes
 from .common import EXIT_OK, UsageError, emit_json
 from .scenario import add_scenario_args, scenario_from_args
 
@@ -84,6 +85,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         except ArmsmcError as exc:
             raise UsageError(f"--compare: {exc}") from None
     scn, gains = scenario_from_args(args)
+    if args.out or args.save_run:  # the trajectory as text too (CSV, JSON)
+        check_memory(
+            f"writing a run of {scn.n_steps} steps of {scn.n} joints",
+            trajectory_bytes(scn.n_steps, scn.n, csv=True),
+            reduce="a shorter --horizon or a larger --dt",
+        )
     if args.integrator == "cvodes":
         from ..sim.cvodes import simulate_cvodes
 

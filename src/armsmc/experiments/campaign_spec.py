@@ -368,6 +368,27 @@ class CampaignSpec:
             raise ParameterError("mc must be a MonteCarlo")
         for v in variants:
             v.apply(self.scenario)  # errors name the variant
+        self.check_memory()
+
+    def check_memory(self) -> float:
+        """Refuse (one line, :class:`armsmc.limits.LimitError`) a campaign whose runs,
+        Monte Carlo cases and one tuning run's population need more memory than is
+        available, before any task is made; returns the estimate in bytes."""
+        from .. import limits
+
+        scn = self.scenario
+        runs = len(self.seeds) * len(self.optimizers) * len(self.variants)
+        need = (
+            limits.runs_bytes(runs, self.iterations, self.mc.cases)
+            + limits.population_bytes(self.wolves, len(scn.gain_names), scn.n, self.iterations)
+            + limits.rollout_input_bytes(scn.n_steps, scn.n)
+        )
+        return limits.check_memory(
+            f"a campaign of {runs} runs ({self.wolves} wolves x {self.iterations} iterations, "
+            f"{self.mc.cases} Monte Carlo cases each)",
+            need,
+            reduce="fewer --runs/--seeds, --optimizers or --variant, a smaller --mc or --wolves",
+        )
 
     # ----------------------------------------------------------------- derived
     def variant_scenario(self, label: str) -> Scenario:

@@ -33,6 +33,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError, closest, shorten
+from ..limits import check_physical
 from .description import ArmDescription
 from .planar import N_MAX, PlanarModel, derive_planar, param_names, state_names
 from .symcas import matrix_to_casadi
@@ -69,7 +70,8 @@ def _check_value(arm: str, name: str, value: object) -> float:
             raise ParameterError(f"arm {arm}: g must be >= 0; got {shorten(value)}")
     elif v <= 0.0:
         raise ParameterError(f"arm {arm}: {name} must be > 0; got {shorten(value)}")
-    return v
+    kind = "gravity" if name == "g" else ("mass" if name[0] == "M" else "length")
+    return check_physical(kind, f"arm {arm}: {name}", v)
 
 
 #: Arms shipped with the package (files in ``armsmc/arms/``), by name.

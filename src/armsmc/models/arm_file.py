@@ -101,6 +101,15 @@ def check_mass_matrix(
     B_f = desc.casadi_functions()[0]
     par = [desc.parameters[k] for k in desc.param_names]
     B = B_f(np.zeros(2 * desc.n), par).full()
+    if not np.all(np.isfinite(B)):
+        bad = sorted(
+            {desc.joints[i].name for i, _ in zip(*np.nonzero(~np.isfinite(B)), strict=True)}
+        )
+        raise ParameterError(
+            f"{where}: the mass matrix at q = 0 is not finite (it overflows at joint "
+            f"{', '.join(repr(b) for b in bad)}): a mass, inertia or length too large to compute "
+            "with; give values in SI units (kg, m, kg m²)"
+        )
     scale = float(np.abs(B).max())
     for k in reversed(range(desc.n)):
         sub = B[k:, k:]

@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
+from ..limits import check_physical
 
 KINDS = ("revolute", "prismatic")
 _TOL = 1e-9
@@ -98,7 +99,11 @@ class Joint:
                 raise ParameterError(f"{w}: axis must be non-zero, got {axis}")
             axis = tuple(a / norm for a in axis)
         object.__setattr__(self, "axis", axis)
-        object.__setattr__(self, "origin_xyz", _vec3(f"{w}: origin_xyz", self.origin_xyz))
+        xyz = _vec3(f"{w}: origin_xyz", self.origin_xyz)
+        for k, x in enumerate(xyz):
+            if isinstance(x, float):
+                check_physical("length", f"{w}: origin_xyz[{k}]", x)
+        object.__setattr__(self, "origin_xyz", xyz)
         object.__setattr__(self, "origin_rpy", _vec3(f"{w}: origin_rpy", self.origin_rpy))
 
 
@@ -143,6 +148,14 @@ class Link:
         flat = [x for r in inertia for x in r]
         if isinstance(mass, float) and mass < 0:
             raise ParameterError(f"{w}: mass must be >= 0, got {mass}")
+        if isinstance(mass, float):
+            check_physical("mass", f"{w}: mass", mass)
+        for k, x in enumerate(com):
+            if isinstance(x, float):
+                check_physical("length", f"{w}: com[{k}]", x)
+        for k, x in enumerate(flat):
+            if isinstance(x, float):
+                check_physical("inertia", f"{w}: inertia[{k // 3}][{k % 3}]", x)
         if not _all_float(flat):
             return
         a = np.array(inertia, dtype=float)
@@ -188,7 +201,11 @@ class Chain:
                 raise ParameterError(f"chain: links[{k}] is not a Link: {link!r}")
         object.__setattr__(self, "joints", joints)
         object.__setattr__(self, "links", links)
-        object.__setattr__(self, "gravity", _vec3("chain: gravity", self.gravity))
+        grav = _vec3("chain: gravity", self.gravity)
+        for k, x in enumerate(grav):
+            if isinstance(x, float):
+                check_physical("gravity", f"chain: gravity[{k}]", x)
+        object.__setattr__(self, "gravity", grav)
 
     @property
     def n(self) -> int:

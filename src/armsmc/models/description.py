@@ -42,6 +42,7 @@ from functools import cached_property
 import casadi as ca
 
 from ..errors import ParameterError, closest, shorten
+from ..limits import check_joints
 from .chain import Chain, Joint, Link, bias, gravity, kinetic_energy, mass_matrix, rnea
 from .chain import potential_energy as _potential
 
@@ -145,6 +146,7 @@ class ArmDescription:
         w = f"arm {self.name}"
         if not self.joints:
             raise ParameterError(f"{w}: needs at least one joint")
+        check_joints(len(self.joints), w)
         params = dict(self.parameters)
         for k, v in params.items():
             if not isinstance(k, str) or not PARAM_NAME.fullmatch(k) or keyword.iskeyword(k):

@@ -20,6 +20,7 @@ from ..control.laws import LawSpec, reference
 from ..control.registry import controller as controller_entry
 from ..errors import ParameterError
 from ..io import write_output_text
+from ..limits import check_memory, trajectory_bytes
 from ..params import SLIDING, Gains, Scenario
 from .codegen import BuildKey, Library, load
 
@@ -362,6 +363,11 @@ def simulate(
     ((501, 2), False)
     """
     gains = gains or scn.gains
+    check_memory(
+        f"a run of {scn.n_steps} steps of {scn.n} joints",
+        trajectory_bytes(scn.n_steps, scn.n),
+        reduce="a shorter --horizon or a larger --dt",
+    )
     lib = library(scn, gains.controller, backend=backend, specialise=specialise)
     ins = _inputs(scn, gains, disturbance)
     X = lib.call("armsmc_traj", *ins)[0]  # (n_x, n), a view of an (n, n_x) array

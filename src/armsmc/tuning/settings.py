@@ -242,6 +242,28 @@ class TuneSettings:
             return 0.0
         return float(self.total_budget - self.wolves * (self.optimizer_iterations + 1))
 
+    def check_memory(self, scn: Scenario) -> float:
+        """Refuse (one line, :class:`armsmc.limits.LimitError`) a run whose population,
+        iterations and rollout inputs need more memory than is available
+        (:func:`armsmc.limits.population_bytes`, :func:`~armsmc.limits.rollout_input_bytes`),
+        before the population is drawn; returns the estimate in bytes."""
+        from .. import limits
+
+        names = (
+            scn.gain_names
+            if self.controller == TUNED_CONTROLLER
+            else controller_entry(self.controller).tuning_names(scn.n)
+        )
+        need = limits.population_bytes(
+            self.wolves, len(names), scn.n, self.optimizer_iterations
+        ) + limits.rollout_input_bytes(scn.n_steps, scn.n)
+        return limits.check_memory(
+            f"tuning {self.wolves} wolves x {self.optimizer_iterations} iterations of "
+            f"{scn.n_steps} steps",
+            need,
+            reduce="a smaller --wolves, --iterations or --budget",
+        )
+
     def resolve(self, scn: Scenario) -> TuneSettings:
         """A copy with the seed drawn (if None), the default emphasis and the bounds of
         every gain (2n + 3 for n joints)."""

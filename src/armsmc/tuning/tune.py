@@ -593,6 +593,7 @@ def tune(
     settings = settings or TuneSettings()
     if not isinstance(settings, TuneSettings):
         raise ParameterError(f"settings must be a TuneSettings; got {type(settings).__name__}")
+    settings.check_memory(scn)  # before any population is drawn
     if settings.method in PEER_METHODS:
         if resume:
             raise TuneError(f"--resume: {settings.method} runs keep no checkpoint (rerun it)")
