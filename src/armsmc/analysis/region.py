@@ -61,7 +61,7 @@ import numpy as np
 
 from .. import __version__
 from ..control import laws
-from ..errors import ParameterError
+from ..errors import ParameterError, shorten
 from ..params import GAIN_NAMES, ArmParams, Gains, Scenario
 from .region_problem import (
     Problem,
@@ -676,47 +676,135 @@ def sampled_data(
 # =========================================================================== replay
 
 
+#: Keys a replayed counterexample must have (a record of a region report's ``--json``).
+REPLAY_KEYS = ("q", "dq", "t", "plant", "d", "joint", "gains", "arm", "reaching",
+               "reference_expr", "eta")  # fmt: skip
+
+
+def _replay_number(key: str, v, *, lo: float | None = None, strict: bool = False) -> float:
+    """A finite real number of a counterexample (``>= lo``, or ``> lo`` with ``strict``)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ParameterError(f"replay: {key} must be a finite number; got {shorten(v)}")
+    v = float(v)
+    if lo is not None and (v <= lo if strict else v < lo):
+        raise ParameterError(f"replay: {key} must be {'>' if strict else '>='} {lo:g}; got {v:g}")
+    return v
+
+
+def _replay_vector(key: str, v, n: int) -> np.ndarray:
+    if not isinstance(v, list) or len(v) != n:
+        raise ParameterError(
+            f"replay: {key} must be a list of {n} numbers (one per joint); got {shorten(v)}"
+        )
+    return np.array([_replay_number(f"{key}[{i}]", x) for i, x in enumerate(v)], float)
+
+
+def replay_record(cex: object) -> dict:
+    """The fields of a counterexample record, validated one by one (the types, the joint
+    count of the paper's arm, ``joint`` in ``1 … n``, the gains and parameters through
+    :class:`~armsmc.params.Gains` and :class:`~armsmc.params.ArmParams`, the reference
+    through the expression whitelist), as ``{q, dq, d, t, joint (0-based), gains, arm,
+    plant, reaching, switching, phi, reference, eta, eps}``.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the field, what is allowed and what was given.
+    """
+    from ..params import REACHING, SWITCHING
+
+    if not isinstance(cex, dict):
+        raise ParameterError(
+            f"replay: a counterexample must be a JSON object; got {type(cex).__name__}"
+        )
+    missing = [k for k in REPLAY_KEYS if k not in cex]
+    if missing:
+        raise ParameterError(
+            f"replay: the counterexample lacks {', '.join(missing)} (a record of a region "
+            "report's region.counterexamples)"
+        )
+    names = ArmParams().names()
+    n = ArmParams().n  # region checks run on the paper's arm
+    out: dict = {}
+    for key in ("arm", "plant"):
+        v = cex[key]
+        if not isinstance(v, dict) or set(v) != set(names):
+            raise ParameterError(
+                f"replay: {key} must map each of {', '.join(names)} to a number; got {shorten(v)}"
+            )
+        try:
+            out[key] = ArmParams(**{k: _replay_number(f"{key}.{k}", v[k]) for k in names})
+        except ParameterError as exc:
+            raise ParameterError(f"replay: {key}: {exc}") from None
+    g = cex["gains"]
+    if not isinstance(g, dict) or set(g) != set(GAIN_NAMES):
+        raise ParameterError(
+            f"replay: gains must map each of {', '.join(GAIN_NAMES)} to a number; got {shorten(g)}"
+        )
+    try:
+        out["gains"] = Gains("nsmc", *(_replay_number(f"gains.{k}", g[k]) for k in GAIN_NAMES), n=n)
+    except ParameterError as exc:
+        raise ParameterError(f"replay: {exc}") from None
+    for key in ("q", "dq", "d"):
+        out[key] = _replay_vector(key, cex[key], n)
+    if cex["t"] is None:
+        raise ParameterError(
+            "replay: this counterexample has reference boxes, not a time t; "
+            "replay needs the scenario's reference at a time"
+        )
+    out["t"] = _replay_number("t", cex["t"])
+    j = cex["joint"]
+    if isinstance(j, bool) or not isinstance(j, int) or not 1 <= j <= n:
+        raise ParameterError(
+            f"replay: joint must be an integer in 1 … {n} (1-based, the arm has {n} joints); "
+            f"got {shorten(j)}"
+        )
+    out["joint"] = j - 1
+    for key, allowed, default in (("reaching", REACHING, None), ("switching", SWITCHING, "sign")):
+        v = cex.get(key, default)
+        if not isinstance(v, str) or v not in allowed:
+            raise ParameterError(
+                f"replay: {key} must be one of {', '.join(allowed)}; got {shorten(v)}"
+            )
+        out[key] = v
+    out["phi"] = _replay_number("phi", cex.get("phi", 0.05), lo=0.0, strict=True)
+    out["eta"] = _replay_number("eta", cex["eta"], lo=0.0)
+    out["eps"] = _replay_number("eps", cex.get("eps", 0.0), lo=0.0)
+    ref = cex["reference_expr"]
+    if not isinstance(ref, list) or len(ref) != n or not all(isinstance(r, str) for r in ref):
+        raise ParameterError(
+            f"replay: reference_expr must be a list of {n} expressions in t; got {shorten(ref)}"
+        )
+    out["reference"] = tuple(ref)
+    return out
+
+
 def replay(cex: dict, *, eta: float | None = None) -> dict:
     """Re-evaluate one counterexample with :func:`armsmc.analysis.audit.sdot_function`.
 
     ``cex`` is a counterexample record of a region report (it carries ``q, dq, t, plant,
     d, joint`` and the scenario keys ``gains, arm, reaching, switching, phi, reference,
-    eta``). Returns ``s, sdot, margin`` (the margin of the record's joint) and whether it is
-    still positive.
+    eta``), validated field by field (:func:`replay_record`). Returns ``s, sdot, margin``
+    (the margin of the record's joint) and whether it is still positive.
     """
     from .audit import sdot_function
 
-    try:
-        gains = [float(cex["gains"][k]) for k in GAIN_NAMES]
-        arm = [float(cex["arm"][k]) for k in ArmParams().names()]
-        plant = [float(cex["plant"][k]) for k in ArmParams().names()]
-        q, dq, d = (np.asarray(cex[k], float) for k in ("q", "dq", "d"))
-        i = int(cex["joint"]) - 1
-        eta = float(cex["eta"] if eta is None else eta)
-        reaching = str(cex["reaching"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ParameterError(f"replay: the counterexample lacks or mangles {exc}") from None
-    if cex.get("t") is None:
-        raise ParameterError(
-            "replay: this counterexample has reference boxes, not a time t; "
-            "replay needs the scenario's reference at a time"
-        )
-    spec = laws.LawSpec(
-        "sliding", reaching, str(cex.get("switching", "sign")), tuple(cex["reference_expr"])
-    )
+    r = replay_record(cex)
+    i = r["joint"]
+    eta = r["eta"] if eta is None else _replay_number("eta", eta, lo=0.0)
+    spec = laws.LawSpec("sliding", r["reaching"], r["switching"], r["reference"])
     f = sdot_function(spec)
-    cfg = [float(cex.get("phi", 0.05)), math.inf, math.inf]
-    s, sdot, _ = (
-        np.array(v, float).ravel()
-        for v in f(np.concatenate([q, dq]), float(cex["t"]), gains, arm, plant, cfg, d)
-    )
+    cfg = [r["phi"], math.inf, math.inf]
+    x = np.concatenate([r["q"], r["dq"]])
+    args = (r["gains"].as_vector(), r["arm"].as_vector(), r["plant"].as_vector(), cfg, r["d"])
+    s, sdot, _ = (np.array(v, float).ravel() for v in f(x, r["t"], *args))
     margin = float(s[i] * sdot[i] + eta * abs(s[i]))
     return {
         "joint": i + 1,
         "s": s.tolist(),
         "sdot": sdot.tolist(),
         "margin": margin,
-        "violates": bool(margin > 0 and abs(s[i]) >= float(cex.get("eps", 0.0))),
+        "violates": bool(margin > 0 and abs(s[i]) >= r["eps"]),
     }
 
 

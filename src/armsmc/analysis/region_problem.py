@@ -13,8 +13,9 @@
 from __future__ import annotations
 
 import math
+import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
 
@@ -22,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..control import laws
-from ..errors import ParameterError
+from ..errors import ParameterError, closest, shorten
 from ..params import GAIN_NAMES, ArmParams, Scenario
 from .interval import IntervalFunction
 
@@ -45,34 +46,44 @@ _DISCONTINUOUS = {
 
 
 def _pair(where: str, v) -> tuple[float, float]:
-    try:
-        lo, hi = (float(_num(x, where)) for x in v)
-    except (TypeError, ValueError):
-        raise ParameterError(f"region.{where} must be a pair [lo, hi]; got {v!r}") from None
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise ParameterError(f"region.{where} must be a pair [lo, hi]; got {shorten(v)}")
+    lo, hi = (float(_num(x, where)) for x in v)
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
         raise ParameterError(f"region.{where} needs finite lo <= hi; got [{lo}, {hi}]")
     return lo, hi
 
 
 def _num(x, where: str) -> float:
+    """A number of a region file: a TOML number, or ``"pi"``, ``"-pi"``, ``"k*pi"`` with
+    ``k`` a decimal number."""
     if isinstance(x, bool):
         raise ParameterError(f"region.{where}: expected a number; got {x!r}")
     if isinstance(x, (int, float)):
         return float(x)
-    if isinstance(x, str):
+    if isinstance(x, str) and len(x) <= 64:
         t = x.strip().replace(" ", "")
         sign = -1.0 if t.startswith("-") else 1.0
-        t = t.lstrip("+-")
-        k = 1.0
-        if t.endswith("*pi") or t == "pi":
-            k = float(t[:-3]) if t.endswith("*pi") else 1.0
-            return sign * k * math.pi
-    raise ParameterError(f"region.{where}: expected a number (or 'pi', 'k*pi'); got {x!r}")
+        if t[:1] in ("+", "-"):
+            t = t[1:]
+        if t == "pi":
+            return sign * math.pi
+        if t.endswith("*pi") and _DECIMAL.fullmatch(t[:-3]):
+            return sign * float(t[:-3]) * math.pi
+    raise ParameterError(
+        f"region.{where}: expected a number (or 'pi', 'k*pi' with k a number); got {shorten(x)}"
+    )
+
+
+#: ``k`` of ``"k*pi"``: a plain decimal number (no sign, no name, no expression).
+_DECIMAL = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 
 def _boxes(where: str, v, n: int) -> tuple[tuple[float, float], ...]:
     if not isinstance(v, (list, tuple)) or len(v) != n:
-        raise ParameterError(f"region.{where} needs {n} pairs [lo, hi] (one per joint); got {v!r}")
+        raise ParameterError(
+            f"region.{where} needs {n} pairs [lo, hi] (one per joint); got {shorten(v)}"
+        )
     return tuple(_pair(f"{where}[{i}]", x) for i, x in enumerate(v))
 
 
@@ -169,9 +180,15 @@ class Settings:
         for k in ("samples", "starts", "budget", "batch", "max_counterexamples"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ParameterError(f"region.search.{k} must be an integer >= 1; got {v!r}")
-        if not (0 < self.ks_rtol < 1):
-            raise ParameterError(f"region.search.ks_rtol must lie in (0, 1); got {self.ks_rtol}")
+                raise ParameterError(f"region.search.{k} must be an integer >= 1; got {shorten(v)}")
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+            raise ParameterError(
+                f"region.search.seed must be an integer in 0 … 2^63 - 1; got {shorten(seed)}"
+            )
+        r = self.ks_rtol
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0 < r < 1:
+            raise ParameterError(f"region.search.ks_rtol must lie in (0, 1); got {shorten(r)}")
 
 
 def region_from_dict(data: dict, arm: ArmParams, n: int = 2) -> tuple[Region, Settings]:
@@ -201,7 +218,13 @@ def region_from_dict(data: dict, arm: ArmParams, n: int = 2) -> tuple[Region, Se
         kw["t"] = (0.0, 10.0)
     nominal = arm.as_dict()
     plant = {}
-    for k, v in (data.get("plant") or {}).items():
+    table = data.get("plant", {})
+    if not isinstance(table, dict):
+        raise ParameterError(
+            f"region.plant must be a table of parameter = value, [lo, hi] or '±p%'; got "
+            f"{shorten(table)}"
+        )
+    for k, v in table.items():
         if k not in nominal:
             raise ParameterError(
                 f"region.plant: {k!r} is not a parameter; allowed: {', '.join(nominal)}"
@@ -220,32 +243,66 @@ def region_from_dict(data: dict, arm: ArmParams, n: int = 2) -> tuple[Region, Se
             plant[k] = _pair(f"plant.{k}", v)
         if plant[k][0] <= 0 and k != "g":
             raise ParameterError(f"region.plant.{k} must stay > 0; got {plant[k]}")
+        for end in plant[k]:  # each end a plant the arm can have (finite, in range)
+            try:
+                arm.replace(**{k: end})
+            except ParameterError as exc:
+                raise ParameterError(f"region.plant.{k}: {exc}") from None
     kw["plant"] = plant
     for k in ("D", "eta", "eps"):
         if k in data:
             kw[k] = _num(data[k], k)
-    search = data.get("search") or {}
+    search = data.get("search", {})
     if not isinstance(search, dict):
-        raise ParameterError("region.search must be a table")
-    try:
-        settings = Settings(**search)
-    except TypeError as exc:
-        raise ParameterError(f"region.search: {exc}") from None
-    return Region(**kw), settings
+        raise ParameterError(f"region.search must be a table; got {shorten(search)}")
+    allowed = tuple(f.name for f in fields(Settings))
+    for k in search:
+        if k not in allowed:
+            raise ParameterError(
+                f"region.search: unknown key {shorten(k)}{closest(k, allowed)}; allowed: "
+                f"{', '.join(allowed)}"
+            )
+    return Region(**kw), Settings(**search)
+
+
+def check_supported(arm: ArmParams) -> None:
+    """Refuse an arm the region check does not support yet (it runs on the paper's arm:
+    the error form of ṡ is derived from the paper's model).
+
+    Raises
+    ------
+    ParameterError
+        One line naming the arm.
+    """
+    if arm.model != "paper":
+        raise ParameterError(
+            f"the region check is not supported yet for arm {shorten(arm.model)}; region "
+            "checks run on the paper's arm (--arm paper, the default)"
+        )
 
 
 def load_region(path: str | Path, arm: ArmParams | None = None) -> tuple[Region, Settings]:
-    """Read the ``[region]`` table of a TOML file."""
+    """Read the ``[region]`` table of a TOML file (every field checked: one line naming
+    the field, :class:`~armsmc.errors.ParameterError`)."""
     path = Path(path)
+    arm = arm or ArmParams()
+    check_supported(arm)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ParameterError(f"--region: cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(
+            f"--region: {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start}); give a TOML file with a [region] table"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"--region: {path} is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ParameterError(f"--region: {path} is nested too deeply to be a region file") from None
     if "region" not in data:
         raise ParameterError(f"--region: {path} has no [region] table")
-    return region_from_dict(data["region"], arm or ArmParams())
+    return region_from_dict(data["region"], arm)
 
 
 # =========================================================================== the problem
@@ -476,6 +533,7 @@ def build_problem(
     the lifted problem certifies the region, while its points need not be region points)
     on which the model terms no longer couple ``t`` and ``e``.
     """
+    check_supported(scn.arm)
     spec = spec or laws.LawSpec.for_scenario(scn)
     if spec.law != "sliding":
         raise ParameterError(

@@ -18,7 +18,7 @@ from ..analysis.audit import FAIL, AuditReport, audit, check_name, fmt, verdict_
 from ..analysis.region import replay, run
 from ..analysis.region_problem import load_region
 from ..errors import ParameterError
-from ..io import output_folder
+from ..io import derived_output, output_folder
 from ..reports.audit import (
     check_files,
     dump_json,
@@ -216,37 +216,67 @@ def _cmd_region_or_replay(args) -> int | None:
 
 
 def _cmd_replay(args) -> int:
-    try:
-        data = json.loads(Path(args.replay).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UsageError(f"--replay: cannot read {args.replay}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"--replay: {args.replay} is not JSON ({exc.msg})") from None
-    cexs = data.get("region", {}).get("counterexamples") if isinstance(data, dict) else None
+    data = _read_replay(args.replay)
+    region = data.get("region") if isinstance(data, dict) else None
+    if region is not None and not isinstance(region, dict):
+        raise UsageError(f"--replay: {args.replay}: region must be an object; got "
+                         f"{type(region).__name__}")  # fmt: skip
+    cexs = region.get("counterexamples") if region is not None else None
     if cexs is None and isinstance(data, dict) and "joint" in data:
         cexs = [data]
+    if cexs is not None and not isinstance(cexs, list):
+        raise UsageError(f"--replay: {args.replay}: region.counterexamples must be a list; "
+                         f"got {type(cexs).__name__}")  # fmt: skip
     if not cexs:
         raise UsageError(f"--replay: {args.replay} holds no counterexamples")
     if not (1 <= args.index <= len(cexs)):
         raise UsageError(f"--index must lie in 1..{len(cexs)}; got {args.index}")
+    cex = cexs[args.index - 1]
     try:
-        out = replay(cexs[args.index - 1])
+        out = replay(cex)
     except ParameterError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError(f"--replay {args.replay}: {exc}") from None
+    recorded = cex.get("margin")
+    if not (isinstance(recorded, (int, float)) and not isinstance(recorded, bool)):
+        recorded = None
     if args.json:
-        emit_json({"replay": out, "recorded_margin": cexs[args.index - 1].get("margin")})
+        emit_json({"replay": out, "recorded_margin": recorded})
     else:
         print(
-            f"joint {out['joint']}: margin {out['margin']:.6g} (recorded "
-            f"{cexs[args.index - 1].get('margin')}); "
+            f"joint {out['joint']}: margin {out['margin']:.6g} (recorded {recorded}); "
             f"{'violates' if out['violates'] else 'does not violate'} the condition"
         )
     return EXIT_OK if out["violates"] else EXIT_CHECK_FAILED
 
 
+def _read_replay(path: Path) -> object:
+    """The JSON of ``--replay FILE``: one line (exit 2) for a file that cannot be read, is
+    not UTF-8 text, not JSON, or nested too deeply to be a region report."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"--replay: cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"--replay: {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+            f"offset {exc.start}); give the JSON of a region report"
+        ) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"--replay: {path} is not JSON ({exc.msg})") from None
+    except RecursionError:
+        raise UsageError(f"--replay: {path} is nested too deeply to be a region report") from None
+
+
 def _cmd_region(args) -> int:
     if getattr(args, "table1", False):
         raise UsageError("--region does not take --table1 (it writes its own report)")
+    if args.name is not None:
+        try:
+            check_name(args.name)  # a file stem: the report stays inside --out-dir
+        except ParameterError as exc:
+            raise UsageError(str(exc)) from None
     scn, gains = scenario_from_args(args)
     try:
         region, settings = load_region(args.region, scn.arm)
@@ -255,6 +285,9 @@ def _cmd_region(args) -> int:
                 raise ParameterError(f"--budget must be >= 1; got {args.budget}")
             settings = replace(settings, budget=args.budget)
         name = args.name or f"region-{args.preset or gains.controller}-{scn.reaching}"
+        if not getattr(args, "check", False):  # the report's files, before any work
+            for suffix in (".json", ".md", *(f"-slice{i + 1}.png" for i in range(scn.n))):
+                derived_output(args.out_dir, f"{name}{suffix}", what="the region report")
         rep = run(
             scn,
             gains,
