@@ -461,10 +461,15 @@ def read_private_bytes(path: str | os.PathLike) -> bytes | None:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
     except OSError:
         return None
-    with os.fdopen(fd, "rb") as fh:
-        if not _private_stat(os.fstat(fh.fileno())):
+    try:
+        if not _private_stat(os.fstat(fd)):  # a folder, a device, another user's file
             return None
-        return fh.read()
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            return fh.read()
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
 
 
 def write_private_bytes(path: str | os.PathLike, data: bytes, mode: int = 0o600) -> Path:

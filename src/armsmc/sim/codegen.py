@@ -42,6 +42,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -340,6 +341,17 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     lib = library_path(source, cc, flags)
     if _valid(lib):
         return lib
+    for entry in (lib, lib.with_suffix(".sha256")):  # what a rebuild would have to replace
+        try:
+            st = os.lstat(entry)
+        except OSError:
+            continue
+        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise BuildError(
+                f"the cache entry {entry} is {kind}, not a library armsmc built; remove it "
+                "to use compiled code again"
+            )
     # Build in a private folder under the final file name, so that the binary does not
     # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
     try:
