@@ -1,8 +1,8 @@
 """The shape of the package: the import graph between modules runs down the pipeline only,
 with no cycles (imports inside functions included), and no module or function is too large.
 
-Layers, from the bottom: ``errors``; ``io``, ``expr``, ``cache`` and ``text``; ``models``;
-the settings (``params``, ``limits``); ``control`` (the controller families, and the
+Layers, from the bottom: ``errors``; ``io``, ``expr``, ``cache``, ``text`` and ``limits``;
+``models``; the settings (``params``); ``control`` (the controller families, and the
 experiment that names them: ``control.scenario``, ``control.scenario_file``); ``sim``;
 ``analysis`` and ``tuning``; ``experiments``; ``reports``; ``cli``. A module may import its
 own layer (with no cycle) and any layer below it. Run as a script for the counts::
@@ -31,7 +31,7 @@ LAYERS = {
     "models": 2,
     "params": 3,
     "scenario_file": 3,
-    "limits": 3,
+    "limits": 1,
     "control": 4,
     "sim": 5,
     "analysis": 6,

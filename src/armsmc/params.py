@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import limits as _limits
 from .errors import ParameterError, _real, finite, nonnegative, positive, shorten  # noqa: F401
 
 #: Most joints of a ``planar-N`` arm.
@@ -157,6 +158,8 @@ class ArmParams(_Named):
             for nm in names:
                 v = values.get(nm, ARM_DEFAULTS[nm[0]])
                 vals[nm] = nonnegative("arm", nm, v) if nm == "g" else positive("arm", nm, v)
+                kind = "gravity" if nm == "g" else ("mass" if nm[0] == "M" else "length")
+                _limits.check_physical(kind, f"arm.{nm}", vals[nm])
         else:
             from .models.arm import check_values, default_values
 
@@ -198,9 +201,9 @@ class ArmParams(_Named):
 
 # --------------------------------------------------------------------------- plant
 
-#: Most integration steps one rollout may take (a recorded trajectory, its signals and the
-#: disturbance input take about 130 bytes per step: 2·10⁶ steps ≈ 260 MB).
-MAX_STEPS = 2_000_000
+#: Most integration steps one rollout may take (:data:`armsmc.limits.MAX_STEPS`; a recorded
+#: trajectory of the paper's arm takes about 180 bytes per step: 2·10⁶ steps ≈ 360 MB).
+MAX_STEPS = _limits.MAX_STEPS
 #: Integrators of the closed loop (``numerics.integrator``).
 INTEGRATORS = ("rk4",)
 

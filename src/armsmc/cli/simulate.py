@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from ..errors import ArmsmcError
-from ..io import is_stream, output_file, output_stream_file
+from ..io import distinct_outputs, is_stream, output_file, output_stream_file
+from ..limits import check_memory, trajectory_bytes
 from ..reports.figures import plot_simulation
 from .common import EXIT_OK, UsageError, emit_json
 from .scenario import add_scenario_args, scenario_from_args
@@ -88,6 +89,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     to_stdout = args.out is not None and is_stream(args.out)
     if to_stdout and args.json:
         raise UsageError(f"--out {args.out} and --json both write to standard output; drop one")
+    distinct_outputs({"--out": args.out, "--plot": args.plot, "--save-run": args.save_run})
     if args.compare and not args.plot:
         raise UsageError("--compare needs --plot FILE.png (the overlay is a figure)")
     compared = []
@@ -97,6 +99,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         except ArmsmcError as exc:
             raise UsageError(f"--compare: {exc}") from None
     scn, gains = scenario_from_args(args)
+    if args.out or args.save_run:  # the trajectory as text too (CSV, JSON)
+        check_memory(
+            f"writing a run of {scn.n_steps} steps of {scn.n} joints",
+            trajectory_bytes(scn.n_steps, scn.n, csv=True),
+            reduce="a shorter --horizon or a larger --dt",
+        )
     if args.integrator == "cvodes":
         from ..sim.cvodes import simulate_cvodes
 

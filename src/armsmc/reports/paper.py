@@ -57,7 +57,7 @@ def _signal_figure(sims, names, signal, ylabel, title, path, *, reference=False)
     from .figures import save_figure
 
     save_figure(_signal_axes(sims, names, signal, ylabel, title, reference=reference),
-                path, dpi=FIG_DPI)  # fmt: skip
+                path, dpi=FIG_DPI, follow_links=False)  # fmt: skip
 
 
 def _signal_axes(sims, names, signal, ylabel, title, *, reference=False):
@@ -175,7 +175,7 @@ def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]
     files.append("fig_torque.png")
 
     fig = _convergence_axes(tuning)
-    save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI)
+    save_figure(fig, out / "fig7_convergence.png", dpi=FIG_DPI, follow_links=False)
     files.append("fig7_convergence.png")
 
     plt = _plt()
@@ -192,7 +192,7 @@ def write_figures(out: Path, sims: dict, noisy: dict, tuning: dict) -> list[str]
     ax[0].legend(fontsize=7)
     fig.suptitle("Fig. 8: tracking error under the random disturbance of eq. 29")
     fig.tight_layout()
-    save_figure(fig, out / "fig8_noise.png", dpi=FIG_DPI)
+    save_figure(fig, out / "fig8_noise.png", dpi=FIG_DPI, follow_links=False)
     files.append("fig8_noise.png")
     return files
 
@@ -457,9 +457,9 @@ def write_reproduction(out: Path, rep, *, progress: bool = True) -> dict:
     figures = write_figures(out, rep.sims, rep.noisy, rep.tuning)
     results["figures"] = figures
     timings = {**rep.timings, "report": time.perf_counter() - t0}
-    atomic_write_json(out / "results.json", clean(results))
-    atomic_write_text(out / "README.md", render_readme(clean(results)))
-    atomic_write_json(out / "timings.json", clean(timings))
+    atomic_write_json(out / "results.json", clean(results), follow_links=False)
+    atomic_write_text(out / "README.md", render_readme(clean(results)), follow_links=False)
+    atomic_write_json(out / "timings.json", clean(timings), follow_links=False)
     if progress:
         print(f"wrote {out}/README.md, results.json, timings.json and {len(figures)} figures",
               file=sys.stderr, flush=True)  # fmt: skip

@@ -14,6 +14,7 @@ import ctypes
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 from functools import lru_cache
@@ -94,6 +95,17 @@ def compile_library(source: str, *, cc: str | None = None, flags=CFLAGS) -> Path
     if _valid(lib):
         cache.touch(lib)  # the least recently used entries go first (armsmc.cache)
         return lib
+    for entry in (lib, lib.with_suffix(".sha256")):  # what a rebuild would have to replace
+        try:
+            st = os.lstat(entry)
+        except OSError:
+            continue
+        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise BuildError(
+                f"the cache entry {entry} is {kind}, not a library armsmc built; remove it "
+                "to use compiled code again"
+            )
     # Build in a private folder under the final file name, so that the binary does not
     # depend on a temporary name (reproducible bytes) and concurrent builds never collide.
     try:

@@ -338,18 +338,14 @@ def sensitivity_step_function(step: ca.Function) -> ca.Function:
 def generate_source(key: BuildKey) -> str:
     """The C source of one library, as text: CasADi's generated functions and the driver."""
     fns = build_functions(key)
-    name = key.name  # before the chdir: it may read an arm file by a relative path
+    name = key.name
     with tempfile.TemporaryDirectory(prefix="armsmc-gen-") as tmp:
-        cwd = os.getcwd()
-        os.chdir(tmp)
-        try:
-            cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            for f in fns.values():
-                cg.add(f)
-            cg.generate()
-            text = Path(f"{name}.c").read_text(encoding="utf-8")
-        finally:
-            os.chdir(cwd)
+        # written into the temporary folder by its prefix: the working directory never
+        # changes (relative arm files, and other threads, keep their meaning)
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in fns.values():
+            cg.add(f)
+        text = Path(cg.generate(tmp + os.sep)).read_text(encoding="utf-8")
     # No user text in the C, comments included: the reference is named by a digest of its
     # canonical text (the expressions themselves are in MANIFEST.json and in the scenario).
     ref_digest = _sha256("\n".join(key.spec.reference).encode())[:16]
