@@ -23,23 +23,26 @@ PLANAR_MAX = 6
 ARM_MODELS = ("paper", *(f"planar-{n}" for n in range(1, PLANAR_MAX + 1)))
 
 
+def _arm(model: object):
+    """The description of the arm ``model`` (:func:`armsmc.models.arm.describe`: one
+    interface for every arm), or one line naming the allowed arms."""
+    from .errors import closest
+    from .models.arm import ALLOWED, SHIPPED, describe
+
+    if isinstance(model, str) and (model in ARM_MODELS or model.split("?")[0] in SHIPPED
+                                   or "." in model):  # fmt: skip
+        return describe(model)
+    hint = closest(model, ARM_MODELS + tuple(SHIPPED)) if isinstance(model, str) else ""
+    raise ParameterError(f"arm model {shorten(model)} is not known{hint}; allowed: {ALLOWED}")
+
+
 def arm_joints(model: object) -> int:
-    """Number of joints of the arm model ``model`` (``paper``: 2, ``planar-N``: N; a shipped
-    arm or an arm file: its joint count, :func:`armsmc.models.arm.describe`).
+    """Number of joints of the arm ``model``.
 
     >>> arm_joints("planar-3")
     3
     """
-    from .errors import closest
-
-    if isinstance(model, str) and model in ARM_MODELS:
-        return 2 if model == "paper" else int(model.split("-")[1])
-    from .models.arm import ALLOWED, SHIPPED, arm_size
-
-    if isinstance(model, str) and (model.split("?")[0] in SHIPPED or "." in model):
-        return arm_size(model)
-    hint = closest(model, ARM_MODELS + tuple(SHIPPED)) if isinstance(model, str) else ""
-    raise ParameterError(f"arm model {shorten(model)} is not known{hint}; allowed: {ALLOWED}")
+    return _arm(model).n
 
 
 def arm_param_names(model: str) -> tuple[str, ...]:
@@ -50,30 +53,17 @@ def arm_param_names(model: str) -> tuple[str, ...]:
     >>> arm_param_names("paper")
     ('M1', 'M2', 'L1', 'L2', 'g')
     """
-    n = arm_joints(model)
-    if model not in ARM_MODELS:
-        from .models.arm import param_names_of
-
-        return param_names_of(model)
-    return (*(f"M{i}" for i in range(1, n + 1)), *(f"L{i}" for i in range(1, n + 1)), "g")
+    return _arm(model).param_names
 
 
 def arm_torque_limits(model: str) -> tuple[float, ...]:
     """The arm's own per-joint torque limits (``inf``: none; the planar arms have none)."""
-    if model in ARM_MODELS:
-        return (math.inf,) * arm_joints(model)
-    from .models.arm import torque_limits
-
-    return torque_limits(model)
+    return _arm(model).torque_limits
 
 
 def arm_has_friction(model: str) -> bool:
     """Whether the arm's plant has joint friction (never for the planar arms)."""
-    if model in ARM_MODELS:
-        return False
-    from .models.arm import has_friction
-
-    return has_friction(model)
+    return _arm(model).has_friction
 
 
 #: Defaults of every arm parameter (the paper gives none: our assumption, in every report).
@@ -153,19 +143,10 @@ class ArmParams(_Named):
                     f"arm.{shorten(k)} is not a parameter of the {model} arm"
                     f"{closest(k, names)}; allowed: {', '.join(names)}"
                 )
-        vals = {}
-        if model in ARM_MODELS:
-            for nm in names:
-                v = values.get(nm, ARM_DEFAULTS[nm[0]])
-                vals[nm] = nonnegative("arm", nm, v) if nm == "g" else positive("arm", nm, v)
-                kind = "gravity" if nm == "g" else ("mass" if nm[0] == "M" else "length")
-                _limits.check_physical(kind, f"arm.{nm}", vals[nm])
-        else:
-            from .models.arm import check_values, default_values
-
-            vals = check_values(model, {**default_values(model), **values})
-            if "g" in vals:  # a gravity magnitude (URDF arms: gravity = (0, 0, -g))
-                nonnegative("arm", "g", vals["g"])
+        desc = _arm(model)
+        vals = desc.check_values({**desc.parameters, **values})
+        if "g" in vals:  # a gravity magnitude (URDF arms: gravity = (0, 0, -g))
+            nonnegative("arm", "g", vals["g"])
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "_values", vals)
 

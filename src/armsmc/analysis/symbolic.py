@@ -65,7 +65,7 @@ def _numeric_B(arm: ArmParams):
     from ..models.arm import describe
 
     desc = describe(arm.model)
-    if desc is not None:
+    if not desc.closed_form:
         # A described arm: B from its Lagrangian by AD, not from the CRBA the law uses.
         import numpy as np
 

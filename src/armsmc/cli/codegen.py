@@ -36,7 +36,7 @@ def _folder(arm: str) -> str:
     tip = arm.partition("?tip=")[2].partition("&")[0]
     import re
 
-    name = arm if d is None else d.name + (f"-{tip}" if tip else "")
+    name = arm if d.closed_form else d.name + (f"-{tip}" if tip else "")
     return re.sub(r"[^A-Za-z0-9._-]", "_", name)
 
 

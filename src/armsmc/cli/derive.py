@@ -50,7 +50,7 @@ def _cmd_derive(args: argparse.Namespace) -> int:
         raise UsageError(f"--arm: {exc}") from None
     from ..models.arm import describe
 
-    if describe(key) is not None:
+    if not describe(key).closed_form:
         return _derive_described(args, key)
     if args.arm != "paper":
         return _derive_planar(args, n)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..experiments import reproduce as experiment
 from ..experiments.reproduce import Settings, check_inputs
 from ..io import output_folder
 from ..reports.paper import write_reproduction
@@ -84,7 +85,7 @@ def register_cli(sub) -> None:
                 print(f"fresh: {args.out}/results.json records this version's inputs")
             return EXIT_CHECK_FAILED if stale else EXIT_OK
         progress = not args.quiet and not args.json
-        results = write_reproduction(args.out, run(settings, progress=progress),
+        results = write_reproduction(args.out, experiment.run(settings, progress=progress),
                                      progress=progress)  # fmt: skip
         if args.json:
             emit_json({"claims": results["claims"], "out": str(args.out)})

@@ -75,7 +75,7 @@ def _position_notes(scn, res) -> list[str]:
     from ..models.arm import describe
 
     desc = describe(scn.arm.model)
-    if desc is None or all(j.position_limit is None for j in desc.joints):
+    if all(j.position_limit is None for j in desc.joints):  # a planar arm has no joints
         return []
     return desc.check_positions(scn.q0, res.qd, res.t) + desc.check_positions(
         None, res.q, res.t, what="the run"

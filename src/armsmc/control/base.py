@@ -178,8 +178,7 @@ def arm_functions(arm: str = "paper") -> ArmFunctions:
     file is a different arm: the cache is keyed by its description's digest)."""
     from ..models.arm import describe
 
-    d = describe(arm)
-    return _arm_functions(arm, None if d is None else d.digest)
+    return _arm_functions(arm, describe(arm).digest)
 
 
 @lru_cache(maxsize=8)
@@ -188,7 +187,7 @@ def _arm_functions(arm: str, digest: str | None) -> ArmFunctions:
 
     fB, fCq, fG = load_arm(arm).casadi_functions()  # the paper's: the graphs it always had
     d = describe(arm)
-    if d is None:
+    if d.closed_form:  # the planar arms' SymPy closed form: the laws add C q̇ + G
         return ArmFunctions(fB, fCq, fG)
     fF = d.friction_function() if d.has_friction else None
     return ArmFunctions(
@@ -241,8 +240,7 @@ def forward_method_counts(arm: str = "paper") -> dict[str, int]:
     SymPy's closed forms)."""
     from ..models.arm import describe
 
-    d = describe(arm)
-    return _forward_counts(arm, None if d is None else d.digest)
+    return _forward_counts(arm, describe(arm).digest)
 
 
 @lru_cache(maxsize=8)

@@ -50,7 +50,7 @@ def tip_mass_parameter(arm: str) -> str:
     from ..models.arm import describe
 
     d = describe(arm)
-    if d is None:
+    if d.closed_form:  # a planar arm: its tip mass
         return f"M{arm_joints(arm)}"
     mass = d.joints[-1].link.mass
     if not isinstance(mass, str) or mass.startswith("-"):
@@ -292,7 +292,7 @@ def measure(arm: str, *, quick: bool = False, repeats: int | None = None) -> dic
     from ..sim.codegen import BuildKey, load
 
     n = arm_joints(arm)
-    described = describe(arm) is not None
+    described = not describe(arm).closed_form
     scn = default_scenario(arm)
     if quick:
         scn = scn.replace(horizon=0.2)

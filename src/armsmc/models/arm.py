@@ -22,27 +22,22 @@ any process on the machine.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import re
 import time
 from dataclasses import dataclass, replace
-from functools import cache
 
 import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError, closest, shorten
-from ..limits import check_physical
 from .description import ArmDescription
 from .planar import N_MAX, PlanarModel, derive_planar, param_names, state_names
-from .symcas import matrix_to_casadi
+from .planar_arm import DEFAULT_G, DEFAULT_LENGTH, DEFAULT_MASS, PlanarArm
 
 #: Every arm name :func:`load_arm` accepts.
 ARM_NAMES = ("paper", *(f"planar-{k}" for k in range(1, N_MAX + 1)))
 
-#: Default tip mass of every link [kg], length of every link [m] and gravity [m/s²].
-DEFAULT_MASS, DEFAULT_LENGTH, DEFAULT_G = 1.0, 1.0, 9.81
 
 _PLANAR = re.compile(r"planar-([1-9][0-9]*)")
 
@@ -56,22 +51,6 @@ def default_parameters(n: int) -> dict[str, float]:
             DEFAULT_G if name == "g" else (DEFAULT_MASS if name[0] == "M" else DEFAULT_LENGTH)
         )
     return out
-
-
-def _check_value(arm: str, name: str, value: object) -> float:
-    """A parameter value: finite real, ``> 0`` for masses and lengths, ``>= 0`` for ``g``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"arm {arm}: {name} must be a real number; got {shorten(value)}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"arm {arm}: {name} must be finite; got {shorten(value)}")
-    if name == "g":
-        if v < 0.0:
-            raise ParameterError(f"arm {arm}: g must be >= 0; got {shorten(value)}")
-    elif v <= 0.0:
-        raise ParameterError(f"arm {arm}: {name} must be > 0; got {shorten(value)}")
-    kind = "gravity" if name == "g" else ("mass" if name[0] == "M" else "length")
-    return check_physical(kind, f"arm {arm}: {name}", v)
 
 
 #: Arms shipped with the package (files in ``armsmc/arms/``), by name.
@@ -152,10 +131,12 @@ def _read(path: str, opts: dict[str, str], shipped: bool) -> ArmDescription:
     return read_arm_toml(path)
 
 
-def describe(key: str) -> ArmDescription | None:
-    """The description of the arm ``key`` (:func:`arm_key`), or ``None`` for the SymPy
-    planar arms (``paper``, ``planar-N``). Files are read once per process and again when
-    they change (modification time, size or inode; and the content, within 2 s of a
+def describe(key: str) -> ArmDescription | PlanarArm:
+    """The description of the arm ``key`` (:func:`arm_key`): a
+    :class:`~armsmc.models.planar_arm.PlanarArm` for ``paper`` and ``planar-N``, an
+    :class:`~armsmc.models.description.ArmDescription` for a shipped arm or a file (one
+    interface: neither needs asking which it is). Files are read once per process and again
+    when they change (modification time, size or inode; and the content, within 2 s of a
     modification).
 
     Raises
@@ -166,8 +147,9 @@ def describe(key: str) -> ArmDescription | None:
     """
     if not isinstance(key, str):
         raise ParameterError(f"arm must be a name ({ALLOWED}); got {shorten(key)}")
-    if _joint_count(key) is not None:
-        return None
+    n = _joint_count(key)
+    if n is not None:
+        return PlanarArm(key, n)
     path, opts = _split_key(key)
     shipped = path in SHIPPED
     if shipped:
@@ -214,74 +196,40 @@ def describe(key: str) -> ArmDescription | None:
 
 def arm_size(key: str) -> int:
     """Number of joints of the arm ``key``."""
-    n = _joint_count(key)
-    return n if n is not None else describe(key).n
+    return describe(key).n
 
 
 def param_names_of(key: str) -> tuple[str, ...]:
     """Parameter names of the arm ``key``, in the order of the compiled input."""
-    n = _joint_count(key)
-    return param_names(n) if n is not None else describe(key).param_names
+    return describe(key).param_names
 
 
 def default_values(key: str) -> dict[str, float]:
     """Nominal parameter values of the arm ``key``."""
-    n = _joint_count(key)
-    return default_parameters(n) if n is not None else dict(describe(key).parameters)
+    return dict(describe(key).parameters)
 
 
 def check_values(key: str, values: dict[str, object]) -> dict[str, float]:
     """Validate a full set of parameter values of the arm ``key`` (in its order)."""
-    n = _joint_count(key)
-    if n is None:
-        return describe(key).check_values(values)
-    return {k: _check_value(key, k, values[k]) for k in param_names(n)}
+    return describe(key).check_values(values)
 
 
 def torque_limits(key: str) -> tuple[float, ...]:
     """The arm's own torque limits per joint (``inf``: none; the planar arms have none)."""
-    n = _joint_count(key)
-    return (math.inf,) * n if n is not None else describe(key).torque_limits
+    return describe(key).torque_limits
 
 
 def has_friction(key: str) -> bool:
-    n = _joint_count(key)
-    return False if n is not None else describe(key).has_friction
+    return describe(key).has_friction
 
 
 def c_tag(key: str) -> str:
     """A C-identifier-safe tag of the arm (empty for the paper's arm): ``planar3``, or the
     arm's name and the first 10 hex digits of its description's digest."""
-    if key == "paper":
-        return ""
-    if _joint_count(key) is not None:
-        return key.replace("-", "")
-    d = describe(key)
-    stem = re.sub(r"[^A-Za-z0-9]", "", d.name)[:24] or "arm"
-    return f"{stem}{d.digest[:10]}"
-
-
-@cache
-def _functions(n: int) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
-    """CasADi ``B``, ``Cq`` (``C q̇``), ``G`` and ``C`` of the n-link model, each of
-    ``(x, par)``; built as :mod:`armsmc.models.paper` builds the paper's."""
-    m = derive_planar(n)
-    names = state_names(n) + param_names(n)
-    X = {k: ca.SX.sym(k) for k in names}
-    env = {m.syms[k]: X[k] for k in names}
-    args = [ca.vertcat(*(X[k] for k in state_names(n))),
-            ca.vertcat(*(X[k] for k in param_names(n)))]  # fmt: skip
-    fB = ca.Function("B", args, [matrix_to_casadi(m.B, env)])
-    fCq = ca.Function("Cq", args, [matrix_to_casadi(m.Cqdot, env)])
-    fG = ca.Function("G", args, [matrix_to_casadi(m.G, env)])
-    fC = ca.Function("C", args, [matrix_to_casadi(m.C, env)])
-    return fB, fCq, fG, fC
+    return describe(key).c_tag
 
 
 def _arm_functions(key: str) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
-    n = _joint_count(key)
-    if n is not None:
-        return _functions(n)
     d = describe(key)
     return (*d.casadi_functions(), d.coriolis_function())
 
@@ -322,16 +270,16 @@ class Arm:
         object.__setattr__(self, "values", tuple(vals.values()))
 
     @property
-    def description(self) -> ArmDescription | None:
-        """The arm's :class:`~armsmc.models.description.ArmDescription` (``None`` for the
-        SymPy planar arms ``paper`` and ``planar-N``)."""
+    def description(self) -> ArmDescription | PlanarArm:
+        """The arm's description (:func:`describe`: a
+        :class:`~armsmc.models.planar_arm.PlanarArm` for ``paper`` and ``planar-N``)."""
         return describe(self.name)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
         """``("q1", …, "qn")`` for the planar arms; the file's joint names otherwise."""
         d = self.description
-        return state_names(self.n)[: self.n] if d is None else d.joint_names
+        return d.joint_names
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -357,7 +305,7 @@ class Arm:
     @property
     def velocity_limits(self) -> tuple[float, ...]:
         d = self.description
-        return (math.inf,) * self.n if d is None else d.velocity_limits
+        return d.velocity_limits
 
     def param_vector(self) -> np.ndarray:
         """The parameter values as a float array in :attr:`param_names` order."""
@@ -366,7 +314,7 @@ class Arm:
     def model(self) -> PlanarModel:
         """The SymPy equations of motion (:func:`armsmc.models.planar.derive_planar`) of a
         planar arm; for a described arm see :mod:`armsmc.models.rigid`."""
-        if self.description is not None:
+        if not self.description.closed_form:
             raise ParameterError(f"arm {self.name}: model() is for the planar arms")
         return derive_planar(self.n)
 
@@ -404,7 +352,7 @@ class Arm:
     def friction_function(self) -> ca.Function | None:
         """CasADi ``F(x, par)``, the plant's friction torques; ``None`` without friction."""
         d = self.description
-        return None if d is None or not d.has_friction else d.friction_function()
+        return d.friction_function() if d.has_friction else None
 
     # ------------------------------------------------------------------ NumPy evaluations
 

@@ -71,7 +71,7 @@ def compare(key: str, samples: int = SAMPLES, seed: int = 0, budget=None) -> dic
     budget = DEFAULT_BUDGET if budget is None else budget
 
     desc = describe(key)
-    if desc is None:
+    if desc.closed_form:
         raise ParameterError(f"arm {key} is a planar arm: 'armsmc derive --arm {key}'")
     t0 = time.perf_counter()
     ref = desc.casadi_functions()

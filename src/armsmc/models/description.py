@@ -299,6 +299,17 @@ class ArmDescription:
             **({} if self.inertia_check == "strict" else {"inertia_check": self.inertia_check}),
         }
 
+    #: Its equations come from the chain (Newton–Euler and composite rigid bodies), not a
+    #: closed form (:class:`armsmc.models.planar_arm.PlanarArm` is the closed-form kind).
+    closed_form = False
+
+    @property
+    def c_tag(self) -> str:
+        """A C-identifier-safe tag: the arm's name (letters and digits only) and the first 10
+        hex digits of its digest."""
+        stem = re.sub(r"[^A-Za-z0-9]", "", self.name)[:24] or "arm"
+        return f"{stem}{self.digest[:10]}"
+
     @cached_property
     def digest(self) -> str:
         """SHA-256 (hex) of :meth:`to_dict` — the arm's identity in tags and caches."""
