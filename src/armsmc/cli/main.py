@@ -22,6 +22,7 @@ from .common import EXIT_BAD_INPUT, _Parser
 COMMANDS = (
     "derive",
     "codegen",
+    "export",
     "simulate",
     "audit",
     "tune",
