@@ -50,6 +50,13 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         help="rk4 (default): the compiled fixed-step rollout; cvodes: a CVODES reference run "
         "of the same closed loop (adaptive, for checking a stiff case; output on the dt grid)",
     )
+    p.add_argument(
+        "--controller-precision",
+        choices=("double", "float"),
+        help="also run the closed loop with the law 'armsmc export' writes, compiled in this "
+        "precision, against the double plant, and report its J beside the compiled closed "
+        "loop's (README 'Deploy')",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
 
@@ -80,6 +87,31 @@ def _position_notes(scn, res) -> list[str]:
     )
 
 
+def _exported_law(scn, gains, precision: str) -> dict:
+    """J of the closed loop with the exported law in ``precision`` (and in double)."""
+    from ..sim.export.loop import simulate_exported
+
+    runs = {p: simulate_exported(scn, gains, p) for p in dict.fromkeys(("double", precision))}
+    r, held = runs[precision], scn.numerics.control_period is not None
+    return {"precision": precision, "J": r.J, "J_double": runs["double"].J,
+            "diverged": r.diverged, "t_diverged": r.t_diverged, "law_called": r.mode,
+            "period": scn.numerics.control_period or scn.dt,
+            "sampled_version": r.mode == "step" and not held}  # fmt: skip
+
+
+def _print_exported(x: dict) -> None:
+    how = ("at every RK4 stage" if x["law_called"] == "stage"
+           else f"once per period {x['period']:g} s, its torque held")  # fmt: skip
+    print(f"  exported law ({x['precision']}, {how}) against the double plant: "
+          f"J = {x['J']:.10g}")  # fmt: skip
+    if x["precision"] != "double":
+        print(f"    the exported double law in the same loop: J = {x['J_double']:.10g} "
+              f"({x['precision']} - double = {x['J'] - x['J_double']:.3g})")  # fmt: skip
+    if x["sampled_version"]:
+        print("    (a law with state runs as its sampled-data version: compare with "
+              f"--control-period {x['period']:g})")  # fmt: skip
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ..reports.figures import plot_comparison, read_run, write_run
     from ..sim.simulate import simulate
@@ -95,6 +127,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             compared.append((f, read_run(f)))
         except ArmsmcError as exc:
             raise UsageError(f"--compare: {exc}") from None
+    if args.controller_precision and args.integrator == "cvodes":
+        raise UsageError("--controller-precision runs the exported law in the RK4 loop; drop "
+                         "--integrator cvodes")  # fmt: skip
     scn, gains = scenario_from_args(args)
     if args.integrator == "cvodes":
         from ..sim.cvodes import simulate_cvodes
@@ -124,6 +159,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         ]
     summary["integrator"] = args.integrator
     summary["position_limits"] = _position_notes(scn, res)
+    exported = None
+    if args.controller_precision:
+        exported = summary["exported_law"] = _exported_law(scn, gains, args.controller_precision)
     if args.json:
         emit_json(summary)
         return EXIT_OK
@@ -135,6 +173,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"  J = inf — {res.diagnosis}")
     else:
         print(f"  J = {res.J:.10g}   ISE = " + ", ".join(f"{v:.6g}" for v in res.ise))
+    if exported:
+        _print_exported(exported)
     m = summary
     print(f"  peak |tau|: {_fmt_pair(m['peak_torque'], 'N m')}")
     print(f"  effort int tau^2 dt: {_fmt_pair(m['effort'], 'N^2 m^2 s')} "
