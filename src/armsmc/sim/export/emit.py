@@ -114,7 +114,8 @@ def literal(value: float, precision: str) -> str:
     if math.isinf(v):
         return "INFINITY" if v > 0 else "(-INFINITY)"
     if precision == "float":
-        f = np.float32(v)
+        with np.errstate(over="ignore"):
+            f = np.float32(v)
         if np.isinf(f):
             return "INFINITY" if v > 0 else "(-INFINITY)"
         a = abs(float(f))
