@@ -119,10 +119,11 @@ def _check(args: argparse.Namespace) -> int:
     print(f"check {rep.folder} ({rep.prefix}, {rep.precision}): "
           f"{'PASS' if rep.passed else 'FAIL'}")  # fmt: skip
     if rep.edited:
-        print(f"  edited: {', '.join(rep.edited)} (digest differs from manifest.json)")
+        print(f"  edited: {', '.join(rep.edited)} (not the digest manifest.json records)")
     if rep.stale:
-        print(f"  stale: {', '.join(rep.stale)} differ from a fresh export of the manifest's "
-              f"inputs")  # fmt: skip
+        verb = "differs" if len(rep.stale) == 1 else "differ"
+        print(f"  stale: {', '.join(rep.stale)} {verb} from a fresh export of the manifest's "
+              "inputs")  # fmt: skip
     if not rep.edited and not rep.stale:
         print("  files: as exported, and a fresh export of the manifest's inputs is the same")
     h = rep.host
