@@ -201,6 +201,23 @@ def test_check_refuses_what_is_not_an_export(tmp_path, capsys):
     assert "manifest.json" in err[0] and "--preset" in err[1] and "--name" in err[2]
 
 
+@needs_cc
+def test_the_check_says_when_the_cross_tools_are_absent(tmp_path, monkeypatch, capsys):
+    import armsmc.sim.export.toolchain as tc
+
+    out, _, _ = _export(tmp_path, SHORT, preset("pd"))
+    real = shutil.which
+    monkeypatch.setattr(tc.shutil, "which", lambda c: None if "arm" in c else real(c))
+    assert main(["export", "--check", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Cortex-M7: skipped, arm-none-eabi-gcc not found (Debian: apt-get install" in text
+    assert "qemu-arm): skipped, arm-linux-gnueabihf-gcc and qemu-arm not found" in text
+    monkeypatch.setattr(tc.shutil, "which", lambda c: None)
+    monkeypatch.setattr("armsmc.sim.codegen.compiler", lambda: None)
+    assert main(["export", "--check", str(out)]) == 2
+    assert "no C compiler" in capsys.readouterr().err
+
+
 # --------------------------------------------------------------------------- hostile names
 
 

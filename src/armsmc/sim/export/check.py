@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import ArmsmcError, ParameterError
+from ...errors import ArmsmcError, BuildError, ParameterError
 from .build import inputs_from_manifest, render, sha256
 from .toolchain import armhf_available, cortex_m7_size, golden_run, symbols
 
@@ -125,8 +125,13 @@ def _qemu(files: dict[str, str], prefix: str) -> dict:
 def check_export(folder: str | Path, *, cross: bool = True) -> CheckReport:
     """Check the export in ``folder`` (module docstring); ``cross=False`` skips the ARM
     targets."""
+    from ..codegen import compiler
+
     folder = Path(folder)
     man = read_manifest(folder)
+    if compiler() is None:
+        raise BuildError("--check builds the export: no C compiler found (tried $CC, cc, gcc, "
+                         "clang)")  # fmt: skip
     listed = man.get("files")
     if not isinstance(listed, dict) or not listed:
         raise ParameterError(f"{folder}/manifest.json lists no files")
