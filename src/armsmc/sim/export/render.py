@@ -126,8 +126,14 @@ def header(P: str, law: ExportLaw, precision: str, version: str) -> str:
             f"current period */\n  {P}_real t; /* the time of the last step [s] */\n"
             f"  long k; /* steps taken */\n}} {P}_state;",
             f"void {P}_init({P}_state *st);",
-            f"/* One control instant (once per {U}_PERIOD): the torque to hold until the next;",
-            f" * returns {ret} (the state then unchanged). */",
+            f"/* One control instant (once per {U}_PERIOD): the torque to hold until the next,",
+            " * from the state then"
+            + (
+                f"; then v <- v + {U}_PERIOD * dv/dt (explicit Euler, dv/dt = -k2 sign(s))"
+                if law.states
+                else ""
+            )
+            + f";\n * returns {ret} (the state then unchanged). */",
             f"int {P}_step({P}_state *st, {P}_real t, {_args(P, U, params=False)});",
             f"int {P}_step_p({P}_state *st, {P}_real t, {_args(P, U, params=True)});",
         ]
@@ -205,8 +211,7 @@ static int @P@_advance(@P@_state *st, @P@_real t, int rc, const @P@_real *tau,
   for (i = 0; i < @U@_N; ++i) {
     st->tau[i] = tau[i];@KEEP_V@
   }
-  (void)v;
-  st->t = t;
+@VOID_V@  st->t = t;
   st->k += 1;
   return 0;
 }
@@ -277,6 +282,7 @@ def source(P: str, law: ExportLaw, precision: str, stamp: Stamp) -> str:
             "@V_OK@": f" && {P}_finite(st->v, {U}_N)" if st else "",
             "@V_ARGS@": "st->v, " if st else "",
             "@V_OUT@": ", v" if st else "",
+            "@VOID_V@": "" if st else "  (void)v;\n",
         }
         parts.append(_fill(_STEP_C, P, extra).strip("\n") + "\n")
     return "\n".join(parts)
