@@ -16,7 +16,7 @@ from .scenario import add_scenario_args, scenario_from_args
 _EXPORT_ONLY = (
     "config", "arm", "preset", "controller", "gains", "gains_file", "out", "name", "precision",
     "reference", "arm_param", "plant_param", "torque_limit", "dt", "horizon", "control_period",
-    "q0", "dq0", "reaching", "switching", "phi",
+    "q0", "dq0", "reaching", "switching", "phi", "noise_std", "noise_seed",
 )  # fmt: skip
 
 
@@ -93,7 +93,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
     print(f"{gains.controller} on scenario '{scn.name}' ({scn.arm.model}, {scn.n} joints), "
           f"{args.precision}: wrote {out}/")  # fmt: skip
     print("  " + ", ".join(Path(w).name for w in written))
-    print(f"  golden.csv: {man['golden_rows']} rows evaluated by the compiled closed loop")
+    from ..sim.export.golden import KINDS
+
+    kinds = ", ".join(f"{rendered.golden.count(k)} {k}" for k in KINDS if rendered.golden.count(k))
+    print(f"  golden.csv: {man['golden_rows']} rows ({kinds}) evaluated by the compiled closed "
+          "loop")  # fmt: skip
     if m:
         print(f"  measured max |dtau|/(1+|tau|) = {m['tau']:.3g} (golden test tolerance "
               f"{tol.tau:.3g}), reference {m['reference']:.3g} ({tol.reference:.3g})")  # fmt: skip
