@@ -23,6 +23,7 @@ from .common import EXIT_BAD_INPUT, UsageError, _Parser
 COMMANDS = (
     "derive",
     "codegen",
+    "export",
     "simulate",
     "audit",
     "tune",
