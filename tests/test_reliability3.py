@@ -554,7 +554,9 @@ def test_a_folder_at_the_library_name_falls_back_to_the_vm(tmp_path, monkeypatch
     cc = codegen.compiler()
     if cc is None:
         pytest.skip("no C compiler")
-    codegen.private_cache_dir(create=True)
+    from armsmc.io import private_cache_dir
+
+    private_cache_dir(create=True)
     lib = codegen.library_path(codegen.generate_source(key), cc)
     lib.mkdir()
     from armsmc.io import read_private_bytes

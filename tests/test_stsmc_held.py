@@ -158,3 +158,16 @@ def test_a_campaign_of_held_controllers_runs_and_checks(tmp_path, capsys):
     assert summary["inputs"]["spec"]["scenario"]["control_period"] == 0.002
     capsys.readouterr()
     assert main(["campaign", "--check", "--name", "held", "--out-dir", str(tmp_path)]) == 0
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["--controller", "stsmc"], ["--preset", "nsmc-egwo", "--control-period", "0.002"],
+     ["--controller", "stsmc", "--control-period", "0.004", "--noise-std", "2"]],
+)  # fmt: skip
+def test_the_audit_report_renders_every_condition(args, tmp_path, capsys):
+    assert main(["audit", *args, "--horizon", "1", "--out-dir", str(tmp_path), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    md = next(tmp_path.glob("*.md")).read_text(encoding="utf-8")
+    assert rep["figures"]["condition"] in ("stsmc", "sampled")
+    assert rep["figures"]["condition_text"].split(" (")[0][:40] in md

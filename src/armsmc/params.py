@@ -410,7 +410,8 @@ class Numerics:
             )
         if round(steps) < 1:
             raise ParameterError(
-                f"scenario.horizon = {horizon:g} s is shorter than one step (dt = {self.dt:g} s)"
+                f"scenario.horizon must be at least one step dt; got horizon {horizon:g} s with "
+                f"dt {self.dt:g} s ({steps:.3g} steps)"
             )
         if round(steps) > MAX_STEPS:
             raise ParameterError(

@@ -793,7 +793,7 @@ def replay(cex: dict, *, eta: float | None = None) -> dict:
     f = sdot_function(spec)
     cfg = [r["phi"], math.inf, math.inf]
     x = np.concatenate([r["q"], r["dq"]])
-    args = (r["gains"].as_vector(), r["arm"].as_vector(), r["plant"].as_vector(), cfg, r["d"])
+    args = (r["gains"].law_vector(), r["arm"].as_vector(), r["plant"].as_vector(), cfg, r["d"])
     s, sdot, _ = (np.array(v, float).ravel() for v in f(x, r["t"], *args))
     margin = float(s[i] * sdot[i] + eta * abs(s[i]))
     return {

@@ -193,7 +193,7 @@ def phase_figure(rep: AuditReport):
 def report_markdown(rep: AuditReport) -> str:
     """The report of ``rep``: verdict first, figures, disturbance margin, intervals,
     symbolic audit, sliding phase, plots and assumptions."""
-    sliding = rep.sim.gains.family.condition == "reaching"
+    sliding = rep.figures.get("condition", "reaching") == "reaching"
     L = _header_lines(rep)
     L += _figure_lines(rep.figures, sliding)
     L += _disturbance_lines(rep, sliding)
@@ -376,6 +376,7 @@ def _symbolic_lines(sym: dict) -> list[str]:
     out.append("")
     if sym.get("vdot_form"):
         out.append(f"- {sym['vdot_form']}.")
+    if sym.get("fraction_vdot_negative") is not None:
         out.append(
             f"- sᵀṡ (d = 0) is negative at {fmt(100 * sym['fraction_vdot_negative'])} % of "
             "the random points" + ("" if sym["sign_definite"] else " — not sign-definite") + "."
