@@ -76,6 +76,24 @@ def arm_has_friction(model: str) -> bool:
     return has_friction(model)
 
 
+def arm_source_note(arm: ArmParams) -> str:
+    """Where the values of ``arm`` come from, for reports: the paper's and the planar arms'
+    are assumed (the paper gives none); a described arm's are its file's, or the given
+    ones where they differ (named).
+
+    >>> arm_source_note(ArmParams("planar-3"))
+    'the paper gives no arm parameters: these are assumed'
+    """
+    if arm.model in ARM_MODELS:
+        return "the paper gives no arm parameters: these are assumed"
+    from .models.arm import default_values, describe
+
+    d = describe(arm.model)
+    changed = [k for k, v in default_values(arm.model).items() if arm.as_dict()[k] != v]
+    where = f"the values of the arm's description ({d.title or d.name})"
+    return where + (f", except {', '.join(changed)} as given" if changed else "")
+
+
 #: Defaults of every arm parameter (the paper gives none: our assumption, in every report).
 ARM_DEFAULTS = {"M": 1.0, "L": 1.0, "g": 9.81}
 

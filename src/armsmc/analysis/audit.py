@@ -38,10 +38,12 @@ Definitions (also written into every report):
   Both bounds extrapolate the margin measured on ``[0, T]``.
 - **Violation.** An off-surface sample with ``V̇ ≥ 0``; consecutive ones form one interval.
   Its cause is ``disturbance`` when ``V̇`` at the same state with ``d = 0`` is negative at
-  every sample of the interval, ``law`` when it is ``≥ 0`` at every sample (the law itself,
-  or model mismatch or the torque limit), ``mixed`` otherwise. Each interval also says at how
-  many samples ``K_s > ‖K_v d‖∞`` held (the condition that makes ``decoupled`` + ``sign``
-  reach despite ``d``).
+  every sample of the interval, ``saturation`` when it is ``≥ 0`` and some joint's applied
+  torque sits on its limit at every sample, ``law`` when it is ``≥ 0`` with no torque on its
+  limit (the law itself, or model mismatch), ``mixed`` otherwise
+  (:func:`armsmc.analysis.conditions.cause`). Each interval also says at how many samples
+  ``K_s > ‖K_v d‖∞`` held (the condition that makes ``decoupled`` + ``sign`` reach despite
+  ``d``) and, under a torque limit, which joints sat on it.
 - **Verdict.** ``fail`` if the trajectory diverged, if any violation occurred, or if it
   left the band after first reaching it; ``not applicable`` for PD and computed torque
   (no sliding surface: their ``s = K_p e + K_d ė`` is audited for information only);
@@ -66,6 +68,7 @@ from ..control import laws
 from ..control.scenario import PAPER, PRESETS, Gains, Scenario, lqr_gains
 from ..errors import ParameterError
 from ..io import jsonable as _jsonable
+from ..params import arm_source_note
 from ..sim.simulate import SimResult, simulate
 from . import conditions
 from .symbolic import sliding_dynamics, symbolic_audit
@@ -74,6 +77,8 @@ from .symbolic import sliding_dynamics, symbolic_audit
 SCHEMA = 1
 #: The sign band is this many times the switching term's largest one-step change of ``s``.
 BAND_FACTOR = conditions.BAND_FACTOR
+#: What a violation put on saturation means (in the verdict's reasons).
+SATURATED = "; saturation: a torque sat on its limit, so the plant did not get the law's torque"
 #: Verdicts.
 PASS, FAIL, NOT_APPLICABLE = "pass", "fail", "not applicable"
 
@@ -106,15 +111,7 @@ def fmt(x: object, digits: int = 4) -> str:
     return num("∞" if isinstance(x, str) and x == "inf" else x, digits, neg_inf="-∞")
 
 
-def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
-    """``[(first, last), ...]`` sample indices of the runs of True in ``mask``."""
-    m = np.asarray(mask, bool)
-    if not m.any():
-        return []
-    d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
-    starts = np.flatnonzero(d == 1)
-    ends = np.flatnonzero(d == -1) - 1
-    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+_intervals = conditions.intervals
 
 
 def preset_name(gains: Gains) -> str | None:
@@ -362,7 +359,7 @@ class AuditReport:
             "scenario": scn.name,
             "scenario_digest": scn.digest(),
             "arm": scn.arm.as_dict(),
-            "arm_note": "the paper gives no arm parameters: these are assumed",
+            "arm_note": arm_source_note(scn.arm),
             "plant": scn.plant_params.as_dict(),
             "model_mismatch": scn.plant is not None and scn.plant != scn.arm,
             "reference": list(scn.reference),
@@ -445,13 +442,10 @@ def _interval_rows(
 ) -> list[dict]:
     rows = []
     t, Vdot, V0, Kvd, s = sig["t"], sig["Vdot"], sig["Vdot_nominal"], sig["Kvd_inf"], sig["s"]
+    sat = sig.get("sat")
     for i0, i1 in idx:
         sl = slice(i0, i1 + 1)
         n = i1 - i0 + 1
-        neg0 = V0[sl] < 0
-        cause = "disturbance" if neg0.all() else ("law" if not neg0.any() else "mixed")
-        if np.isnan(V0[sl]).all():
-            cause = "unknown"  # the sampled condition: the disturbance acts between instants
         row = {
             "t_start": float(t[i0]),
             "t_end": float(t[i1]),
@@ -459,8 +453,10 @@ def _interval_rows(
             "worst_vdot": float(np.max(Vdot[sl])),
             "max_s_inf": float(np.max(np.abs(s[sl]))),
             "max_Kvd_inf": float(np.max(Kvd[sl])),
-            "cause": cause,
+            "cause": conditions.cause(V0[sl], None if sat is None else sat[sl]),
         }
+        if sat is not None:  # only with a torque limit (committed reports have none)
+            row["saturated_joints"] = [int(j) + 1 for j in np.flatnonzero(sat[sl].any(axis=0))]
         if Ks is not None:
             row["n_Ks_gt_Kvd"] = int(np.sum(Ks > Kvd[sl]))
         if kind == "band_exit":
@@ -483,6 +479,7 @@ def _condition(res: SimResult, band: float | None) -> tuple[dict, conditions.Con
     at = np.searchsorted(raw["t"], cond.t)  # the audited samples among the recorded ones
     raw = {k: (v[at] if k in ("t", "d", "e", "de", "sdot_switch", "sdot_nominal") else v)
            for k, v in raw.items()}  # fmt: skip
+    raw["sat"] = conditions.on_limit(res, at)
     return raw, cond
 
 
@@ -541,7 +538,8 @@ def audit_trajectory(
     band, rule = cond.band, cond.rule
     reaching, on, viol, exits = _reaching(cond.t, s, sdot, Vdot, band)
 
-    sig = {"t": raw["t"], "Vdot": Vdot, "Vdot_nominal": Vdot0, "Kvd_inf": Kvd, "s": s}
+    sig = {"t": raw["t"], "Vdot": Vdot, "Vdot_nominal": Vdot0, "Kvd_inf": Kvd, "s": s,
+           "sat": raw["sat"]}  # fmt: skip
     Ks = float(gains.Ks) if kind == "reaching" else None
     violations = _interval_rows(_intervals(viol), sig, Ks, "violation")
     band_exits = _interval_rows(_intervals(exits), sig, Ks, "band_exit")
@@ -642,8 +640,8 @@ def _reaching(t: np.ndarray, s: np.ndarray, sdot: np.ndarray, Vdot: np.ndarray, 
 def _disturbance_margin(scn: Scenario, Ks: float | None, Kvd: np.ndarray, viol: np.ndarray,
                         violations: list[dict]) -> dict:  # fmt: skip
     """``‖K_v d‖∞`` against ``K_s`` (``None``: no sliding law) and the violation samples
-    by cause."""
-    m = len(Kvd)
+    by cause (``saturation`` only under a torque limit)."""
+    m, limited = len(Kvd), scn.effective_torque_limit is not None
     dist = {"noise_std": scn.noise_std, "seed": scn.seed}
     if m:
         dist["max_Kvd_inf"] = float(np.max(Kvd))
@@ -652,8 +650,9 @@ def _disturbance_margin(scn: Scenario, Ks: float | None, Kvd: np.ndarray, viol: 
         dist["fraction_Ks_gt_Kvd"] = float(np.mean(ok))
         dist["violation_samples_Ks_gt_Kvd"] = int(np.sum(viol & ok))
         dist["violation_samples_Ks_le_Kvd"] = int(np.sum(viol & ~ok))
+    kinds = ("law", "disturbance", "mixed", "unknown") + ("saturation",) * limited
     causes = {c: sum(r["n_samples"] for r in violations if r["cause"] == c)
-              for c in ("law", "disturbance", "mixed", "unknown")}  # fmt: skip
+              for c in kinds}  # fmt: skip
     dist["violation_samples_by_cause"] = causes
     return dist
 
@@ -690,7 +689,7 @@ def _verdict(res: SimResult, f: dict, violations: list[dict], band_exits: list[d
         reasons.append(
             f"{quantity} ≥ 0 at {f['n_violation_samples']} of {n_off} off-surface {where} in "
             f"{len(violations)} interval(s), the first from t = {fmt(first['t_start'])} s "
-            f"(samples by cause: {causes_txt})"
+            f"(samples by cause: {causes_txt})" + (SATURATED if causes.get("saturation") else "")
         )
     elif n_off and f["condition"] == "reaching":
         reasons.append(

@@ -51,6 +51,43 @@ QUANTITY = {
 }
 
 
+def intervals(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[(first, last), ...]`` sample indices of the runs of True in ``mask``."""
+    m = np.asarray(mask, bool)
+    if not m.any():
+        return []
+    d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def on_limit(res, at: np.ndarray) -> np.ndarray | None:
+    """``(m, n)``: whether each joint's applied torque sits on its limit at the samples
+    ``at`` of ``res`` (``|τ_j| ≥ lim_j (1 − 10⁻¹²)``, the rule of ``tune
+    --max-saturation`` and ``simulate``); ``None`` when no joint has a limit."""
+    lim = res.scenario.effective_torque_limit
+    if lim is None:
+        return None
+    return np.abs(np.asarray(res.tau, float)[at]) >= np.asarray(lim, float) * (1 - 1e-12)
+
+
+def cause(vdot_nominal: np.ndarray, saturated: np.ndarray | None) -> str:
+    """The cause of one violation interval from its samples. Each sample is
+    ``disturbance`` when ``V̇`` at the same state with ``d = 0`` is negative; otherwise
+    ``saturation`` when some joint's applied torque sits on its limit (the plant does not
+    get the law's torque, so the cancellation the condition rests on is broken — for every
+    joint, through ``B⁻¹``), else ``law`` (the law itself, or a model mismatch). The
+    interval's cause is its samples' if they agree, ``mixed`` if not, ``unknown`` when
+    ``V̇`` with ``d = 0`` is not defined (a sampled-data condition)."""
+    v0 = np.asarray(vdot_nominal, float)
+    if np.isnan(v0).all():
+        return "unknown"
+    sat = np.zeros(len(v0), bool) if saturated is None else np.any(saturated, axis=1)
+    kinds = set(np.where(v0 < 0, "disturbance", np.where(sat, "saturation", "law")).tolist())
+    return kinds.pop() if len(kinds) == 1 else "mixed"
+
+
 @dataclass
 class Condition:
     """What one condition looks at (see the module docstring)."""

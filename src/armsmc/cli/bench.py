@@ -16,6 +16,13 @@ from .common import add_arm_args
 __all__ = ["register_cli"]
 
 
+#: The README's figures of a full run ("Findings", Speed), printed beside a quick run's.
+README_CLAIMS = (
+    "one rollout in C 3-4 ms; NumPy / C several hundred x; VM / C 4-5x "
+    "(C is 4-5 times faster than the VM)"
+)
+
+
 def register_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``armsmc bench`` to the subcommands of the ``armsmc`` parser."""
     p = sub.add_parser(
@@ -73,6 +80,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     q = result["ratios"]
     quick = result["config"]["quick"]
     tuning = "not measured (quick)" if quick else f"{q['tuning_wall_s']:.2f} s"
+    if quick:
+        c = result["config"]
+        steps = round(c["horizon"] / 1e-3)
+        print(f"quick: T = {c['horizon']:g} s ({steps} steps), {c['repeats']} repeats, a "
+              f"population of {c['n_batch']}: a smoke test, where the cost of each call "
+              "dominates; the README's figures are the full run's (armsmc bench):")  # fmt: skip
+        print(f"  README (T = 10 s, idle core): {README_CLAIMS}")
+        print("  this run, quick: ", end="")
     print(
         f"one rollout (C): {q['c_rollout_ms']:.3g} ms; NumPy / C = "
         f"{q.get('numpy_over_c', math.nan):.0f}x; VM / C = {q['vm_over_c']:.2f}x; "

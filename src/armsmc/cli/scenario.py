@@ -15,7 +15,12 @@ from .common import ARM_HELP, UsageError, add_arm_args, arm_from_args
 def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None:
     """Options shared by every command that runs the closed loop."""
     g = p.add_argument_group("scenario")
-    g.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
+    g.add_argument(
+        "--config",
+        type=Path,
+        help="scenario TOML file (default: the arm's default scenario, the paper's for the "
+        "paper's arm)",
+    )
     add_arm_args(
         g,
         help=ARM_HELP + ", on its default scenario; with --config the file's "
@@ -24,14 +29,16 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     if gains:
         g.add_argument(
             "--preset",
-            help="gains of a preset: pd, smc, pdsmc, nsmc, nsmc-gwo, nsmc-egwo (Table 1), ctlqr",
+            help="gains of a preset, per joint of the arm: pd, smc, pdsmc, nsmc, ctlqr; on the "
+            "paper's arm also nsmc-gwo, nsmc-egwo (Table 1)",
         )
         g.add_argument(
             "--controller", help=f"{', '.join(CONTROLLERS)} (with --gains; README 'Tuning')"
         )
         g.add_argument(
             "--gains",
-            help="gains as name=value pairs, e.g. kp1=200,kd1=30 (smc: lam1,lam2,Ks; "
+            help="gains as name=value pairs, one per joint where they are per joint, e.g. "
+            "kp1=200,kd1=30 (nsmc: kp1 … kpn, kd1 … kdn, Ks, gamma, mu; smc: lam1 … lamn, Ks; "
             "ctlqr: qe,qv,r)",
         )
         g.add_argument(
@@ -68,14 +75,17 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
     g.add_argument(
         "--arm-param",
         metavar="NAME=VALUE,...",
-        help="the controller's nominal model ([arm]), e.g. M2=2.5,L1=1.5 (names M1 … Mn, "
-        "L1 … Ln, g); the simulated plant follows it unless --plant-param or [plant] sets it",
+        help="the controller's nominal model ([arm]) by the arm's own parameter names: "
+        "M1 … Mn, L1 … Ln, g for the paper's and the planar arms (e.g. M2=2.5,L1=1.5), "
+        "m1 … mn, g for a URDF arm, an arm file's [parameters], m_payload with a [payload]; "
+        "the simulated plant follows it unless --plant-param or [plant] sets it",
     )
     g.add_argument(
         "--plant-param",
         metavar="NAME=VALUE,...",
-        help="the simulated plant only ([plant]), e.g. M2=2.5: the plant is the nominal arm "
-        "with these values (model mismatch)",
+        help="the simulated plant only ([plant]), by the same names as --arm-param (e.g. "
+        "M2=2.5, or m6=0.6879 on the UR5): the plant is the nominal arm with these values "
+        "(model mismatch)",
     )
     g.add_argument(
         "--reference",
@@ -83,8 +93,17 @@ def add_scenario_args(p: argparse.ArgumentParser, *, gains: bool = True) -> None
         help="q_d(t) per joint, one expression in t per joint separated by ';', e.g. "
         "'sin(t); 0.5*cos(t)'",
     )
-    g.add_argument("--q0", metavar="A,B", help="initial joint angles [rad], e.g. pi,-pi")
-    g.add_argument("--dq0", metavar="A,B", help="initial joint velocities [rad/s], e.g. 0,0")
+    g.add_argument(
+        "--q0",
+        metavar="Q1,...,QN",
+        help="initial joint positions [rad, m for a prismatic joint], one per joint of the "
+        "arm, e.g. pi,-pi on the paper's arm",
+    )
+    g.add_argument(
+        "--dq0",
+        metavar="V1,...,VN",
+        help="initial joint velocities [rad/s, m/s], one per joint of the arm, e.g. 0,0",
+    )
     g.add_argument("--backend", default="auto", help="auto (default), c or vm")
 
 
@@ -311,7 +330,7 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
             f"--gains-file {path} was written by armsmc {made_by}; this is armsmc "
             f"{__version__} (re-run 'armsmc tune' with this version)"
         )
-    digest = data.get("scenario_digest")
+    digest, recorded = data.get("scenario_digest"), None
     if isinstance(data.get("scenario"), dict):
         # Recomputed from the recorded scenario: digests are taken over the canonical text
         # of the references (armsmc.expr.canonical), and a 0.1 file recorded the text as
@@ -319,13 +338,20 @@ def _check_gains_file(path: Path, data: dict, scn, any_scenario: bool) -> None:
         from ..control.scenario_file import scenario_from_dict
 
         try:
-            digest = scenario_from_dict(data["scenario"]).digest()
+            recorded = scenario_from_dict(data["scenario"])
+            digest = recorded.digest()
         except ArmsmcError:
             pass  # keep the recorded digest: the scenario no longer builds (another arm file)
     if digest is not None and digest != scn.digest() and not any_scenario:
+        from ..control.scenario_file import scenario_differences
+
+        diff = scenario_differences(recorded, scn) if recorded is not None else []
+        what = (f"{', '.join(diff[:6])}{f' and {len(diff) - 6} more' if len(diff) > 6 else ''}"
+                f" differ{'s' if len(diff) == 1 else ''}") if diff else (
+                f"digest {digest}, this run {scn.digest()}")  # fmt: skip
         raise UsageError(
-            f"--gains-file {path} was tuned on another scenario (digest {digest}, this run "
-            f"{scn.digest()}); give the same --config/options, or --any-scenario to replay anyway"
+            f"--gains-file {path} was tuned on another scenario: {what}; give the same "
+            "--config/options, or --any-scenario to replay anyway"
         )
 
 

@@ -155,6 +155,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
           f"{_fmt_pair(m['settling_time'], 's', inf='never')}")  # fmt: skip
     print(f"  overshoot (largest |e| once inside {band}): "
           f"{_fmt_pair(m['overshoot'], 'rad', nan='never inside')}")  # fmt: skip
+    if m["on_torque_limit"] is not None:
+        print("  on the torque limit (share of the samples): " + ", ".join(
+            f"joint {j + 1} " + ("no limit" if f is None else f"{100 * f:.3g} %")
+            for j, f in enumerate(m["on_torque_limit"])))  # fmt: skip
     if m.get("velocity_limit_exceeded"):
         over = ", ".join(f"joint {i} ({m['peak_velocity'][i - 1]:.4g} > "
                          f"{m['velocity_limit'][i - 1]:g} rad/s)"

@@ -202,6 +202,42 @@ def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
     return scn.replace(name=f"{root} (modified: {', '.join(names)})")
 
 
+def scenario_differences(recorded: Scenario, now: Scenario) -> list[str]:
+    """The fields the digests of ``recorded`` and ``now`` cover that differ, each with both
+    values (``horizon (0.2 there, 0.3 here)``; a table's entries by dotted name,
+    ``arm.M2``, ``reference.qd1``), for a refused replay. The controller and its default
+    gains are not compared (nor does the digest cover them), the name without its
+    ``(modified: …)`` label.
+
+    >>> from armsmc.control.scenario import PAPER
+    >>> scenario_differences(PAPER.replace(horizon=0.2), PAPER.replace(horizon=0.3))
+    ['horizon (0.2 there, 0.3 here)']
+    """
+    from ..params import unmarked_name
+
+    def flat(scn: Scenario) -> dict:
+        d = scn.to_dict()
+        for k in ("gains", "controller"):
+            d.pop(k, None)
+        d["name"] = unmarked_name(scn.name)
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update({f"{k}.{sub}": x for sub, x in v.items()})
+            else:
+                out[k] = v
+        return out
+
+    a, b = flat(recorded), flat(now)
+    keys = [*a, *(k for k in b if k not in a)]
+    missing = "(none)"
+    return [
+        f"{k} ({shorten(a.get(k, missing), 40)} there, {shorten(b.get(k, missing), 40)} here)"
+        for k in keys
+        if a.get(k, missing) != b.get(k, missing)
+    ]
+
+
 def load_scenario(path) -> Scenario:
     """Read a scenario TOML file (see ``examples/paper.toml``)."""
     import tomllib

@@ -99,7 +99,7 @@ def lyapunov_figure(rep: AuditReport):
     """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
     violations shaded red and band exits orange; units on every axis (``k_d`` taken as
     dimensionless, see :data:`armsmc.reports.figures.UNIT_NOTE`). Returns the figure."""
-    from .figures import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
+    from .figures import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis, titled_layout
 
     plt = _plt()
     sg = rep.signals
@@ -139,9 +139,8 @@ def lyapunov_figure(rep: AuditReport):
         a.grid(True, alpha=0.3)
         if a.get_legend_handles_labels()[0]:
             a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-    fig.suptitle(f"{rep.name}: {rep.verdict.upper()}")
     fig.text(0.99, 0.003, UNIT_NOTE, ha="right", va="bottom", fontsize=7, color="0.35")
-    fig.tight_layout(rect=(0, 0.015, 1, 1))
+    titled_layout(fig, f"{rep.name}: {rep.verdict.upper()}", bottom=0.015)
     return fig
 
 
@@ -182,8 +181,9 @@ def phase_figure(rep: AuditReport):
         a.set_ylabel(f"ė{j + 1} [rad/s]")
         a.grid(True, alpha=0.3)
         a.legend(loc="best", fontsize=7)
-    fig.suptitle(f"{rep.name}: phase portrait")
-    fig.tight_layout()
+    from .figures import titled_layout
+
+    titled_layout(fig, f"{rep.name}: phase portrait")
     return fig
 
 
@@ -275,10 +275,13 @@ def _disturbance_lines(rep: AuditReport, sliding: bool) -> list[str]:
                 f" and failed at {dist['violation_samples_Ks_le_Kvd']} samples."
             )
     by = dist["violation_samples_by_cause"]
+    sat = "saturation" in by  # under a torque limit only
     L += [
         "",
-        "Violation samples by cause (V̇ with d = 0 negative → disturbance; ≥ 0 → law): "
-        f"law {by['law']}, disturbance {by['disturbance']}, mixed {by['mixed']}.",
+        "Violation samples by cause (V̇ with d = 0 negative → disturbance; ≥ 0 → "
+        + ("saturation when a torque sits on its limit, else law): " if sat else "law): ")
+        + f"law {by['law']}, disturbance {by['disturbance']}, mixed {by['mixed']}"
+        + (f", saturation {by['saturation']}." if sat else "."),
         "",
     ]
     return L
@@ -346,7 +349,9 @@ def _interval_table(rows: list[dict], sliding: bool, *, vdot: bool) -> list[str]
         line += f" {fmt(r['max_s_inf'])} | {fmt(r['max_Kvd_inf'])} |"
         if sliding:
             line += f" {r['n_Ks_gt_Kvd']} of {r['n_samples']} |"
-        line += f" {r['cause']} |"
+        on = r.get("saturated_joints")
+        line += f" {r['cause']}" + (f" (on the limit: joint {', '.join(map(str, on))})"
+                                    if on else "") + " |"  # fmt: skip
         out.append(line)
     if len(rows) > MD_MAX_INTERVALS:
         out.append("")

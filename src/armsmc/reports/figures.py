@@ -36,6 +36,16 @@ S_UNIT, V_UNIT, VDOT_UNIT = "rad/s", "rad²/s²", "rad²/s³"
 UNIT_NOTE = "units with k_d dimensionless: s in rad/s, V in rad²/s², V̇ in rad²/s³"
 
 
+def titled_layout(fig, title: str, *, bottom: float = 0.0, inches: float = 0.3) -> None:
+    """``fig.suptitle(title)`` and ``tight_layout`` below it, with the title's room fixed
+    in inches (``tight_layout`` leaves a share of the height, which on a tall figure — an
+    audit of 6 joints has 8 panels — is less than the title needs, so the two overlapped);
+    ``bottom`` is the share kept free below (a footnote)."""
+    h = fig.get_figheight()
+    fig.suptitle(title, y=1 - 0.12 / h, va="top")
+    fig.tight_layout(rect=(0, bottom, 1, 1 - inches / h))
+
+
 def plain_log_axis(ax) -> None:
     """A log-scale y axis with plain numbers (minor ticks labelled 2, 3 and 5 over wide
     ranges, every minor tick over narrow ones)."""
@@ -176,11 +186,10 @@ def simulation_figure(res, title: str | None = None):
     head = title or f"{res.gains.controller}: J = {res.J:.4g}"
     if res.diverged:
         head += f" (diverged at t = {res.t_diverged:.4g} s)"
-    fig.suptitle(head)
     if sliding:
         fig.text(0.99, 0.003, f"units with k_d dimensionless: s in {S_UNIT}", ha="right",
                  va="bottom", fontsize=7, color="0.35")  # fmt: skip
-    fig.tight_layout()
+    titled_layout(fig, head)
     return fig
 
 
@@ -285,6 +294,5 @@ def comparison_figure(runs, title: str | None = None):
     ax[-1].set_xlabel("t [s]")
     ax[-1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=min(2, len(runs)),
                  fontsize=8, frameon=False)  # fmt: skip
-    fig.suptitle(title or f"tracking error of {len(runs)} runs")
-    fig.tight_layout()
+    titled_layout(fig, title or f"tracking error of {len(runs)} runs")
     return fig

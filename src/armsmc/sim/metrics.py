@@ -64,10 +64,25 @@ def chattering(sim) -> list[float]:
     run diverged). A smooth torque gives about its mean ``|dτ/dt|``; a switching one grows
     with the number of sign changes."""
     if sim.diverged:
-        return [math.inf, math.inf]
+        return [math.inf] * sim.tau.shape[1]
     span = float(sim.t[-1] - sim.t[0])
     tv = np.sum(np.abs(np.diff(np.asarray(sim.tau, float), axis=0)), axis=0)
     return [float(x) / span if span > 0 else math.nan for x in tv]
+
+
+def limit_fractions(sim) -> list[float | None] | None:
+    """Per joint, the share of the samples at which the applied torque sits on its limit
+    (``|τ_j| ≥ lim_j (1 − 10⁻¹²)``, the rule of ``tune --max-saturation``; samples after a
+    divergence count as off it); ``None`` for a joint without a limit, and ``None`` in all
+    when no joint has one (:attr:`~armsmc.control.scenario.Scenario.effective_torque_limit`)."""
+    lim = sim.scenario.effective_torque_limit
+    if lim is None:
+        return None
+    tau = np.abs(np.asarray(sim.tau, float))
+    out: list[float | None] = []
+    for j, v in enumerate(lim):
+        out.append(None if math.isinf(v) else float(np.mean(tau[:, j] >= v * (1 - 1e-12))))
+    return out
 
 
 def arm_independent(scn, controller: str | None = None) -> bool:
@@ -92,6 +107,7 @@ def simulation_metrics(sim) -> dict:
     e, t = sim.e, sim.t
     indep = arm_independent(sim.scenario, sim.gains.controller)
     effort = control_effort(sim)
+    lim = sim.scenario.effective_torque_limit
     return {
         "effort": effort,
         "effort_total": float(sum(effort)),
@@ -101,6 +117,8 @@ def simulation_metrics(sim) -> dict:
         "overshoot": [overshoot(t, e[:, j], SETTLE_BAND) for j in range(sim.tau.shape[1])],
         "arm_independent": indep,
         "arm_note": ARM_NOTE if indep else "",
+        "torque_limit": None if lim is None else [None if math.isinf(v) else v for v in lim],
+        "on_torque_limit": limit_fractions(sim),
     }
 
 
