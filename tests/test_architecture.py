@@ -1,11 +1,12 @@
 """The shape of the package: the import graph between modules runs down the pipeline only,
 with no cycles (imports inside functions included), and no module or function is too large.
 
-Layers, from the bottom: ``errors``; ``io``, ``expr``, ``cache``, ``text`` and ``limits``;
-``models``; the settings (``params``); ``control`` (the controller families, and the
-experiment that names them: ``control.scenario``, ``control.scenario_file``); ``sim``;
-``analysis`` and ``tuning``; ``experiments``; ``reports``; ``cli``. A module may import its
-own layer (with no cycle) and any layer below it. Run as a script for the counts::
+Layers, from the bottom: ``errors``; ``io``, ``expr``, ``reftable``, ``cache``, ``text``
+and ``limits``; ``models``; the settings (``params``); ``control`` (the controller
+families, and the experiment that names them: ``control.scenario``,
+``control.scenario_file``); ``sim``; ``analysis`` and ``tuning``; ``experiments``;
+``reports``; ``cli``. A module may import its own layer (with no cycle) and any layer
+below it. Run as a script for the counts::
 
     python tests/test_architecture.py
 """
@@ -26,6 +27,7 @@ LAYERS = {
     "errors": 0,
     "io": 1,
     "expr": 1,
+    "reftable": 1,
     "cache": 1,
     "text": 1,
     "models": 2,

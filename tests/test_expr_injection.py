@@ -160,3 +160,51 @@ def test_a_01_result_file_with_spaced_references_still_replays(tmp_path, capsys)
     # ... and a file tuned on another scenario is still refused.
     assert main(["simulate", "--gains-file", str(path), "--horizon", "0.3"]) == 2
     assert "another scenario" in capsys.readouterr().err
+
+
+#: The probe's payload behind the conditional syntax and the new functions (issue 28): each
+#: is whitelisted text followed by a comment Python's parser drops.
+HOSTILE_NEW = [
+    "min(sin(t), 0.5) # */ " + PAYLOAD + " /*",
+    "max(t, 0)  #*/" + PAYLOAD + "/*",
+    "(0 if t < 1 else t - 1) # \\*/ */ int x = 1; /*",
+    "piecewise((0, t < 1), (heaviside(t - 2), True))\t# */ #include <stdlib.h> /*",
+]
+
+
+@pytest.mark.parametrize("i", range(len(HOSTILE_NEW)))
+def test_hostile_conditional_references_never_reach_the_c_source(i):
+    text = HOSTILE_NEW[i].replace("{marker}", "/tmp/x")
+    scn = PAPER.replace(reference=(text, "cos(t)"))
+    assert "#" not in scn.reference[0] and "*/" not in scn.reference[0]
+    for key in (BuildKey(LawSpec.for_scenario(scn)), BuildKey(LawSpec.for_rollout(scn, "pd"))):
+        src = generate_source(key)
+        for needle in NEEDLES:
+            assert needle not in src, needle
+        header = src.split("*/", 1)[0]
+        assert "min(" not in header and "if" not in header.split("reference")[1][:40]
+
+
+def test_a_csv_reference_puts_neither_its_path_nor_its_text_into_the_c(tmp_path, capsys):
+    """A reference table whose folder and file names and comment lines carry the probe:
+    the C holds the spline's numbers and the table's digest only."""
+    marker = tmp_path / "MARKER"
+    folder = tmp_path / "evil*"
+    folder.mkdir()
+    csv = folder / "int x = 1; system(touch).csv"
+    rows = "".join(f"{k / 20},{0.1 * k},{-0.05 * k}\n" for k in range(21))
+    csv.write_text("# */ " + PAYLOAD.replace("{marker}", str(marker)) + " /*\nt,q1,q2\n" + rows,
+                   encoding="utf-8")  # fmt: skip
+    cfg = folder / "s.toml"
+    cfg.write_text(f"horizon = 1.0\n[reference]\nfile = {json.dumps(csv.name)}\n", encoding="utf-8")
+    scn = load_scenario(cfg)
+    assert scn.to_dict()["reference"]["file"] == str(csv)
+    assert main(["simulate", "--config", str(cfg), "--preset", "pd", "--backend", "c"]) == 0
+    capsys.readouterr()
+    assert not marker.exists()
+    for key in (BuildKey(LawSpec.for_rollout(scn, "pd")), BuildKey(LawSpec.for_scenario(scn))):
+        src = generate_source(key)
+        assert "evil" not in src and "int x = 1" not in src and "system(" not in src
+        assert str(marker) not in src and "constructor" not in src
+        digest = hashlib.sha256("\n".join(scn.reference).encode()).hexdigest()[:16]
+        assert f"reference sha256[:16]={digest}" in src.split("*/", 1)[0]

@@ -324,7 +324,9 @@ class Task:
     ----------
     reference : tuple of str
         ``q_d(t)`` per joint, expressions in ``t`` (whitelisted, :mod:`armsmc.expr`); kept as
-        their canonical text (:func:`armsmc.expr.canonical`).
+        their canonical text (:func:`armsmc.expr.canonical`). Or the columns of one table
+        (:meth:`armsmc.reftable.Table.columns`, a CSV file's spline), which must cover
+        ``[0, horizon]``.
     q0, dq0 : tuple of float
         The initial joint positions and velocities.
     horizon : float
@@ -343,7 +345,7 @@ class Task:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        from .expr import canonical
+        from .expr import canonical, note_non_smooth
 
         if isinstance(self.reference, str) or not isinstance(self.reference, (tuple, list)):
             raise ParameterError(
@@ -352,6 +354,7 @@ class Task:
         # The canonical text of each expression, never the user's string (expr.canonical).
         ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
         object.__setattr__(self, "reference", ref)
+        note_non_smooth(ref)  # once per expression: the law needs q̈_d
         for fld in ("q0", "dq0"):
             vals = getattr(self, fld)
             if isinstance(vals, (str, bytes)):
@@ -362,6 +365,27 @@ class Task:
         object.__setattr__(self, "noise_std", nonnegative("scenario", "noise_std", self.noise_std))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"scenario.seed must be an integer >= 0; got {self.seed!r}")
+        self._check_table()
+
+    def _check_table(self) -> None:
+        """A table's columns: all of one table, in joint order, covering the horizon."""
+        from .reftable import TableColumn, is_table
+
+        if not is_table(self.reference):
+            return
+        table = getattr(self.reference[0], "table", None)
+        if not all(isinstance(r, TableColumn) and r.table is table and r.joint == i
+                   for i, r in enumerate(self.reference)):  # fmt: skip
+            raise ParameterError(
+                "scenario.reference: a table's columns give every joint's reference, in "
+                "order (no mix of a file and expressions)"
+            )
+        lo, hi = table.span
+        if lo > 0 or hi < self.horizon:
+            raise ParameterError(
+                f"scenario.reference: the reference file {table.path or ''} covers t in "
+                f"[{lo:g}, {hi:g}] s; it must cover [0, {self.horizon:g}] s (the horizon)"
+            )
 
     def check_joints(self, n: int, arm: str) -> None:
         """One value per joint of an ``n``-joint arm (one line naming the field)."""
@@ -375,12 +399,20 @@ class Task:
             if got != n:
                 raise ParameterError(f"scenario.{fld} needs {n} values (one per joint); got {got}")
 
+    def _reference_table(self) -> dict:
+        """``[reference]``: the expressions, or a table's file and digest (only then, so the
+        digests of scenarios without a table stay as they were)."""
+        table = getattr(self.reference[0], "table", None)
+        if table is not None:
+            return table.record()
+        return {f"qd{i + 1}": r for i, r in enumerate(self.reference)}
+
     def to_dict(self) -> dict:
         return {
             "horizon": self.horizon,
             "noise_std": self.noise_std,
             "seed": self.seed,
-            "reference": {f"qd{i + 1}": r for i, r in enumerate(self.reference)},
+            "reference": self._reference_table(),
             "initial": {"q": list(self.q0), "dq": list(self.dq0)},
         }
 

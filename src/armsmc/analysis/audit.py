@@ -538,8 +538,7 @@ def audit_trajectory(
     band, rule = cond.band, cond.rule
     reaching, on, viol, exits = _reaching(cond.t, s, sdot, Vdot, band)
 
-    sig = {"t": raw["t"], "Vdot": Vdot, "Vdot_nominal": Vdot0, "Kvd_inf": Kvd, "s": s,
-           "sat": raw["sat"]}  # fmt: skip
+    sig = dict(t=raw["t"], Vdot=Vdot, Vdot_nominal=Vdot0, Kvd_inf=Kvd, s=s, sat=raw["sat"])
     Ks = float(gains.Ks) if kind == "reaching" else None
     violations = _interval_rows(_intervals(viol), sig, Ks, "violation")
     band_exits = _interval_rows(_intervals(exits), sig, Ks, "band_exit")

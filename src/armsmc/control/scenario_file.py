@@ -79,6 +79,52 @@ def _arm_model(tab: dict, root) -> str:
     return arm_key(model, tip, base)
 
 
+#: Keys of ``[reference]`` for a table (a CSV file) instead of expressions.
+_TABLE_KEYS = ("file", "interpolation", "sha256")
+
+
+def _reference(table: object, base: Scenario, root) -> tuple:
+    """The references of a ``[reference]`` table: expressions (``qd = [...]`` or
+    ``qd1 … qdn``, over ``base``'s) or a CSV file (``file``, relative to ``root`` as
+    ``[arm] model`` is; ``interpolation``; a recorded scenario's ``sha256``, which the file
+    must still have)."""
+    import os
+
+    from ..errors import ConfigError
+    from ..reftable import read_table
+
+    n = base.n
+    keys = tuple(f"qd{i}" for i in range(1, n + 1))
+    tab = _check_keys("reference", table, ("qd", *keys, *_TABLE_KEYS))
+    if "file" in tab:
+        if set(tab) & {"qd", *keys}:
+            raise ConfigError("reference: give either file = ... or expressions, not both")
+        path = tab["file"]
+        if not isinstance(path, str) or not path:
+            raise ConfigError(f"reference.file must be a CSV file's path; got {shorten(path)}")
+        if root is not None and not os.path.isabs(path):
+            path = os.path.join(os.fspath(root), path)
+        got = read_table(os.path.normpath(path), n, tab.get("interpolation", "cubic"))
+        want = tab.get("sha256")
+        if want is not None and want != got.digest:
+            raise ConfigError(
+                f"reference.file {got.path} changed since the scenario was recorded (sha256 "
+                f"{shorten(want, 20)} there, {got.digest[:16]}… now)"
+            )
+        return got.columns()
+    if set(tab) & set(_TABLE_KEYS):
+        raise ConfigError("reference: interpolation and sha256 go with file = ...")
+    ref = list(base.reference)
+    if "qd" in tab:
+        if set(tab) & set(keys):
+            raise ConfigError("reference: give either qd = [...] or qd1 … qdn, not both")
+        ref = list(_joint_list("reference.qd", tab["qd"], n, lambda w, v: v))
+    for i, k in enumerate(keys):
+        if k in tab:
+            ref[i] = tab[k]
+    return tuple(ref)
+
+
 def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML table (unknown keys are rejected).
 
@@ -129,17 +175,7 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
             except ParameterError as exc:
                 raise ParameterError(str(exc).replace("arm.", f"{k}.", 1)) from None
     if "reference" in data:
-        keys = tuple(f"qd{i}" for i in range(1, n + 1))
-        tab = _check_keys("reference", data["reference"], ("qd", *keys))
-        ref = list(base.reference)
-        if "qd" in tab:
-            if set(tab) & set(keys):
-                raise ConfigError("reference: give either qd = [...] or qd1 … qdn, not both")
-            ref = list(_joint_list("reference.qd", tab["qd"], n, lambda w, v: v))
-        for i, k in enumerate(keys):
-            if k in tab:
-                ref[i] = tab[k]
-        kw["reference"] = tuple(ref)
+        kw["reference"] = _reference(data["reference"], base, root)
     if "initial" in data:
         tab = _check_keys("initial", data["initial"], ("q", "dq"))
         for key, fld in (("q", "q0"), ("dq", "dq0")):

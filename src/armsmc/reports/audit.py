@@ -306,7 +306,7 @@ def _assumption_lines(rep: AuditReport, sliding: bool) -> list[str]:
         f"- plant: {plant}" + (" (model mismatch)" if a["model_mismatch"] else " (= nominal)"),
         f"- law: {rep.spec.law}{law_txt}",
         f"- gains: {gains}",
-        f"- reference q_d = ({', '.join(a['reference'])}); q(0) = "
+        f"- reference q_d = ({_reference_text(scn)}); q(0) = "
         f"({', '.join(fmt(v, 6) for v in a['q0'])}), q̇(0) = "
         f"({', '.join(fmt(v) for v in a['dq0'])})",
         f"- T = {fmt(a['horizon'])} s, dt = {fmt(a['dt'])} s, {a['integrator']}",
@@ -320,6 +320,15 @@ def _assumption_lines(rep: AuditReport, sliding: bool) -> list[str]:
         f"- scenario '{a['scenario']}', digest {a['scenario_digest']}",
         "",
     ]
+
+
+def _reference_text(scn) -> str:
+    """The references as the report shows them: the expressions, or a table's spline by
+    its file and digest."""
+    table = getattr(scn.reference[0], "table", None)
+    if table is None:
+        return ", ".join(scn.reference)
+    return f"the {table.interpolation} spline of {table.path} (sha256 {table.digest[:16]})"
 
 
 def _seconds(x, why: str) -> str:
