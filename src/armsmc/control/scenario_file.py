@@ -18,7 +18,7 @@ from .scenario import Scenario, default_gains, default_scenario, preset, validat
 _TOP_KEYS = (
     "name", "controller", "horizon", "dt", "reaching", "switching", "phi", "noise_std",
     "seed", "divergence_bound", "torque_limit", "arm", "plant", "reference", "initial",
-    "gains", "bounds", "preset", "integrator", "control_period",
+    "gains", "bounds", "preset", "integrator", "control_period", "payload",
 )  # fmt: skip
 
 
@@ -125,6 +125,45 @@ def _reference(table: object, base: Scenario, root) -> tuple:
     return tuple(ref)
 
 
+def _payload(table: object, model: str) -> tuple[str, float, str]:
+    """``(arm key, mass, applies_to)`` of a ``[payload]`` table (``mass`` [kg], ``com`` [m]
+    and ``inertia`` [kg m², about its com] in the tip's frame, ``applies_to`` ``both``,
+    ``plant`` or ``model``; :mod:`armsmc.models.payload`) on the arm ``model``."""
+    from ..errors import ConfigError, check_choice
+    from ..models.arm import arm_key
+    from ..models.payload import APPLIES_TO, Payload
+
+    tab = _check_keys("payload", table, ("mass", "com", "inertia", "applies_to"))
+    if "mass" not in tab:
+        raise ConfigError("payload.mass is needed (kg, > 0)")
+    applies = check_choice("payload.applies_to", tab.get("applies_to", "both"), APPLIES_TO)
+    zero = ((0.0, 0.0, 0.0),) * 3
+    p = Payload(tab["mass"], tab.get("com", (0.0, 0.0, 0.0)), tab.get("inertia", zero))
+    return arm_key(model, payload=p), p.mass, applies
+
+
+def _apply_payload(kw: dict, base: Scenario, payload: tuple, data: dict) -> None:
+    """The payload's mass in the controller's model and the plant as ``applies_to`` says,
+    where ``[arm]``/``[plant]`` do not name ``m_payload`` themselves."""
+    from ..models.payload import PARAM
+
+    _, mass, applies = payload
+    if applies == "both":
+        return
+
+    def named(k: str) -> bool:
+        return isinstance(data.get(k), dict) and PARAM in data[k]
+
+    arm = kw.get("arm", base.arm)
+    plant = kw.get("plant", base.plant)
+    plant = arm if plant is None else plant
+    if not named("plant"):
+        plant = plant.replace(**{PARAM: mass if applies == "plant" else 0.0})
+    if applies == "plant" and not named("arm"):
+        kw["arm"] = arm.replace(**{PARAM: 0.0})
+    kw["plant"] = plant
+
+
 def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML table (unknown keys are rejected).
 
@@ -139,12 +178,15 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
 
     base = base or Scenario()
     data = _check_keys("", data, _TOP_KEYS)
+    model = base.arm.model
     if "arm" in data and isinstance(data["arm"], dict) and "model" in data["arm"]:
         data = {**data, "arm": dict(data["arm"])}
         model = _arm_model(data["arm"], root)
         arm_joints(model)  # a clear error for an unknown model
-        if model != base.arm.model:
-            base = default_scenario(model)
+    payload = _payload(data["payload"], model) if "payload" in data else None
+    model = model if payload is None else payload[0]
+    if model != base.arm.model:
+        base = default_scenario(model)
     n, model = base.n, base.arm.model
     kw: dict = {}
     for k in ("name", "controller", "reaching", "switching"):
@@ -167,6 +209,8 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
             tab = dict(_check_keys(k, data[k], ("model", *arm_param_names(model))))
             if k == "plant" and "model" in tab:
                 tab["model"] = _arm_model(tab, root) if isinstance(tab["model"], str) else None
+                if payload is not None and tab["model"] == model.rpartition("payload=")[0][:-1]:
+                    tab["model"] = model  # the plant's arm, with the [payload] of the file
             if tab.pop("model", model) != model:
                 raise ConfigError(f"{k}.model must be the arm's model ({model})")
             try:
@@ -174,6 +218,8 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
                 kw[k] = ArmParams(model, **{**start.as_dict(), **tab})
             except ParameterError as exc:
                 raise ParameterError(str(exc).replace("arm.", f"{k}.", 1)) from None
+    if payload is not None:
+        _apply_payload(kw, base, payload, data)
     if "reference" in data:
         kw["reference"] = _reference(data["reference"], base, root)
     if "initial" in data:

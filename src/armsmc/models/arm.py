@@ -34,7 +34,8 @@ import numpy as np
 
 from ..errors import ParameterError, closest, shorten
 from ..limits import check_physical
-from .description import ArmDescription
+from .description import ArmDescription, attach_payload
+from .payload import Payload
 from .planar import N_MAX, PlanarModel, derive_planar, param_names, state_names
 from .symcas import matrix_to_casadi
 
@@ -94,16 +95,31 @@ def _joint_count(name: object) -> int | None:
 
 
 def arm_key(
-    name_or_path: str | os.PathLike, tip: str | None = None, base: str | None = None
-) -> str:
+    name_or_path: str | os.PathLike, tip: str | None = None, base: str | None = None,
+    payload: Payload | None = None,
+) -> str:  # fmt: skip
     """The one string that names an arm: a name as is; a file's path (as given, normalised)
-    with ``?tip=LINK&base=LINK`` for the chosen URDF chain.
+    with ``?tip=LINK&base=LINK`` for the chosen URDF chain; and ``payload=…`` (its numbers,
+    :meth:`~armsmc.models.payload.Payload.text`) for a described arm with a payload at its
+    tip (:mod:`armsmc.models.payload`: another arm, with the parameter ``m_payload``).
 
     >>> arm_key("ur5")
     'ur5'
     >>> arm_key("robots/./arm.urdf", tip="tool0")
     'robots/arm.urdf?tip=tool0'
+    >>> arm_key("ur5", payload=Payload(0.5, (0, 0, 0.05)))
+    'ur5?payload=0.5,0.0,0.0,0.05,0.0,0.0,0.0,0.0,0.0,0.0'
     """
+    if payload is not None:
+        key = arm_key(name_or_path, tip, base)
+        if _joint_count(key) is not None:
+            raise ParameterError(
+                f"a payload needs a described arm (a shipped arm, a URDF or an arm TOML file); "
+                f"the point-mass arm {key} takes it as a larger tip mass M{_joint_count(key)}"
+            )
+        if "payload=" in key:
+            raise ParameterError(f"arm {shorten(key)} has a payload already")
+        return f"{key}{'&' if '?' in key else '?'}payload={payload.text()}"
     if isinstance(name_or_path, os.PathLike):
         name_or_path = os.fspath(name_or_path)
     if not isinstance(name_or_path, str) or not name_or_path:
@@ -133,7 +149,7 @@ def _split_key(key: str) -> tuple[str, dict[str, str]]:
     opts = {}
     for part in query.split("&") if query else ():
         k, _, v = part.partition("=")
-        if k not in ("tip", "base") or not v or k in opts:
+        if k not in ("tip", "base", "payload") or not v or k in opts:
             raise ParameterError(f"arm {shorten(key)}: bad chain option {shorten(part)}")
         opts[k] = v
     return path, opts
@@ -208,6 +224,8 @@ def describe(key: str) -> ArmDescription | None:
         cited = f"armsmc/arms/{SHIPPED[path]} (its sources are cited in the file)"
         desc = replace(desc, name=path, path=None,
                        source=cited if desc.source in ("", file) else desc.source)  # fmt: skip
+    if "payload" in opts:
+        desc = attach_payload(desc, Payload.from_text(opts["payload"]))
     _DESCRIPTIONS[key] = (stamp, digest, desc)
     return desc
 

@@ -47,6 +47,8 @@ from ..errors import ParameterError, closest, shorten
 from ..limits import check_joints
 from .chain import Chain, Joint, Link, aba, bias, gravity, kinetic_energy, mass_matrix, rnea
 from .chain import potential_energy as _potential
+from .payload import PARAM as PAYLOAD
+from .payload import Payload, combine
 
 #: A number of the mechanics: a float, a parameter name, or ``-name``.
 Num = float | str
@@ -143,6 +145,12 @@ class ArmDescription:
         with a zero inertia). ``"mass-matrix"``: only masses ``>= 0`` per link — what a URDF
         whose inertias are not all physical gets (:mod:`armsmc.models.urdf`, which then
         checks that ``B`` is positive definite instead).
+    payload : Payload or None
+        A body attached to the tip, its mass the parameter ``m_payload``
+        (:mod:`armsmc.models.payload`; :func:`attach_payload` adds it).
+    tip_frame : tuple or None
+        The tip's pose in the last moving link's frame (4×4; a URDF ``tip`` below fixed
+        joints), where a payload's ``com`` and ``inertia`` are given; ``None``: the link's.
     """
 
     name: str
@@ -155,6 +163,8 @@ class ArmDescription:
     source: str = ""
     path: str | None = None
     inertia_check: str = "strict"
+    payload: Payload | None = None
+    tip_frame: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         w = f"arm {self.name}"
@@ -297,7 +307,13 @@ class ArmDescription:
                 for j in self.joints
             ],
             **({} if self.inertia_check == "strict" else {"inertia_check": self.inertia_check}),
+            **({} if self.payload is None else {"payload": self._payload_dict()}),
         }
+
+    def _payload_dict(self) -> dict:
+        com, J = self.payload.in_link(self.tip_frame)
+        return {"mass": self.payload.mass, "com_in_link": list(com),
+                "inertia_per_kg_in_link": [list(r) for r in J]}  # fmt: skip
 
     @cached_property
     def digest(self) -> str:
@@ -317,19 +333,16 @@ class ArmDescription:
             return tuple(r(x) for x in v)
 
         joints, links = [], []
-        for j in self.joints:
+        for k, j in enumerate(self.joints):
             s = j.link
             joints.append(
                 Joint(j.kind, tuple(j.axis), r3(j.xyz), r3(j.rpy), name=f"joint {j.name}")
             )
+            body = (r(s.mass), r3(s.com), tuple(r3(row) for row in s.inertia))
+            if self.payload is not None and k == self.n - 1:  # one rigid body with the tip
+                body = combine(*body, values[PAYLOAD], *self.payload.in_link(self.tip_frame))
             links.append(
-                Link(
-                    r(s.mass),
-                    r3(s.com),
-                    tuple(r3(row) for row in s.inertia),
-                    name=f"link {s.name}",
-                    physical=self.inertia_check == "strict",
-                )  # fmt: skip
+                Link(*body, name=f"link {s.name}", physical=self.inertia_check == "strict")
             )
         return Chain(tuple(joints), tuple(links), r3(self.gravity))
 
@@ -342,6 +355,8 @@ class ArmDescription:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"arm {self.name}: {k} must be a finite number; got {v!r}")
             out[k] = float(v)
+        if self.payload is not None and out[PAYLOAD] < 0:
+            raise ParameterError(f"arm {self.name}: {PAYLOAD} must be >= 0; got {out[PAYLOAD]}")
         self.chain(out)  # raises naming the link or joint
         for j in self.joints:
             for what in ("viscous", "coulomb", "armature"):
@@ -479,6 +494,16 @@ class ArmDescription:
         return self._lagrangian
 
 
+def attach_payload(desc: ArmDescription, payload: Payload) -> ArmDescription:
+    """``desc`` with ``payload`` attached to its tip, its mass the parameter ``m_payload``
+    (default: the payload's mass)."""
+    from dataclasses import replace
+
+    if desc.payload is not None or PAYLOAD in desc.parameters:
+        raise ParameterError(f"arm {desc.name} has a payload already ({PAYLOAD})")
+    return replace(desc, payload=payload, parameters={**desc.parameters, PAYLOAD: payload.mass})
+
+
 def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
@@ -552,6 +577,7 @@ __all__ = [
     "INERTIA_CHECKS",
     "ArmDescription",
     "JointSpec",
+    "attach_payload",
     "LinkSpec",
     "Num",
     "check_positions",

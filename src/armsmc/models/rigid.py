@@ -601,11 +601,28 @@ def energies(
         Rb = [[b.reduce(x) for x in row] for row in _mm(Rb, Ri)]
         pc = [pb[k] + x for k, x in enumerate(_mv(Rb, c))]
         V -= m * _dot(grav, pc)
+        if desc.payload is not None and i == n - 1:  # a body riding on the tip link
+            T, V = _payload_energies(b, desc, T, V, (w, v, Rb, pb), grav)
         if tracker is not None:
             terms = len(T)
             tracker.estimate(terms, i + 1, terms / max(prev, 1))
             prev = terms
     return b.reduce(T), b.reduce(V), b
+
+
+def _payload_energies(b, desc: ArmDescription, T, V, motion, grav):
+    """``T`` and ``V`` with the payload's (:mod:`armsmc.models.payload`): mass ``m_payload``
+    at ``c`` in the last link's frame, inertia ``m_payload J`` about it; ``motion`` is the
+    link's angular and linear velocity (link frame) and pose."""
+    from .payload import PARAM
+
+    w, v, Rb, pb = motion
+    com, J = desc.payload.in_link(desc.tip_frame)
+    m, c, J = b.num(PARAM), b.vec(com), [b.vec(row) for row in J]
+    vc = [v[k] + x for k, x in enumerate(_cross(w, c))]
+    T += m * (_dot(vc, vc) + _dot(w, _mv(J, w))) * QQ(1, 2)
+    V -= m * _dot(grav, [pb[k] + x for k, x in enumerate(_mv(Rb, c))])
+    return T, V
 
 
 def derive_rigid(

@@ -632,6 +632,7 @@ def read_urdf(path: str | os.PathLike, tip: str | None = None,
             source=path,
             path=path,
             inertia_check="strict" if physical and not defects else "mass-matrix",
+            tip_frame=tuple(tuple(float(v) for v in row) for row in frame[tip]),
         )
     except ParameterError as e:
         msg = re.sub(rf"^arm {re.escape(tree.name)}: ", "", str(e))
