@@ -30,7 +30,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "--plot",
         type=output_file,
         help="write tracking/error/torque (sliding controllers: also s(t) and the phase "
-        "portrait) as PNG; with --compare, the overlaid tracking errors",
+        "portrait) as PNG; with --compare, the overlaid tracking errors and torques",
     )
     p.add_argument(
         "--save-run",
@@ -43,7 +43,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         type=Path,
         nargs="+",
         metavar="RUN.json",
-        help="runs written by --save-run: --plot draws their tracking error over this run's",
+        help="runs written by --save-run: --plot draws their tracking error and torque over "
+        "this run's",
     )
     p.add_argument(
         "--integrator",
@@ -116,11 +117,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.save_run:
         write_run(res, args.save_run)
     if compared:
-        runs = [(f"this run: {gains.controller}, J = {res.J:.4g}", res.t, res.e)]
+        runs = [(f"this run: {gains.controller}, J = {res.J:.4g}", res.t, res.e, res.tau)]
         for f, run in compared:
             tr = run["trajectory"]
+            tau = tr["tau"].T if "tau" in tr else None
             runs.append((f"{f.name}: {run.get('controller', '?')}, J = {run['J']:.4g}",
-                         tr["t"], tr["e"].T))  # fmt: skip
+                         tr["t"], tr["e"].T, tau))  # fmt: skip
         plot_comparison(runs, args.plot)
     elif args.plot:
         plot_simulation(res, args.plot)

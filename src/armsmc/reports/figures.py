@@ -259,9 +259,12 @@ def read_run(path) -> dict:
         )
     try:
         tr = data["trajectory"]
-        out = {k: np.asarray(num(tr[k]), float) for k in ("t", "e")}
+        out = {k: np.asarray(num(tr[k]), float) for k in ("t", "e", "tau") if k in tr}
         n = out["t"].shape
-        if out["t"].ndim != 1 or out["e"].ndim != 2 or out["e"].shape[1:] != n:
+        for k in ("e", "tau"):  # tau: absent from runs saved without it
+            if k in out and (out[k].ndim != 2 or out[k].shape[1:] != n):
+                raise ValueError(f"t and {k} have inconsistent shapes")
+        if "e" not in out or out["t"].ndim != 1:
             raise ValueError("t and e have inconsistent shapes")
         data["J"] = float(num(data["J"]))
     except (KeyError, TypeError, ValueError) as exc:
@@ -271,28 +274,44 @@ def read_run(path) -> dict:
 
 
 def plot_comparison(runs, path, title: str | None = None) -> Path:
-    """Tracking error of several runs overlaid, one axis per joint, the legend below the
-    data. ``runs`` is a list of ``(label, t, e)`` with ``e`` of shape ``(samples, joints)``."""
+    """Tracking error and torque of several runs overlaid, one row per joint (error on the
+    left, torque on the right), the legend below the data. ``runs`` is a list of
+    ``(label, t, e)`` or ``(label, t, e, tau)`` with ``e`` and ``tau`` of shape
+    ``(samples, joints)`` (``tau`` None or left out: that run's torque is not drawn)."""
     return save_figure(comparison_figure(runs, title), path)
 
 
 def comparison_figure(runs, title: str | None = None):
     """The figure of :func:`plot_comparison`."""
     plt = _plt()
-    nj = max(np.asarray(e).shape[1] for _, _, e in runs)
-    fig, ax = plt.subplots(nj, 1, figsize=(10, 3.75 * nj), sharex=True, squeeze=False)
-    ax = ax[:, 0]
+    runs = [(*r[:3], r[3] if len(r) > 3 else None) for r in runs]
+    nj = max(np.asarray(e).shape[1] for _, _, e, _ in runs)
+    torque = any(tau is not None for *_, tau in runs)
+    cols = 2 if torque else 1
+    fig, ax = plt.subplots(nj, cols, figsize=(8 * cols + 2 * (cols == 1), 3.75 * nj),
+                           sharex=True, squeeze=False)  # fmt: skip
     styles = ["-", "--", "-.", ":"]
-    for i, (label, t, e) in enumerate(runs):
+    for i, (label, t, e, tau) in enumerate(runs):
+        style = {"lw": 1.8 if i == 0 else 1.3, "ls": styles[i % len(styles)],
+                 "color": f"C{i % 10}", "label": label}  # fmt: skip
         for j in range(np.asarray(e).shape[1]):
-            ax[j].plot(t, e[:, j], lw=1.8 if i == 0 else 1.3, ls=styles[i % len(styles)],
-                       color=f"C{i % 10}", label=label)  # fmt: skip
+            ax[j, 0].plot(t, e[:, j], **style)
+            if tau is not None:
+                ax[j, 1].plot(t, np.asarray(tau)[:, j], **style)
     for j in range(nj):
-        ax[j].axhline(0, color="k", lw=0.6)
-        ax[j].set_ylabel(f"e{j + 1} = q{j + 1} − qd{j + 1} [rad]")
-        ax[j].grid(True, alpha=0.3)
-    ax[-1].set_xlabel("t [s]")
-    ax[-1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=min(2, len(runs)),
-                 fontsize=8, frameon=False)  # fmt: skip
-    titled_layout(fig, title or f"tracking error of {len(runs)} runs")
+        ax[j, 0].axhline(0, color="k", lw=0.6)
+        ax[j, 0].set_ylabel(f"e{j + 1} = q{j + 1} − qd{j + 1} [rad]")
+        if torque:
+            ax[j, 1].set_ylabel(f"tau{j + 1} [N m]")
+        for a in ax[j]:
+            a.grid(True, alpha=0.3)
+    for a in ax[-1]:
+        a.set_xlabel("t [s]")
+    what = "tracking error and torque" if torque else "tracking error"
+    handles, labels = ax[0, 0].get_legend_handles_labels()
+    rows = math.ceil(len(runs) / (2 * cols))
+    fig.legend(handles, labels, loc="lower center", ncol=min(2 * cols, len(runs)), fontsize=8,
+               frameon=False)  # fmt: skip
+    titled_layout(fig, title or f"{what} of {len(runs)} runs",
+                  bottom=(0.1 + 0.22 * rows) / fig.get_figheight())  # fmt: skip
     return fig
