@@ -369,6 +369,14 @@ def _header(summary: Mapping[str, Any]) -> list[str]:
     return L
 
 
+def _limit_text(lim) -> str:
+    """``, torque limit 20 N m`` (one number when every joint shares it, else per joint)."""
+    if not lim:
+        return ""
+    vals = [f"{v:g}" for v in lim]
+    return f", torque limit {vals[0] if len(set(vals)) == 1 else ', '.join(vals)} N m"
+
+
 def _setup(summary: Mapping[str, Any]) -> list[str]:
     """Scenario, arm, search box, run settings, variants and the sweep."""
     spec = summary["inputs"]["spec"]
@@ -385,7 +393,7 @@ def _setup(summary: Mapping[str, Any]) -> list[str]:
         f"- Scenario `{scn['name']}`: q_d = ({qd}), q(0) = ({q0}), T = "
         f"{scn['horizon']:g} s, RK4 dt = {scn['dt']:g} s, reaching `{scn['reaching']}`, switching "
         f"`{scn['switching']}`, disturbance σ = {scn['noise_std']:g} during tuning"
-        + (f", torque limit {scn['torque_limit'][0]:g} N m" if scn.get("torque_limit") else "")
+        + _limit_text(scn.get("torque_limit"))
         + "."
     )
     arm = scn["arm"]
