@@ -66,6 +66,24 @@ def arm_has_friction(model: str) -> bool:
     return _arm(model).has_friction
 
 
+def arm_source_note(arm: ArmParams) -> str:
+    """Where the values of ``arm`` come from, for reports: the paper's and the planar arms'
+    are assumed (the paper gives none); a described arm's are its file's, or the given
+    ones where they differ (named).
+
+    >>> arm_source_note(ArmParams("planar-3"))
+    'the paper gives no arm parameters: these are assumed'
+    """
+    if arm.model in ARM_MODELS:
+        return "the paper gives no arm parameters: these are assumed"
+    from .models.arm import default_values, describe
+
+    d = describe(arm.model)
+    changed = [k for k, v in default_values(arm.model).items() if arm.as_dict()[k] != v]
+    where = f"the values of the arm's description ({d.title or d.name})"
+    return where + (f", except {', '.join(changed)} as given" if changed else "")
+
+
 #: Defaults of every arm parameter (the paper gives none: our assumption, in every report).
 ARM_DEFAULTS = {"M": 1.0, "L": 1.0, "g": 9.81}
 
@@ -287,7 +305,9 @@ class Task:
     ----------
     reference : tuple of str
         ``q_d(t)`` per joint, expressions in ``t`` (whitelisted, :mod:`armsmc.expr`); kept as
-        their canonical text (:func:`armsmc.expr.canonical`).
+        their canonical text (:func:`armsmc.expr.canonical`). Or the columns of one table
+        (:meth:`armsmc.reftable.Table.columns`, a CSV file's spline), which must cover
+        ``[0, horizon]``.
     q0, dq0 : tuple of float
         The initial joint positions and velocities.
     horizon : float
@@ -306,7 +326,7 @@ class Task:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        from .expr import canonical
+        from .expr import canonical, note_non_smooth
 
         if isinstance(self.reference, str) or not isinstance(self.reference, (tuple, list)):
             raise ParameterError(
@@ -315,6 +335,7 @@ class Task:
         # The canonical text of each expression, never the user's string (expr.canonical).
         ref = tuple(canonical(x, what=f"reference.qd{i + 1}") for i, x in enumerate(self.reference))
         object.__setattr__(self, "reference", ref)
+        note_non_smooth(ref)  # once per expression: the law needs q̈_d
         for fld in ("q0", "dq0"):
             vals = getattr(self, fld)
             if isinstance(vals, (str, bytes)):
@@ -325,6 +346,27 @@ class Task:
         object.__setattr__(self, "noise_std", nonnegative("scenario", "noise_std", self.noise_std))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"scenario.seed must be an integer >= 0; got {self.seed!r}")
+        self._check_table()
+
+    def _check_table(self) -> None:
+        """A table's columns: all of one table, in joint order, covering the horizon."""
+        from .reftable import TableColumn, is_table
+
+        if not is_table(self.reference):
+            return
+        table = getattr(self.reference[0], "table", None)
+        if not all(isinstance(r, TableColumn) and r.table is table and r.joint == i
+                   for i, r in enumerate(self.reference)):  # fmt: skip
+            raise ParameterError(
+                "scenario.reference: a table's columns give every joint's reference, in "
+                "order (no mix of a file and expressions)"
+            )
+        lo, hi = table.span
+        if lo > 0 or hi < self.horizon:
+            raise ParameterError(
+                f"scenario.reference: the reference file {table.path or ''} covers t in "
+                f"[{lo:g}, {hi:g}] s; it must cover [0, {self.horizon:g}] s (the horizon)"
+            )
 
     def check_joints(self, n: int, arm: str) -> None:
         """One value per joint of an ``n``-joint arm (one line naming the field)."""
@@ -338,12 +380,20 @@ class Task:
             if got != n:
                 raise ParameterError(f"scenario.{fld} needs {n} values (one per joint); got {got}")
 
+    def _reference_table(self) -> dict:
+        """``[reference]``: the expressions, or a table's file and digest (only then, so the
+        digests of scenarios without a table stay as they were)."""
+        table = getattr(self.reference[0], "table", None)
+        if table is not None:
+            return table.record()
+        return {f"qd{i + 1}": r for i, r in enumerate(self.reference)}
+
     def to_dict(self) -> dict:
         return {
             "horizon": self.horizon,
             "noise_std": self.noise_std,
             "seed": self.seed,
-            "reference": {f"qd{i + 1}": r for i, r in enumerate(self.reference)},
+            "reference": self._reference_table(),
             "initial": {"q": list(self.q0), "dq": list(self.dq0)},
         }
 

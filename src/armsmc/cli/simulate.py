@@ -30,7 +30,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "--plot",
         type=output_file,
         help="write tracking/error/torque (sliding controllers: also s(t) and the phase "
-        "portrait) as PNG; with --compare, the overlaid tracking errors",
+        "portrait) as PNG; with --compare, the overlaid tracking errors and torques",
     )
     p.add_argument(
         "--save-run",
@@ -43,7 +43,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         type=Path,
         nargs="+",
         metavar="RUN.json",
-        help="runs written by --save-run: --plot draws their tracking error over this run's",
+        help="runs written by --save-run: --plot draws their tracking error and torque over "
+        "this run's",
     )
     p.add_argument(
         "--integrator",
@@ -114,6 +115,45 @@ def _print_exported(x: dict) -> None:
               f"--control-period {x['period']:g})")  # fmt: skip
 
 
+def _print_summary(scn, gains, res, m: dict, exported, compared) -> None:
+    """The run's summary as lines on stdout (what ``--json`` prints as one object)."""
+    arm = "" if scn.arm.model == "paper" else f", arm {scn.arm.model}"
+    print(f"{gains.controller} on scenario '{scn.name}' (T = {scn.horizon:g} s, "
+          f"dt = {scn.dt:g} s, backend {res.backend}{arm})")  # fmt: skip
+    print("  gains: " + ", ".join(f"{k}={v:g}" for k, v in gains.as_dict().items()))
+    if res.diverged:
+        print(f"  J = inf — {res.diagnosis}")
+    else:
+        print(f"  J = {res.J:.10g}   ISE = " + ", ".join(f"{v:.6g}" for v in res.ise))
+    if exported:
+        _print_exported(exported)
+    print(f"  peak |tau|: {_fmt_pair(m['peak_torque'], 'N m')}")
+    print(f"  effort int tau^2 dt: {_fmt_pair(m['effort'], 'N^2 m^2 s')} "
+          f"(total {m['effort_total']:.4g})")  # fmt: skip
+    print(f"  chattering (total variation of tau per second): "
+          f"{_fmt_pair(m['chattering'], 'N m/s')}")  # fmt: skip
+    band = f"|e| <= {m['settle_band']:g} rad"
+    print(f"  settling time ({band} from then on): "
+          f"{_fmt_pair(m['settling_time'], 's', inf='never')}")  # fmt: skip
+    print(f"  overshoot (largest |e| once inside {band}): "
+          f"{_fmt_pair(m['overshoot'], 'rad', nan='never inside')}")  # fmt: skip
+    if m["on_torque_limit"] is not None:
+        print("  on the torque limit (share of the samples): " + ", ".join(
+            f"joint {j + 1} " + ("no limit" if f is None else f"{100 * f:.3g} %")
+            for j, f in enumerate(m["on_torque_limit"])))  # fmt: skip
+    if m.get("velocity_limit_exceeded"):
+        over = ", ".join(f"joint {i} ({m['peak_velocity'][i - 1]:.4g} > "
+                         f"{m['velocity_limit'][i - 1]:g} rad/s)"
+                         for i in m["velocity_limit_exceeded"])  # fmt: skip
+        print(f"  velocity limit exceeded (reported, not enforced): {over}")
+    for line in m["position_limits"]:
+        print(f"  position limit (reported, not enforced): {line}")
+    if m["arm_independent"]:
+        print(f"  note: {m['arm_note']}")
+    for f, run in compared:
+        print(f"  compared with {f}: {run.get('controller', '?')}, J = {run['J']:.10g}")
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ..reports.figures import plot_comparison, read_run, write_run
     from ..sim.simulate import simulate
@@ -151,11 +191,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.save_run:
         write_run(res, args.save_run)
     if compared:
-        runs = [(f"this run: {gains.controller}, J = {res.J:.4g}", res.t, res.e)]
+        runs = [(f"this run: {gains.controller}, J = {res.J:.4g}", res.t, res.e, res.tau)]
         for f, run in compared:
             tr = run["trajectory"]
+            tau = tr["tau"].T if "tau" in tr else None
             runs.append((f"{f.name}: {run.get('controller', '?')}, J = {run['J']:.4g}",
-                         tr["t"], tr["e"].T))  # fmt: skip
+                         tr["t"], tr["e"].T, tau))  # fmt: skip
         plot_comparison(runs, args.plot)
     elif args.plot:
         plot_simulation(res, args.plot)
@@ -174,38 +215,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(summary)
         return EXIT_OK
-    arm = "" if scn.arm.model == "paper" else f", arm {scn.arm.model}"
-    print(f"{gains.controller} on scenario '{scn.name}' (T = {scn.horizon:g} s, "
-          f"dt = {scn.dt:g} s, backend {res.backend}{arm})")  # fmt: skip
-    print("  gains: " + ", ".join(f"{k}={v:g}" for k, v in gains.as_dict().items()))
-    if res.diverged:
-        print(f"  J = inf — {res.diagnosis}")
-    else:
-        print(f"  J = {res.J:.10g}   ISE = " + ", ".join(f"{v:.6g}" for v in res.ise))
-    if exported:
-        _print_exported(exported)
-    m = summary
-    print(f"  peak |tau|: {_fmt_pair(m['peak_torque'], 'N m')}")
-    print(f"  effort int tau^2 dt: {_fmt_pair(m['effort'], 'N^2 m^2 s')} "
-          f"(total {m['effort_total']:.4g})")  # fmt: skip
-    print(f"  chattering (total variation of tau per second): "
-          f"{_fmt_pair(m['chattering'], 'N m/s')}")  # fmt: skip
-    band = f"|e| <= {m['settle_band']:g} rad"
-    print(f"  settling time ({band} from then on): "
-          f"{_fmt_pair(m['settling_time'], 's', inf='never')}")  # fmt: skip
-    print(f"  overshoot (largest |e| once inside {band}): "
-          f"{_fmt_pair(m['overshoot'], 'rad', nan='never inside')}")  # fmt: skip
-    if m.get("velocity_limit_exceeded"):
-        over = ", ".join(f"joint {i} ({m['peak_velocity'][i - 1]:.4g} > "
-                         f"{m['velocity_limit'][i - 1]:g} rad/s)"
-                         for i in m["velocity_limit_exceeded"])  # fmt: skip
-        print(f"  velocity limit exceeded (reported, not enforced): {over}")
-    for line in m["position_limits"]:
-        print(f"  position limit (reported, not enforced): {line}")
-    if m["arm_independent"]:
-        print(f"  note: {m['arm_note']}")
-    for f, run in compared:
-        print(f"  compared with {f}: {run.get('controller', '?')}, J = {run['J']:.10g}")
+    _print_summary(scn, gains, res, summary, exported, compared)
     for f in (args.out, args.plot, args.save_run):
         if f:
             print(f"  wrote {f}")

@@ -18,7 +18,7 @@ from .scenario import Scenario, default_gains, default_scenario, preset, validat
 _TOP_KEYS = (
     "name", "controller", "horizon", "dt", "reaching", "switching", "phi", "noise_std",
     "seed", "divergence_bound", "torque_limit", "arm", "plant", "reference", "initial",
-    "gains", "bounds", "preset", "integrator", "control_period",
+    "gains", "bounds", "preset", "integrator", "control_period", "payload",
 )  # fmt: skip
 
 
@@ -79,6 +79,91 @@ def _arm_model(tab: dict, root) -> str:
     return arm_key(model, tip, base)
 
 
+#: Keys of ``[reference]`` for a table (a CSV file) instead of expressions.
+_TABLE_KEYS = ("file", "interpolation", "sha256")
+
+
+def _reference(table: object, base: Scenario, root) -> tuple:
+    """The references of a ``[reference]`` table: expressions (``qd = [...]`` or
+    ``qd1 … qdn``, over ``base``'s) or a CSV file (``file``, relative to ``root`` as
+    ``[arm] model`` is; ``interpolation``; a recorded scenario's ``sha256``, which the file
+    must still have)."""
+    import os
+
+    from ..errors import ConfigError
+    from ..reftable import read_table
+
+    n = base.n
+    keys = tuple(f"qd{i}" for i in range(1, n + 1))
+    tab = _check_keys("reference", table, ("qd", *keys, *_TABLE_KEYS))
+    if "file" in tab:
+        if set(tab) & {"qd", *keys}:
+            raise ConfigError("reference: give either file = ... or expressions, not both")
+        path = tab["file"]
+        if not isinstance(path, str) or not path:
+            raise ConfigError(f"reference.file must be a CSV file's path; got {shorten(path)}")
+        if root is not None and not os.path.isabs(path):
+            path = os.path.join(os.fspath(root), path)
+        got = read_table(os.path.normpath(path), n, tab.get("interpolation", "cubic"))
+        want = tab.get("sha256")
+        if want is not None and want != got.digest:
+            raise ConfigError(
+                f"reference.file {got.path} changed since the scenario was recorded (sha256 "
+                f"{shorten(want, 20)} there, {got.digest[:16]}… now)"
+            )
+        return got.columns()
+    if set(tab) & set(_TABLE_KEYS):
+        raise ConfigError("reference: interpolation and sha256 go with file = ...")
+    ref = list(base.reference)
+    if "qd" in tab:
+        if set(tab) & set(keys):
+            raise ConfigError("reference: give either qd = [...] or qd1 … qdn, not both")
+        ref = list(_joint_list("reference.qd", tab["qd"], n, lambda w, v: v))
+    for i, k in enumerate(keys):
+        if k in tab:
+            ref[i] = tab[k]
+    return tuple(ref)
+
+
+def _payload(table: object, model: str) -> tuple[str, float, str]:
+    """``(arm key, mass, applies_to)`` of a ``[payload]`` table (``mass`` [kg], ``com`` [m]
+    and ``inertia`` [kg m², about its com] in the tip's frame, ``applies_to`` ``both``,
+    ``plant`` or ``model``; :mod:`armsmc.models.payload`) on the arm ``model``."""
+    from ..errors import ConfigError, check_choice
+    from ..models.arm import arm_key
+    from ..models.payload import APPLIES_TO, Payload
+
+    tab = _check_keys("payload", table, ("mass", "com", "inertia", "applies_to"))
+    if "mass" not in tab:
+        raise ConfigError("payload.mass is needed (kg, > 0)")
+    applies = check_choice("payload.applies_to", tab.get("applies_to", "both"), APPLIES_TO)
+    zero = ((0.0, 0.0, 0.0),) * 3
+    p = Payload(tab["mass"], tab.get("com", (0.0, 0.0, 0.0)), tab.get("inertia", zero))
+    return arm_key(model, payload=p), p.mass, applies
+
+
+def _apply_payload(kw: dict, base: Scenario, payload: tuple, data: dict) -> None:
+    """The payload's mass in the controller's model and the plant as ``applies_to`` says,
+    where ``[arm]``/``[plant]`` do not name ``m_payload`` themselves."""
+    from ..models.payload import PARAM
+
+    _, mass, applies = payload
+    if applies == "both":
+        return
+
+    def named(k: str) -> bool:
+        return isinstance(data.get(k), dict) and PARAM in data[k]
+
+    arm = kw.get("arm", base.arm)
+    plant = kw.get("plant", base.plant)
+    plant = arm if plant is None else plant
+    if not named("plant"):
+        plant = plant.replace(**{PARAM: mass if applies == "plant" else 0.0})
+    if applies == "plant" and not named("arm"):
+        kw["arm"] = arm.replace(**{PARAM: 0.0})
+    kw["plant"] = plant
+
+
 def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML table (unknown keys are rejected).
 
@@ -93,12 +178,15 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
 
     base = base or Scenario()
     data = _check_keys("", data, _TOP_KEYS)
+    model = base.arm.model
     if "arm" in data and isinstance(data["arm"], dict) and "model" in data["arm"]:
         data = {**data, "arm": dict(data["arm"])}
         model = _arm_model(data["arm"], root)
         arm_joints(model)  # a clear error for an unknown model
-        if model != base.arm.model:
-            base = default_scenario(model)
+    payload = _payload(data["payload"], model) if "payload" in data else None
+    model = model if payload is None else payload[0]
+    if model != base.arm.model:
+        base = default_scenario(model)
     n, model = base.n, base.arm.model
     kw: dict = {}
     for k in ("name", "controller", "reaching", "switching"):
@@ -121,6 +209,8 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
             tab = dict(_check_keys(k, data[k], ("model", *arm_param_names(model))))
             if k == "plant" and "model" in tab:
                 tab["model"] = _arm_model(tab, root) if isinstance(tab["model"], str) else None
+                if payload is not None and tab["model"] == model.rpartition("payload=")[0][:-1]:
+                    tab["model"] = model  # the plant's arm, with the [payload] of the file
             if tab.pop("model", model) != model:
                 raise ConfigError(f"{k}.model must be the arm's model ({model})")
             try:
@@ -128,18 +218,10 @@ def scenario_from_dict(data: dict, base: Scenario | None = None, root=None) -> S
                 kw[k] = ArmParams(model, **{**start.as_dict(), **tab})
             except ParameterError as exc:
                 raise ParameterError(str(exc).replace("arm.", f"{k}.", 1)) from None
+    if payload is not None:
+        _apply_payload(kw, base, payload, data)
     if "reference" in data:
-        keys = tuple(f"qd{i}" for i in range(1, n + 1))
-        tab = _check_keys("reference", data["reference"], ("qd", *keys))
-        ref = list(base.reference)
-        if "qd" in tab:
-            if set(tab) & set(keys):
-                raise ConfigError("reference: give either qd = [...] or qd1 … qdn, not both")
-            ref = list(_joint_list("reference.qd", tab["qd"], n, lambda w, v: v))
-        for i, k in enumerate(keys):
-            if k in tab:
-                ref[i] = tab[k]
-        kw["reference"] = tuple(ref)
+        kw["reference"] = _reference(data["reference"], base, root)
     if "initial" in data:
         tab = _check_keys("initial", data["initial"], ("q", "dq"))
         for key, fld in (("q", "q0"), ("dq", "dq0")):
@@ -200,6 +282,42 @@ def mark_modified(scn: Scenario, base: Scenario) -> Scenario:
         root, earlier = m.group(1), m.group(2).split(", ")
     names = [*earlier, *(k for k in changed if k not in earlier)]
     return scn.replace(name=f"{root} (modified: {', '.join(names)})")
+
+
+def scenario_differences(recorded: Scenario, now: Scenario) -> list[str]:
+    """The fields the digests of ``recorded`` and ``now`` cover that differ, each with both
+    values (``horizon (0.2 there, 0.3 here)``; a table's entries by dotted name,
+    ``arm.M2``, ``reference.qd1``), for a refused replay. The controller and its default
+    gains are not compared (nor does the digest cover them), the name without its
+    ``(modified: …)`` label.
+
+    >>> from armsmc.control.scenario import PAPER
+    >>> scenario_differences(PAPER.replace(horizon=0.2), PAPER.replace(horizon=0.3))
+    ['horizon (0.2 there, 0.3 here)']
+    """
+    from ..params import unmarked_name
+
+    def flat(scn: Scenario) -> dict:
+        d = scn.to_dict()
+        for k in ("gains", "controller"):
+            d.pop(k, None)
+        d["name"] = unmarked_name(scn.name)
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update({f"{k}.{sub}": x for sub, x in v.items()})
+            else:
+                out[k] = v
+        return out
+
+    a, b = flat(recorded), flat(now)
+    keys = [*a, *(k for k in b if k not in a)]
+    missing = "(none)"
+    return [
+        f"{k} ({shorten(a.get(k, missing), 40)} there, {shorten(b.get(k, missing), 40)} here)"
+        for k in keys
+        if a.get(k, missing) != b.get(k, missing)
+    ]
 
 
 def load_scenario(path) -> Scenario:

@@ -99,7 +99,7 @@ def lyapunov_figure(rep: AuditReport):
     """``s₁(t)``, ``s₂(t)`` (symlog, ± band), ``V(t)`` (log) and ``V̇(t)`` (symlog), with
     violations shaded red and band exits orange; units on every axis (``k_d`` taken as
     dimensionless, see :data:`armsmc.reports.figures.UNIT_NOTE`). Returns the figure."""
-    from .figures import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis
+    from .figures import S_UNIT, UNIT_NOTE, V_UNIT, VDOT_UNIT, symlog_axis, titled_layout
 
     plt = _plt()
     sg = rep.signals
@@ -139,9 +139,8 @@ def lyapunov_figure(rep: AuditReport):
         a.grid(True, alpha=0.3)
         if a.get_legend_handles_labels()[0]:
             a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-    fig.suptitle(f"{rep.name}: {rep.verdict.upper()}")
     fig.text(0.99, 0.003, UNIT_NOTE, ha="right", va="bottom", fontsize=7, color="0.35")
-    fig.tight_layout(rect=(0, 0.015, 1, 1))
+    titled_layout(fig, f"{rep.name}: {rep.verdict.upper()}", bottom=0.015)
     return fig
 
 
@@ -182,8 +181,9 @@ def phase_figure(rep: AuditReport):
         a.set_ylabel(f"ė{j + 1} [rad/s]")
         a.grid(True, alpha=0.3)
         a.legend(loc="best", fontsize=7)
-    fig.suptitle(f"{rep.name}: phase portrait")
-    fig.tight_layout()
+    from .figures import titled_layout
+
+    titled_layout(fig, f"{rep.name}: phase portrait")
     return fig
 
 
@@ -275,10 +275,13 @@ def _disturbance_lines(rep: AuditReport, sliding: bool) -> list[str]:
                 f" and failed at {dist['violation_samples_Ks_le_Kvd']} samples."
             )
     by = dist["violation_samples_by_cause"]
+    sat = "saturation" in by  # under a torque limit only
     L += [
         "",
-        "Violation samples by cause (V̇ with d = 0 negative → disturbance; ≥ 0 → law): "
-        f"law {by['law']}, disturbance {by['disturbance']}, mixed {by['mixed']}.",
+        "Violation samples by cause (V̇ with d = 0 negative → disturbance; ≥ 0 → "
+        + ("saturation when a torque sits on its limit, else law): " if sat else "law): ")
+        + f"law {by['law']}, disturbance {by['disturbance']}, mixed {by['mixed']}"
+        + (f", saturation {by['saturation']}." if sat else "."),
         "",
     ]
     return L
@@ -303,7 +306,7 @@ def _assumption_lines(rep: AuditReport, sliding: bool) -> list[str]:
         f"- plant: {plant}" + (" (model mismatch)" if a["model_mismatch"] else " (= nominal)"),
         f"- law: {rep.spec.law}{law_txt}",
         f"- gains: {gains}",
-        f"- reference q_d = ({', '.join(a['reference'])}); q(0) = "
+        f"- reference q_d = ({_reference_text(scn)}); q(0) = "
         f"({', '.join(fmt(v, 6) for v in a['q0'])}), q̇(0) = "
         f"({', '.join(fmt(v) for v in a['dq0'])})",
         f"- T = {fmt(a['horizon'])} s, dt = {fmt(a['dt'])} s, {a['integrator']}",
@@ -317,6 +320,15 @@ def _assumption_lines(rep: AuditReport, sliding: bool) -> list[str]:
         f"- scenario '{a['scenario']}', digest {a['scenario_digest']}",
         "",
     ]
+
+
+def _reference_text(scn) -> str:
+    """The references as the report shows them: the expressions, or a table's spline by
+    its file and digest."""
+    table = getattr(scn.reference[0], "table", None)
+    if table is None:
+        return ", ".join(scn.reference)
+    return f"the {table.interpolation} spline of {table.path} (sha256 {table.digest[:16]})"
 
 
 def _seconds(x, why: str) -> str:
@@ -346,7 +358,9 @@ def _interval_table(rows: list[dict], sliding: bool, *, vdot: bool) -> list[str]
         line += f" {fmt(r['max_s_inf'])} | {fmt(r['max_Kvd_inf'])} |"
         if sliding:
             line += f" {r['n_Ks_gt_Kvd']} of {r['n_samples']} |"
-        line += f" {r['cause']} |"
+        on = r.get("saturated_joints")
+        line += f" {r['cause']}" + (f" (on the limit: joint {', '.join(map(str, on))})"
+                                    if on else "") + " |"  # fmt: skip
         out.append(line)
     if len(rows) > MD_MAX_INTERVALS:
         out.append("")

@@ -80,7 +80,7 @@ def stamp(inp: ExportInputs) -> Stamp:
 
     scn = inp.scenario
     d = describe(scn.arm.model)
-    model = scn.arm.model if d is None else identifier(d.name, "arm")
+    model = scn.arm.model if d.closed_form else identifier(d.name, "arm")
     return Stamp(__version__, model, arm_digest(scn), scn.digest(), inp.precision,
                  tuple(inp.gains.as_dict().items()))  # fmt: skip
 

@@ -129,7 +129,7 @@ def _joint_info(model: str, n: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
     from ...models.arm import describe
 
     d = describe(model)
-    if d is None:
+    if d.closed_form:  # a planar arm: revolute joints, named by their number
         return tuple(f"joint{i}" for i in range(1, n + 1)), ("revolute",) * n
     return tuple(j.name for j in d.joints), tuple(j.kind for j in d.joints)
 
@@ -199,6 +199,6 @@ def arm_digest(scn: Scenario) -> str:
     from ...models.arm import describe
 
     d = describe(scn.arm.model)
-    model = scn.arm.model if d is None else f"description:{d.digest}"
+    model = scn.arm.model if d.closed_form else f"description:{d.digest}"
     text = json.dumps({"model": model, "parameters": scn.arm.as_dict()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
