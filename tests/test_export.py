@@ -375,3 +375,21 @@ def test_the_cli_records_the_result_file_and_writes_under_runs(tmp_path, monkeyp
     assert set(man["files"]) == {"armsmc_pd.h", "armsmc_pd.c", "golden.csv", "test_golden.c",
                                  "Makefile", "CMakeLists.txt", "README.md"}  # fmt: skip
     assert not list(tmp_path.glob("runs/export/armsmc_pd/.*.tmp"))
+
+
+def test_a_csv_reference_exports_as_a_constant_table(tmp_path, capsys):
+    """A ``[reference] file`` becomes the spline's constants in the C (no path, no file
+    text), and the export passes its golden test."""
+    t = np.linspace(0.0, 1.0, 21)
+    rows = "\n".join(f"{a!r},{float(np.sin(2 * a))!r},{float(0.5 * np.cos(3 * a))!r}"
+                     for a in map(float, t))  # fmt: skip
+    (tmp_path / "traj.csv").write_text("t,q1,q2\n" + rows + "\n", encoding="utf-8")
+    cfg = tmp_path / "scn.toml"
+    cfg.write_text('horizon = 1.0\n[reference]\nfile = "traj.csv"\n', encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["export", "--config", str(cfg), "--preset", "nsmc-egwo", "--out", str(out)]) == 0
+    capsys.readouterr()
+    for f in out.glob("armsmc_nsmc.*"):
+        text = f.read_text(encoding="utf-8")
+        assert "traj" not in text and str(tmp_path) not in text
+    assert main(["export", "--check", str(out), "--no-cross"]) == 0
